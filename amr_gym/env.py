@@ -1,0 +1,237 @@
+"""The Gymnasium environment ``AMRTrack-v0``."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from amr_gym import paper
+from amr_gym.plant import IdentifiedRobot, RobotParameters
+from amr_gym.track import LapCounter, Track
+from amr_gym.tracks import make_track
+
+#: Largest |dV| the env applies: both wheel voltages stay within +-V_max.
+DV_MAX = paper.V_MAX - paper.V_NOMINAL
+
+PLANTS: tuple[str, ...] = ("identified",)
+
+#: Reward on the step the line is lost.
+FAILURE_REWARD = -10.0
+#: Weight of the squared, DV_MAX-normalised action in the reward.
+EFFORT_WEIGHT = 0.1
+
+_HALF_WIDTH = paper.IMAGE_WIDTH_PX / 2
+
+
+class AMRTrackEnv(gym.Env):
+    r"""A camera-guided differential-drive robot following the outer limit line of a road.
+
+    ## Description
+    The robot of "Identification and Control of an Autonomous Mobile Robot" drives at a
+    nominal voltage ``V_nominal = 0.3 V_max`` on both motors; the controller adds ``dV`` to
+    the right motor and subtracts it from the left one, once every ``Ts = 0.05`` s, from the
+    horizontal pixel position of the followed line's centroid in a 320-pixel-wide image
+    (reference: 160). With ``plant="identified"`` the response of the centroid to ``dV`` is
+    the paper's identified ``G_ol(s)`` sampled by zero-order hold, and the track's curvature
+    enters as the differential voltage the curve itself demands (see :mod:`amr_gym.plant`).
+
+    ## Action Space
+    ``Box(-3.5, 3.5, (1,), float32)``: ``dV`` in volts. ``3.5 = V_max - V_nominal`` is the
+    largest ``|dV|`` for which both ``V_nominal + dV`` and ``V_nominal - dV`` stay within
+    ``[-V_max, V_max]``. Actions outside the box are clipped to it (the clipped value is
+    ``info["dv"]``); a NaN or infinite action, or one of another shape, raises
+    ``ValueError``.
+
+    >>> env = AMRTrackEnv()
+    >>> env.action_space
+    Box(-3.5, 3.5, (1,), float32)
+
+    ## Observation Space
+    ``Box(0, 320, (1,), float32)``:
+
+    | index | meaning                              | unit  | min | max |
+    |-------|--------------------------------------|-------|-----|-----|
+    | 0     | horizontal centroid of the line      | pixel | 0   | 320 |
+
+    >>> env.observation_space
+    Box(0.0, 320.0, (1,), float32)
+
+    ## Rewards
+    Four terms, returned in ``info["reward_terms"]``, which sum to the reward:
+    ``progress`` (arc length gained along the line over the nominal step length: about 1
+    per step at nominal speed, negative when going backwards), ``tracking``
+    (``-min((error / 160)^2, 1)``, error = centroid - 160 in pixels), ``effort``
+    (``-0.1 (dV / 3.5)^2``) and ``failure`` (``-10`` on the step the line is lost, else 0).
+
+    ## Starting State
+    On the reference line at the track's start, plant at rest: with the default arguments
+    the first observation is exactly 160. ``start_offset_px > 0`` draws the initial
+    centroid offset uniformly from ``[-start_offset_px, start_offset_px]``.
+
+    ## Episode End
+    Termination: the lap count is reached (success) or the line's centroid leaves the image,
+    i.e. leaves ``[0, 320]`` (failure). Truncation: only by the time limit of the
+    registration, ``max_episode_steps=6000`` (300 s, three nominal laps of the
+    ``competition`` track; pass ``max_episode_steps`` to ``gym.make`` for more laps).
+
+    ## Arguments
+    | argument               | default         | meaning                                      |
+    |------------------------|-----------------|----------------------------------------------|
+    | ``plant``              | ``"identified"``| the plant model (see ``PLANTS``)             |
+    | ``track``              | ``"competition"``| a track name (``make_track``) or a ``Track``|
+    | ``laps``               | ``1``           | laps that complete the episode               |
+    | ``start_offset_px``    | ``0.0``         | half-width of the uniform start offset, px   |
+    | ``measurement_noise_px``| ``0.0``        | std of Gaussian noise on the centroid, px    |
+    | ``robot``              | defaults        | :class:`RobotParameters`                     |
+    | ``render_mode``        | ``None``        | ``None`` or ``"rgb_array"``                  |
+
+    ## Version History
+    - v0: the identified plant of the paper on the built-in and generated tracks.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": round(1 / paper.TS)}
+
+    def __init__(
+        self,
+        plant: str = "identified",
+        track: str | Track = "competition",
+        laps: int = 1,
+        start_offset_px: float = 0.0,
+        measurement_noise_px: float = 0.0,
+        robot: RobotParameters | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        if plant not in PLANTS:
+            raise ValueError(f"unknown plant {plant!r}: expected one of {', '.join(PLANTS)}")
+        if isinstance(track, str):
+            track = make_track(track)
+        elif not isinstance(track, Track):
+            raise TypeError(f"track must be a name or a Track, got {type(track).__name__}")
+        if isinstance(laps, bool) or not isinstance(laps, (int, np.integer)) or laps < 1:
+            raise ValueError(f"laps must be an integer >= 1, got {laps!r}")
+        _check_range("start_offset_px", start_offset_px, 0.0, _HALF_WIDTH, upper_open=True)
+        _check_range("measurement_noise_px", measurement_noise_px, 0.0, math.inf)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"unknown render_mode {render_mode!r}: expected None or "
+                f"{', '.join(self.metadata['render_modes'])}"
+            )
+        self.plant_name = plant
+        self.track = track
+        self.laps = int(laps)
+        self.start_offset_px = float(start_offset_px)
+        self.measurement_noise_px = float(measurement_noise_px)
+        self.robot = robot or RobotParameters()
+        self.render_mode = render_mode
+
+        self.action_space = spaces.Box(-DV_MAX, DV_MAX, shape=(1,), dtype=np.float32)
+        self.observation_space = spaces.Box(
+            0.0, float(paper.IMAGE_WIDTH_PX), shape=(1,), dtype=np.float32
+        )
+        self.sim = IdentifiedRobot(track, self.robot, paper.TS)
+        self.lap_counter = LapCounter(track, self.laps)
+        self._renderer = None
+        self._reset_state()
+
+    def _reset_state(self) -> None:
+        self.time = 0.0
+        self._s = self.track.start_s
+        self._trail: list[tuple[float, float]] = []
+        self._centroids: list[float] = []
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Start a new episode; see the class docstring for the starting state."""
+        super().reset(seed=seed)
+        offset = 0.0
+        if self.start_offset_px > 0.0:
+            offset = float(self.np_random.uniform(-self.start_offset_px, self.start_offset_px))
+        self.sim.reset(offset)
+        self.lap_counter.reset()
+        self._reset_state()
+        pose = self.sim.pose
+        local = self.track.local_coordinates(pose, near_s=self._s)
+        self._s = local.s
+        terms = {"progress": 0.0, "tracking": 0.0, "effort": 0.0, "failure": 0.0}
+        obs, info = self._observe(local, dv=0.0, terms=terms)
+        return obs, info
+
+    def step(self, action):
+        """Apply ``dV = action[0]`` volts for one period of 0.05 s."""
+        dv = self._validate_action(action)
+        self.sim.step(dv)
+        self.time += paper.TS
+        local = self.track.local_coordinates(self.sim.pose, near_s=self._s)
+        self._s = local.s
+        advance = self.lap_counter.update(local.s, self.time)
+        visible = self._line_visible()
+        error = self.sim.centroid_px - paper.REFERENCE_PX
+        terms = {
+            "progress": advance / (self.robot.nominal_speed * paper.TS),
+            "tracking": -min((error / _HALF_WIDTH) ** 2, 1.0),
+            "effort": -EFFORT_WEIGHT * (dv / DV_MAX) ** 2,
+            "failure": 0.0 if visible else FAILURE_REWARD,
+        }
+        obs, info = self._observe(local, dv, terms)
+        terminated = bool(self.lap_counter.done or not visible)
+        return obs, float(sum(terms.values())), terminated, False, info
+
+    def _validate_action(self, action) -> float:
+        arr = np.asarray(action, dtype=np.float64)
+        if arr.shape not in ((1,), ()):
+            raise ValueError(f"action must have shape (1,) (dV in volts), got shape {arr.shape}")
+        dv = float(arr.reshape(()))
+        if not math.isfinite(dv):
+            raise ValueError(f"action must be finite, got {dv!r}")
+        return min(max(dv, -DV_MAX), DV_MAX)
+
+    def _line_visible(self) -> bool:
+        return 0.0 <= self.sim.centroid_px <= paper.IMAGE_WIDTH_PX
+
+    def _observe(self, local, dv: float, terms: dict[str, float]):
+        true_centroid = self.sim.centroid_px
+        measured = true_centroid
+        if self.measurement_noise_px > 0.0:
+            measured += float(self.np_random.normal(0.0, self.measurement_noise_px))
+        measured = min(max(measured, 0.0), float(paper.IMAGE_WIDTH_PX))
+        pose = self.sim.pose
+        self._trail.append((pose.x, pose.y))
+        self._centroids.append(measured)
+        obs = np.array([measured], dtype=np.float32)
+        info = {
+            "centroid_px": true_centroid,
+            "tracking_error_px": true_centroid - paper.REFERENCE_PX,
+            "lateral_error_m": local.lateral,
+            "heading_error_rad": local.heading_error,
+            "s_m": local.s,
+            "line_visible": self._line_visible(),
+            "lap_progress": self.lap_counter.lap_progress,
+            "total_progress": self.lap_counter.total_progress,
+            "laps_completed": self.lap_counter.laps_completed,
+            "lap_times": tuple(self.lap_counter.lap_times),
+            "dv": dv,
+            "reward_terms": dict(terms),
+        }
+        return obs, info
+
+    def render(self):
+        """An RGB top-down frame (``render_mode="rgb_array"``), else None."""
+        if self.render_mode != "rgb_array":
+            return None
+        if self._renderer is None:
+            from amr_gym.render import TopDownRenderer
+
+            self._renderer = TopDownRenderer(self.track)
+        return self._renderer.draw(self.sim.pose, self._trail, self._centroids)
+
+
+def _check_range(name: str, value, lo: float, hi: float, upper_open: bool = False) -> None:
+    ok = isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool)
+    ok = ok and math.isfinite(float(value)) and lo <= float(value)
+    ok = ok and (float(value) < hi if upper_open else float(value) <= hi)
+    if not ok:
+        bracket = ")" if upper_open else "]"
+        raise ValueError(f"{name} must be a number in [{lo}, {hi}{bracket}, got {value!r}")

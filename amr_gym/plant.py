@@ -1,0 +1,154 @@
+"""The identified plant: the paper's G_ol(s), sampled by zero-order hold, with the track's
+curvature entering as an input disturbance.
+
+Deviation variables: the plant's output ``y`` is the centroid minus the reference,
+``centroid = REFERENCE_PX + y``. A positive dV raises the centroid (the paper's positive
+gain), so ``dV = K (reference - centroid)`` is negative feedback.
+
+Curvature as a disturbance. To follow a line of curvature kappa at speed v the robot must
+turn at ``omega = v kappa``. With wheel speeds ``v_r,l = k_m V_r,l`` (``k_m`` the motor
+gain, m/s per volt), ``V_r,l = V_nominal +- dV`` and wheel base ``b``:
+``omega = (v_r - v_l) / b = 2 k_m dV / b`` and ``v = k_m V_nominal``. Equating,
+``dV_kappa = kappa b V_nominal / 2``: the differential voltage that holds the robot on the
+curve, independent of ``k_m``. The identified model was fitted on straight and softly
+curved track (Sec. III-A), so the plant sees ``dV - dV_kappa``: on a straight, ``dV`` as
+is; on a curve, the part of ``dV`` that the curve does not absorb.
+
+This module imports no gymnasium.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.signal import cont2discrete
+
+from amr_gym import paper
+
+
+@dataclass(frozen=True)
+class RobotParameters:
+    """Physical parameters of the paper's robot (Rasteirinho, Sec. II).
+
+    Args:
+        wheel_base: distance between the wheels, metres. The robot carries a laptop
+            (about 0.33 m wide) between two cordless-screwdriver drives; 0.35 m is our
+            estimate from Fig. 1 (the paper does not state it).
+        nominal_speed: forward speed at ``V_nominal`` on both motors, m/s (estimate: the
+            paper's lap of Fig. 11 is driven at walking pace or slower).
+        metres_per_pixel: lateral distance on the floor that moves the line's centroid by
+            one pixel at the image row the centroid is taken from (estimate: a webcam
+            looking ahead sees about 0.4 m of floor across its 320 columns).
+    """
+
+    wheel_base: float = 0.35
+    nominal_speed: float = 0.4
+    metres_per_pixel: float = 0.4 / paper.IMAGE_WIDTH_PX
+
+    def __post_init__(self) -> None:
+        for name in ("wheel_base", "nominal_speed", "metres_per_pixel"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+
+    @property
+    def motor_gain(self) -> float:
+        """Wheel surface speed per volt, m/s/V (derived: nominal_speed / V_nominal)."""
+        return self.nominal_speed / paper.V_NOMINAL
+
+    def curvature_voltage(self, curvature: float) -> float:
+        """The dV that holds the robot on a line of this curvature (1/m), volts."""
+        return 0.5 * curvature * self.wheel_base * paper.V_NOMINAL
+
+
+def identified_state_space(ts: float = paper.TS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """G_ol(s) as x = [y, dy/dt] sampled by ZOH at ``ts``: returns (A, B, C)."""
+    a2, a1, a0 = paper.G_OL_DEN
+    (b0,) = paper.G_OL_NUM
+    a_c = np.array([[0.0, 1.0], [-a0 / a2, -a1 / a2]])
+    b_c = np.array([[0.0], [b0 / a2]])
+    c_c = np.array([[1.0, 0.0]])
+    a_d, b_d, c_d, _, _ = cont2discrete((a_c, b_c, c_c, np.zeros((1, 1))), ts, method="zoh")
+    return a_d, b_d[:, 0], c_d[0]
+
+
+class IdentifiedPlant:
+    """The paper's linear model, stepped at the control rate.
+
+    Args:
+        robot: physical parameters (for the curvature disturbance).
+        ts: sampling time, seconds.
+    """
+
+    def __init__(self, robot: RobotParameters | None = None, ts: float = paper.TS) -> None:
+        self.robot = robot or RobotParameters()
+        self.ts = ts
+        self.a, self.b, self.c = identified_state_space(ts)
+        self.state = np.zeros(2)
+
+    def reset(self, offset_px: float = 0.0) -> float:
+        """Put the plant at rest with the centroid ``offset_px`` from the reference."""
+        self.state = np.array([offset_px, 0.0])
+        return self.output
+
+    @property
+    def output(self) -> float:
+        """Centroid minus reference, pixels."""
+        return float(self.c @ self.state)
+
+    def step(self, dv: float, curvature: float) -> float:
+        """Apply ``dv`` volts for one sample while the line has ``curvature``; returns the
+        new output (centroid minus reference, pixels)."""
+        u = dv - self.robot.curvature_voltage(curvature)
+        self.state = self.a @ self.state + self.b * u
+        return self.output
+
+
+class IdentifiedRobot:
+    """The identified plant placed on a track, for the env and for plots.
+
+    The model says nothing about motion along the track, so the robot advances along the
+    reference line at ``robot.nominal_speed``; its lateral offset is the plant's output
+    times ``robot.metres_per_pixel`` (centroid right of centre: the robot is left of the
+    line), and its heading error the slope of that offset along the line.
+
+    Args:
+        track: the track to drive.
+        robot: physical parameters.
+        ts: control period, seconds.
+    """
+
+    def __init__(self, track, robot: RobotParameters | None = None, ts: float = paper.TS):
+        self.track = track
+        self.robot = robot or RobotParameters()
+        self.plant = IdentifiedPlant(self.robot, ts)
+        self.ts = ts
+        self.reset()
+
+    def reset(self, offset_px: float = 0.0) -> None:
+        """Start at the track's start line, at rest, ``offset_px`` off the reference."""
+        self.s = self.track.start_s
+        self.plant.reset(offset_px)
+        self._heading_error = 0.0
+
+    @property
+    def centroid_px(self) -> float:
+        """True centroid of the line in the image, pixels (may lie outside the image)."""
+        return paper.REFERENCE_PX + self.plant.output
+
+    @property
+    def pose(self):
+        """The robot's pose on the floor."""
+        lateral = self.plant.output * self.robot.metres_per_pixel
+        return self.track.reference.pose_at(self.s, lateral, self._heading_error)
+
+    def step(self, dv: float) -> None:
+        """Apply ``dv`` volts for one control period."""
+        before = self.plant.output
+        after = self.plant.step(dv, self.track.curvature_at(self.s))
+        advance = self.robot.nominal_speed * self.ts
+        self.s = self.track.reference.wrap_s(self.s + advance)
+        slope = (after - before) * self.robot.metres_per_pixel / advance
+        self._heading_error = math.atan(slope)
