@@ -154,7 +154,8 @@ class Polyline:
 
     def pose_at(self, s: float, lateral: float = 0.0, heading_error: float = 0.0) -> Pose:
         """The pose at arc length ``s``, ``lateral`` metres to the left, turned by
-        ``heading_error``: the inverse of :meth:`local_coordinates`."""
+        ``heading_error``: the inverse of :meth:`local_coordinates`.
+        """
         x, y, heading, _ = self.sample(s)
         return Pose(x - lateral * math.sin(heading), y + lateral * math.cos(heading),
                     wrap_angle(heading + heading_error))
@@ -269,7 +270,8 @@ def integrate_segments(
             x, y = x + length * math.cos(h), y + length * math.sin(h)
         else:
             h1 = h + kappa * length
-            x, y = x + (math.sin(h1) - math.sin(h)) / kappa, y - (math.cos(h1) - math.cos(h)) / kappa
+            x += (math.sin(h1) - math.sin(h)) / kappa
+            y -= (math.cos(h1) - math.cos(h)) / kappa
             h = h1
     xy = np.stack([np.concatenate(xs), np.concatenate(ys)], axis=1)
     heading = np.angle(np.exp(1j * np.concatenate(hs)))

@@ -100,7 +100,8 @@ class IdentifiedPlant:
 
     def step(self, dv: float, curvature: float) -> float:
         """Apply ``dv`` volts for one sample while the line has ``curvature``; returns the
-        new output (centroid minus reference, pixels)."""
+        new output (centroid minus reference, pixels).
+        """
         u = dv - self.robot.curvature_voltage(curvature)
         self.state = self.a @ self.state + self.b * u
         return self.output

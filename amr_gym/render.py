@@ -58,7 +58,8 @@ class TopDownRenderer:
     def draw(self, pose: Pose, trail: Sequence[tuple[float, float]],
              centroids: Sequence[float]) -> np.ndarray:
         """A frame: the robot at ``pose``, its ``trail`` of (x, y) points, and an inset plot
-        of the recent ``centroids`` (pixels) against the reference."""
+        of the recent ``centroids`` (pixels) against the reference.
+        """
         frame = self.background.copy()
         if len(trail) > 1:
             cv2.polylines(frame, [self.to_pixels(np.asarray(trail))], False, _TRAIL, 2,

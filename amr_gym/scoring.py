@@ -78,7 +78,8 @@ def aggregate(rows: Iterable[Mapping[str, object]]) -> dict[str, float]:
 
 def write_atomic(path: str | os.PathLike, text: str) -> Path:
     """Write ``text`` to ``path`` through a temporary file and a rename: a reader never
-    sees a half-written file, and a crash leaves the previous version in place."""
+    sees a half-written file, and a crash leaves the previous version in place.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")

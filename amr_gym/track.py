@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from amr_gym.geometry import LocalCoordinates, Polyline, Pose, integrate_segments
+from amr_gym.geometry import LocalCoordinates, Polyline, Pose
 
 #: Sample spacing of built-in and generated tracks, metres.
 SAMPLE_SPACING_M = 0.02
@@ -102,7 +102,8 @@ class Track:
     def local_coordinates(self, pose: Pose, near_s: float | None = None) -> LocalCoordinates:
         """Arc length, lateral offset (left positive) and heading error of ``pose``
         relative to the reference line. Pass the previous ``s`` as ``near_s`` for the
-        O(1) local search (see :meth:`Polyline.local_coordinates`)."""
+        O(1) local search (see :meth:`Polyline.local_coordinates`).
+        """
         return self.reference.local_coordinates(pose, near_s)
 
     def curvature_at(self, s: float) -> float:
@@ -145,7 +146,8 @@ class Track:
 
 def _strips(line: Polyline, half_width: float, piece: float, period: float) -> list[np.ndarray]:
     """Quadrilateral-chain polygons of width 2*half_width along ``line``: pieces of
-    ``piece`` metres every ``period`` metres."""
+    ``piece`` metres every ``period`` metres.
+    """
     polys = []
     for k in range(max(int(math.ceil(line.length / period - 1e-9)), 1)):
         s0 = k * period
@@ -191,7 +193,8 @@ class LapCounter:
 
     def update(self, s: float, time: float) -> float:
         """Account a new foot point ``s`` reached at ``time`` seconds; returns the signed
-        progress of this update, metres."""
+        progress of this update, metres.
+        """
         ds = self.track.reference.delta_s(s, self.s)
         self.s = s
         self.progress += ds

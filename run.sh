@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# One-command set-up and run. Usage: ./run.sh main | test [pytest args...]
+# Creates .venv (or $AMR_GYM_VENV) on first use and installs the project into it.
+set -euo pipefail
+cd "$(dirname "$0")"
+venv="${AMR_GYM_VENV:-.venv}"
+
+setup() {
+    if [ ! -x "$venv/bin/python" ]; then
+        python3 -m venv "$venv"
+    fi
+    # shellcheck disable=SC1091
+    . "$venv/bin/activate"
+    python -m pip install -q --disable-pip-version-check --upgrade pip
+    # The CPU build of PyTorch first: a bare torch requirement would pull a CUDA build.
+    python -m pip install -q --disable-pip-version-check "torch==2.13.0"
+    python -m pip install -q --disable-pip-version-check -e ".[train,dev]"
+}
+
+case "${1:-}" in
+    main)
+        shift
+        setup
+        amr-gym paper-check "$@"
+        ;;
+    test)
+        shift
+        setup
+        python -m pytest "$@"
+        ;;
+    *)
+        echo "usage: ./run.sh main | test [args...]" >&2
+        exit 2
+        ;;
+esac
