@@ -112,7 +112,7 @@ def run(args: argparse.Namespace) -> int:
                      f"{m.final_value_px:.2f} |")
     lines += [
         "",
-        "Both controllers have the same DC gain (0.0015 V/px), so on a linear plant their "
+        f"Both controllers have the same DC gain ({paper.K_P} V/px), so on a linear plant their "
         "true steady-state errors are equal; the difference Fig. 12 shows is the error at "
         "the end of a record of about 20 s, which P has not settled by.",
         "",
