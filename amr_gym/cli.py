@@ -14,6 +14,9 @@ import sys
 COMMANDS: tuple[str, ...] = (
     "amr_gym.commands.evaluate",
     "amr_gym.commands.paper_check",
+    "amr_gym.commands.leaderboard",
+    "amr_gym.commands.paper_figures",
+    "amr_gym.commands.record_video",
 )
 
 

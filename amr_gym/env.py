@@ -10,14 +10,20 @@ import numpy as np
 from gymnasium import spaces
 
 from amr_gym import paper
+from amr_gym.camera import METHODS, CameraParameters
 from amr_gym.plant import IdentifiedRobot, RobotParameters
+from amr_gym.robot import DEFAULT_SUBSTEPS, KinematicRobot
 from amr_gym.track import LapCounter, Track
 from amr_gym.tracks import make_track
 
 #: Largest |dV| the env applies: both wheel voltages stay within +-V_max.
 DV_MAX = paper.V_MAX - paper.V_NOMINAL
 
-PLANTS: tuple[str, ...] = ("identified",)
+PLANTS: tuple[str, ...] = ("kinematic", "identified")
+OBS_MODES: tuple[str, ...] = ("centroid", "image")
+#: (width, height) of the image observation: the 320 x 240 camera image drawn at a quarter
+#: of its size, enough for SB3's NatureCNN (which needs at least 36 x 36).
+IMAGE_OBS_SIZE: tuple[int, int] = (80, 60)
 
 #: Reward on the step the line is lost.
 FAILURE_REWARD = -10.0
@@ -35,9 +41,18 @@ class AMRTrackEnv(gym.Env):
     nominal voltage ``V_nominal = 0.3 V_max`` on both motors; the controller adds ``dV`` to
     the right motor and subtracts it from the left one, once every ``Ts = 0.05`` s, from the
     horizontal pixel position of the followed line's centroid in a 320-pixel-wide image
-    (reference: 160). With ``plant="identified"`` the response of the centroid to ``dV`` is
-    the paper's identified ``G_ol(s)`` sampled by zero-order hold, and the track's curvature
-    enters as the differential voltage the curve itself demands (see :mod:`amr_gym.plant`).
+    (reference: 160).
+
+    With ``plant="kinematic"`` (the default) the robot is the nonlinear one of
+    :mod:`amr_gym.robot`: unicycle kinematics driven by two motors with dead-zone,
+    saturation and lag, integrated with ``physics_substeps`` sub-steps per control step,
+    seen through the pinhole webcam of :mod:`amr_gym.camera`, whose image gives the
+    centroid (fast exact polygon path by default, ``centroid_method="raster"`` draws and
+    thresholds the image). Its parameters are calibrated so that its linearisation matches
+    the paper's ``G_ol(jw)`` (:mod:`amr_gym.calibration`). With ``plant="identified"`` the
+    response of the centroid to ``dV`` is the paper's identified ``G_ol(s)`` sampled by
+    zero-order hold, and the track's curvature enters as the differential voltage the curve
+    itself demands (see :mod:`amr_gym.plant`).
 
     ## Action Space
     ``Box(-3.5, 3.5, (1,), float32)``: ``dV`` in volts. ``3.5 = V_max - V_nominal`` is the
@@ -51,7 +66,7 @@ class AMRTrackEnv(gym.Env):
     Box(-3.5, 3.5, (1,), float32)
 
     ## Observation Space
-    ``Box(0, 320, (1,), float32)``:
+    ``obs_mode="centroid"`` (default): ``Box(0, 320, (1,), float32)``:
 
     | index | meaning                              | unit  | min | max |
     |-------|--------------------------------------|-------|-----|-----|
@@ -59,6 +74,13 @@ class AMRTrackEnv(gym.Env):
 
     >>> env.observation_space
     Box(0.0, 320.0, (1,), float32)
+
+    ``obs_mode="image"`` (kinematic plant only): the grayscale camera image as
+    ``Box(0, 255, (60, 80, 1), uint8)``, the 320 x 240 image drawn at 80 x 60 (white paint
+    on a dark floor, every marking in view); the centroid stays in ``info``.
+
+    >>> AMRTrackEnv(obs_mode="image").observation_space
+    Box(0, 255, (60, 80, 1), uint8)
 
     ## Rewards
     Four terms, returned in ``info["reward_terms"]``, which sum to the reward:
@@ -68,45 +90,75 @@ class AMRTrackEnv(gym.Env):
     (``-0.1 (dV / 3.5)^2``) and ``failure`` (``-10`` on the step the line is lost, else 0).
 
     ## Starting State
-    On the reference line at the track's start, plant at rest: with the default arguments
-    the first observation is exactly 160. ``start_offset_px > 0`` draws the initial
-    centroid offset uniformly from ``[-start_offset_px, start_offset_px]``.
+    On the reference line at the track's start, plant at rest (kinematic: heading along
+    the line, both wheels at the nominal speed): with the default arguments the first
+    observation is 160 (the start of ``competition`` is on a straight). ``start_offset_px >
+    0`` draws the initial centroid offset uniformly from ``[-start_offset_px,
+    start_offset_px]`` (kinematic: a lateral offset of that many ``metres_per_pixel``).
 
     ## Episode End
-    Termination: the lap count is reached (success) or the line's centroid leaves the image,
-    i.e. leaves ``[0, 320]`` (failure). Truncation: only by the time limit of the
-    registration, ``max_episode_steps=6000`` (300 s, three nominal laps of the
-    ``competition`` track; pass ``max_episode_steps`` to ``gym.make`` for more laps).
+    Termination: the lap count is reached (success) or the line leaves the image (failure):
+    identified, the centroid leaves ``[0, 320]``; kinematic, fewer than
+    ``CameraParameters.min_line_pixels`` of the line are in the frame. Truncation: only by
+    the time limit of the registration, ``max_episode_steps=6000`` (300 s, three nominal
+    laps of the ``competition`` track; pass ``max_episode_steps`` to ``gym.make`` for more
+    laps).
 
     ## Arguments
     | argument               | default         | meaning                                      |
     |------------------------|-----------------|----------------------------------------------|
-    | ``plant``              | ``"identified"``| the plant model (see ``PLANTS``)             |
+    | ``plant``              | ``"kinematic"`` | the plant model (see ``PLANTS``)             |
     | ``track``              | ``"competition"``| a track name (``make_track``) or a ``Track``|
     | ``laps``               | ``1``           | laps that complete the episode               |
     | ``start_offset_px``    | ``0.0``         | half-width of the uniform start offset, px   |
     | ``measurement_noise_px``| ``0.0``        | std of Gaussian noise on the centroid, px    |
     | ``robot``              | defaults        | :class:`RobotParameters`                     |
     | ``render_mode``        | ``None``        | ``None`` or ``"rgb_array"``                  |
+    | ``obs_mode``           | ``"centroid"``  | ``"centroid"`` or ``"image"`` (kinematic)    |
+    | ``camera``             | defaults        | :class:`CameraParameters` (kinematic)        |
+    | ``centroid_method``    | ``"fast"``      | ``"fast"``, ``"raster"``, ``"threshold"``    |
+    | ``physics_substeps``   | ``10``          | integrator sub-steps per 0.05 s (kinematic)  |
 
     ## Version History
-    - v0: the identified plant of the paper on the built-in and generated tracks.
+    - v0: the calibrated kinematic plant (differential drive, motors with dead-zone, lag
+      and saturation, pinhole camera, centroid by polygon moments) is the default; the
+      paper's identified plant stays as ``plant="identified"``, unchanged. Observations:
+      the centroid, or the camera image (``obs_mode="image"``). Built-in and generated
+      tracks. (Before the kinematic plant existed, v0 meant the identified plant alone.)
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": round(1 / paper.TS)}
 
     def __init__(
         self,
-        plant: str = "identified",
+        plant: str = "kinematic",
         track: str | Track = "competition",
         laps: int = 1,
         start_offset_px: float = 0.0,
         measurement_noise_px: float = 0.0,
         robot: RobotParameters | None = None,
         render_mode: str | None = None,
+        obs_mode: str = "centroid",
+        camera: CameraParameters | None = None,
+        centroid_method: str = "fast",
+        physics_substeps: int = DEFAULT_SUBSTEPS,
     ) -> None:
         if plant not in PLANTS:
             raise ValueError(f"unknown plant {plant!r}: expected one of {', '.join(PLANTS)}")
+        if obs_mode not in OBS_MODES:
+            raise ValueError(
+                f"unknown obs_mode {obs_mode!r}: expected one of {', '.join(OBS_MODES)}"
+            )
+        if obs_mode == "image" and plant != "kinematic":
+            raise ValueError(f"obs_mode='image' needs plant='kinematic' (a camera), got "
+                             f"plant={plant!r}")
+        if centroid_method not in METHODS:
+            raise ValueError(f"unknown centroid_method {centroid_method!r}: expected one of "
+                             f"{', '.join(METHODS)}")
+        if (isinstance(physics_substeps, bool) or not isinstance(physics_substeps, int)
+                or physics_substeps < 1):
+            raise ValueError(f"physics_substeps must be an integer >= 1, got "
+                             f"{physics_substeps!r}")
         if isinstance(track, str):
             track = make_track(track)
         elif not isinstance(track, Track):
@@ -127,12 +179,25 @@ class AMRTrackEnv(gym.Env):
         self.measurement_noise_px = float(measurement_noise_px)
         self.robot = robot or RobotParameters()
         self.render_mode = render_mode
+        self.obs_mode = obs_mode
 
         self.action_space = spaces.Box(-DV_MAX, DV_MAX, shape=(1,), dtype=np.float32)
-        self.observation_space = spaces.Box(
-            0.0, float(paper.IMAGE_WIDTH_PX), shape=(1,), dtype=np.float32
-        )
-        self.sim = IdentifiedRobot(track, self.robot, paper.TS)
+        if obs_mode == "image":
+            width, height = IMAGE_OBS_SIZE
+            self.observation_space = spaces.Box(0, 255, shape=(height, width, 1),
+                                                dtype=np.uint8)
+        else:
+            self.observation_space = spaces.Box(
+                0.0, float(paper.IMAGE_WIDTH_PX), shape=(1,), dtype=np.float32
+            )
+        # The plant behind one interface: reset(offset_px), step(dv), pose, local (the
+        # track's local coordinates of pose, the one source of s and lateral error),
+        # centroid_px and line_visible.
+        if plant == "identified":
+            self.sim = IdentifiedRobot(track, self.robot, paper.TS)
+        else:
+            self.sim = KinematicRobot(track, self.robot, camera, paper.TS,
+                                      physics_substeps, centroid_method)
         self.lap_counter = LapCounter(track, self.laps)
         self._renderer = None
         self._reset_state()
@@ -152,8 +217,7 @@ class AMRTrackEnv(gym.Env):
         self.sim.reset(offset)
         self.lap_counter.reset()
         self._reset_state()
-        pose = self.sim.pose
-        local = self.track.local_coordinates(pose, near_s=self._s)
+        local = self.sim.local
         self._s = local.s
         terms = {"progress": 0.0, "tracking": 0.0, "effort": 0.0, "failure": 0.0}
         obs, info = self._observe(local, dv=0.0, terms=terms)
@@ -164,7 +228,7 @@ class AMRTrackEnv(gym.Env):
         dv = self._validate_action(action)
         self.sim.step(dv)
         self.time += paper.TS
-        local = self.track.local_coordinates(self.sim.pose, near_s=self._s)
+        local = self.sim.local
         self._s = local.s
         advance = self.lap_counter.update(local.s, self.time)
         visible = self._line_visible()
@@ -189,7 +253,7 @@ class AMRTrackEnv(gym.Env):
         return min(max(dv, -DV_MAX), DV_MAX)
 
     def _line_visible(self) -> bool:
-        return 0.0 <= self.sim.centroid_px <= paper.IMAGE_WIDTH_PX
+        return bool(self.sim.line_visible)
 
     def _observe(self, local, dv: float, terms: dict[str, float]):
         true_centroid = self.sim.centroid_px
@@ -197,10 +261,14 @@ class AMRTrackEnv(gym.Env):
         if self.measurement_noise_px > 0.0:
             measured += float(self.np_random.normal(0.0, self.measurement_noise_px))
         measured = min(max(measured, 0.0), float(paper.IMAGE_WIDTH_PX))
-        pose = self.sim.pose
-        self._trail.append((pose.x, pose.y))
-        self._centroids.append(measured)
-        obs = np.array([measured], dtype=np.float32)
+        if self.render_mode is not None:  # history for the picture only
+            pose = self.sim.pose
+            self._trail.append((pose.x, pose.y))
+            self._centroids.append(measured)
+        if self.obs_mode == "image":
+            obs = self.sim.image(IMAGE_OBS_SIZE)[:, :, None]
+        else:
+            obs = np.array([measured], dtype=np.float32)
         info = {
             "centroid_px": true_centroid,
             "tracking_error_px": true_centroid - paper.REFERENCE_PX,
@@ -225,7 +293,14 @@ class AMRTrackEnv(gym.Env):
             from amr_gym.render import TopDownRenderer
 
             self._renderer = TopDownRenderer(self.track)
-        return self._renderer.draw(self.sim.pose, self._trail, self._centroids)
+        if self.plant_name == "identified":
+            return self._renderer.draw(self.sim.pose, self._trail, self._centroids)
+        sim = self.sim
+        return self._renderer.draw(
+            sim.pose, self._trail, self._centroids,
+            footprint=sim.camera.footprint_world(sim.pose),
+            camera_image=sim.image(), camera_centroid=sim.measurement,
+        )
 
 
 def _check_range(name: str, value, lo: float, hi: float, upper_open: bool = False) -> None:

@@ -40,26 +40,68 @@ class RobotParameters:
             paper's lap of Fig. 11 is driven at walking pace or slower).
         metres_per_pixel: lateral distance on the floor that moves the line's centroid by
             one pixel at the image row the centroid is taken from (estimate: a webcam
-            looking ahead sees about 0.4 m of floor across its 320 columns).
+            looking ahead sees about 0.4 m of floor across its 320 columns). The kinematic
+            plant's camera is calibrated to the same scale.
+        dead_zone: motor voltage below which a wheel does not turn, volts: the static
+            (Coulomb) friction of a cordless-screwdriver gear motor carrying a laptop.
+            Calibrated (:mod:`amr_gym.calibration`): the paper's high-frequency gain of
+            ``G_ol`` needs a steep speed-per-volt slope, i.e. ``V_nominal`` only a few
+            tenths of a volt above the dead-zone (Sec. III-A: the identification ran the
+            motors "outside of their dead-zones").
+        motor_time_constant: first-order lag from a wheel's voltage to its speed, seconds
+            (armature and the robot's inertia, about 3 kg with the laptop). Calibrated:
+            0.73 s, slow for a bare motor, plausible for a geared drive under a laptop
+            running just above its dead-zone.
+        latency_frames: whole frames between taking an image and its centroid reaching
+            the controller (USB webcam and processing). Calibrated: the identified model
+            shows no delay beyond the lag, so 0.
+
+    Only the kinematic plant (:mod:`amr_gym.robot`) uses the motor fields; the identified
+    plant's dynamics are the paper's ``G_ol`` whatever they are.
     """
 
     wheel_base: float = 0.35
     nominal_speed: float = 0.4
     metres_per_pixel: float = 0.4 / paper.IMAGE_WIDTH_PX
+    dead_zone: float = 1.2415
+    motor_time_constant: float = 0.7307
+    latency_frames: int = 0
 
     def __post_init__(self) -> None:
-        for name in ("wheel_base", "nominal_speed", "metres_per_pixel"):
+        for name in ("wheel_base", "nominal_speed", "metres_per_pixel", "motor_time_constant"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+        dz = self.dead_zone
+        if not (isinstance(dz, (int, float)) and math.isfinite(dz) and 0 <= dz < paper.V_NOMINAL):
+            raise ValueError(
+                f"dead_zone must be a number in [0, {paper.V_NOMINAL}) V (below V_nominal), "
+                f"got {dz!r}"
+            )
+        lat = self.latency_frames
+        if isinstance(lat, bool) or not isinstance(lat, int) or lat < 0:
+            raise ValueError(f"latency_frames must be an integer >= 0, got {lat!r}")
 
     @property
     def motor_gain(self) -> float:
-        """Wheel surface speed per volt, m/s/V (derived: nominal_speed / V_nominal)."""
-        return self.nominal_speed / paper.V_NOMINAL
+        """Wheel surface speed per volt above the dead-zone, m/s/V (derived:
+        ``nominal_speed / (V_nominal - dead_zone)``).
+        """
+        return self.nominal_speed / (paper.V_NOMINAL - self.dead_zone)
+
+    @property
+    def turn_gain(self) -> float:
+        """Turn rate per volt of dV while both wheels are outside the dead-zone, rad/s/V
+        (derived: ``2 motor_gain / wheel_base``).
+        """
+        return 2.0 * self.motor_gain / self.wheel_base
 
     def curvature_voltage(self, curvature: float) -> float:
-        """The dV that holds the robot on a line of this curvature (1/m), volts."""
+        """The identified plant's curvature disturbance: the dV that holds a robot whose
+        wheel speeds are proportional to their voltages on a line of this curvature
+        (1/m), volts. (The kinematic plant needs no such term: its curvature comes from
+        the geometry.)
+        """
         return 0.5 * curvature * self.wheel_base * paper.V_NOMINAL
 
 
@@ -133,6 +175,22 @@ class IdentifiedRobot:
         self.s = self.track.start_s
         self.plant.reset(offset_px)
         self._heading_error = 0.0
+        self._near_s = self.track.start_s
+        self._local = None
+        self._pose = None
+
+    @property
+    def line_visible(self) -> bool:
+        """Whether the line's centroid lies in the image, ``[0, 320]``."""
+        return 0.0 <= self.centroid_px <= paper.IMAGE_WIDTH_PX
+
+    @property
+    def local(self):
+        """:meth:`Track.local_coordinates` of :attr:`pose`, searched near the last one."""
+        if self._local is None:
+            self._local = self.track.local_coordinates(self.pose, near_s=self._near_s)
+            self._near_s = self._local.s
+        return self._local
 
     @property
     def centroid_px(self) -> float:
@@ -141,9 +199,11 @@ class IdentifiedRobot:
 
     @property
     def pose(self):
-        """The robot's pose on the floor."""
-        lateral = self.plant.output * self.robot.metres_per_pixel
-        return self.track.reference.pose_at(self.s, lateral, self._heading_error)
+        """The robot's pose on the floor (computed once per step)."""
+        if self._pose is None:
+            lateral = self.plant.output * self.robot.metres_per_pixel
+            self._pose = self.track.reference.pose_at(self.s, lateral, self._heading_error)
+        return self._pose
 
     def step(self, dv: float) -> None:
         """Apply ``dv`` volts for one control period."""
@@ -153,3 +213,5 @@ class IdentifiedRobot:
         self.s = self.track.reference.wrap_s(self.s + advance)
         slope = (after - before) * self.robot.metres_per_pixel / advance
         self._heading_error = math.atan(slope)
+        self._local = None
+        self._pose = None

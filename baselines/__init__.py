@@ -7,5 +7,8 @@ observation (the centroid in pixels) and return dV in volts as a float32 array o
 
 from baselines.base import Controller
 from baselines.classical import LeadCompensator, PController, pole_zero_match
+from baselines.pid import PIDController
+from baselines.ppo import PPOPolicy
 
 __all__ = ["Controller", "LeadCompensator", "PController", "pole_zero_match"]
+__all__ += ["PIDController", "PPOPolicy"]

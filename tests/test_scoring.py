@@ -2,6 +2,7 @@
 
 import json
 import math
+import os
 
 import numpy as np
 import pytest
@@ -38,6 +39,9 @@ def test_aggregate_skips_missing_lap_times():
 def test_write_atomic_leaves_the_old_file_on_failure(tmp_path, monkeypatch):
     path = tmp_path / "r.csv"
     scoring.write_atomic(path, "old\n")
+    umask = os.umask(0)
+    os.umask(umask)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~umask  # not mkstemp's 0600
 
     def boom(*_):
         raise OSError("disk full")

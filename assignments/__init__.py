@@ -1,0 +1,1 @@
+"""Classroom assignments of amr-gym, graded by :mod:`assignments.grade`."""

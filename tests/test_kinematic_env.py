@@ -1,0 +1,213 @@
+"""AMRTrack-v0 on the kinematic plant (the default): spaces over whole episodes, both
+observation modes, checkers, determinism, the paper's controllers, rendering."""
+
+import pickle
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from numpy.testing import assert_allclose, assert_array_equal
+
+import amr_gym  # noqa: F401
+from amr_gym import paper
+from amr_gym.env import AMRTrackEnv
+from amr_gym.evaluation import run_episode
+from amr_gym.plant import RobotParameters
+from amr_gym.tracks import BUILTIN_TRACKS
+from baselines.classical import LeadCompensator, PController
+
+ACTION_RANGE_WARNING = ".*symmetric and normalized"
+
+
+class _LeadOnInfo:
+    """The lead compensator fed with ``info["centroid_px"]`` (for image observations)."""
+
+    def __init__(self):
+        self.lead = LeadCompensator()
+
+    def reset(self):
+        self.lead.reset()
+
+    def act(self, info):
+        return self.lead.act(np.array([info["centroid_px"]]))
+
+
+def test_kinematic_is_the_default_plant():
+    env = gym.make("AMRTrack-v0")
+    assert env.unwrapped.plant_name == "kinematic"
+    obs, info = env.reset(seed=0)
+    assert obs.dtype == np.float32 and obs[0] == paper.REFERENCE_PX
+    assert info["line_visible"]
+
+
+def test_positive_dv_raises_the_centroid():
+    env = gym.make("AMRTrack-v0", track="straight")
+    env.reset(seed=0)
+    obs, *_ = env.step(np.array([0.05], np.float32))
+    for _ in range(5):
+        obs, *_ = env.step(np.zeros(1, np.float32))
+    assert obs[0] > paper.REFERENCE_PX + 1.0
+
+
+def test_same_info_keys_as_the_identified_plant():
+    _, kin = gym.make("AMRTrack-v0").reset(seed=0)
+    _, ident = gym.make("AMRTrack-v0", plant="identified").reset(seed=0)
+    assert set(kin) == set(ident)
+
+
+@pytest.mark.parametrize("track, obs_mode", [
+    *[(t, "centroid") for t in (*BUILTIN_TRACKS, "generated-5")],
+    *[(t, "image") for t in BUILTIN_TRACKS],
+])
+def test_obs_in_space_and_finite_over_full_episodes(track, obs_mode):
+    env = gym.make("AMRTrack-v0", track=track, obs_mode=obs_mode, start_offset_px=30.0)
+    controller = _LeadOnInfo()
+    controller.reset()
+    obs, info = env.reset(seed=1)
+    keys = set(info)
+    steps, done = 0, False
+    while not done:
+        assert env.observation_space.contains(obs)
+        assert obs.dtype == env.observation_space.dtype
+        assert np.all(np.isfinite(obs))
+        obs, reward, terminated, truncated, info = env.step(controller.act(info))
+        assert set(info) == keys and np.isfinite(reward)
+        assert sum(info["reward_terms"].values()) == pytest.approx(reward)
+        done = terminated or truncated
+        steps += 1
+    assert env.observation_space.contains(obs)
+    assert info["laps_completed"] == 1, (track, steps, info["s_m"])
+
+
+def test_image_observation_is_a_fresh_array():
+    env = gym.make("AMRTrack-v0", obs_mode="image")
+    first, _ = env.reset(seed=0)
+    kept = first.copy()
+    env.step(np.array([0.3], np.float32))
+    assert_array_equal(first, kept)
+
+
+@pytest.mark.parametrize("obs_mode", ["centroid", "image"])
+def test_gymnasium_check_env(obs_mode):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        warnings.filterwarnings("ignore", message=ACTION_RANGE_WARNING)
+        check_env(gym.make("AMRTrack-v0", obs_mode=obs_mode).unwrapped)
+
+
+def test_sb3_check_env_image_without_image_warnings():
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sb3_check_env(gym.make("AMRTrack-v0", obs_mode="image").unwrapped)
+    messages = [str(w.message) for w in caught]
+    assert len(messages) == 1 and "symmetric and normalized" in messages[0], messages
+
+
+def test_sb3_cnn_policy_accepts_the_image():
+    from stable_baselines3 import PPO
+
+    env = gym.make("AMRTrack-v0", obs_mode="image")
+    model = PPO("CnnPolicy", env, n_steps=16, batch_size=16, device="cpu")
+    obs, _ = env.reset(seed=0)
+    action, _ = model.predict(obs, deterministic=True)
+    assert env.action_space.contains(action)
+
+
+def test_same_seed_same_rollout_and_pickle_round_trip():
+    def make():
+        return gym.make("AMRTrack-v0", track="oval", start_offset_px=40.0,
+                        measurement_noise_px=2.0)
+
+    a, b = make(), make()
+    obs_a, _ = a.reset(seed=7)
+    obs_b, _ = b.reset(seed=7)
+    a.action_space.seed(3)
+    actions = [a.action_space.sample() * 0.05 for _ in range(60)]
+    for k, act in enumerate(actions):
+        if k == 30:
+            obs_a, _ = a.reset()
+            obs_b, _ = b.reset()
+        assert_array_equal(obs_a, obs_b)
+        obs_a, *_ = a.step(act)
+        obs_b, *_ = b.step(act)
+    c = pickle.loads(pickle.dumps(a))
+    for act in actions[:10]:
+        assert_array_equal(a.step(act)[0], c.step(act)[0])
+
+
+def test_lead_completes_the_competition_lap():
+    env = gym.make("AMRTrack-v0", track="competition")
+    row = run_episode(LeadCompensator(), env, seed=0).row
+    assert row["end"] == "lap" and row["completed"]
+    assert row["rms_error_px"] < 15.0
+
+
+def test_p_loses_the_line_and_lead_completes_under_the_papers_image_processing():
+    """Thresholding the whole image (the zebra and the crossing lines pull the centroid)
+    with one frame of webcam latency: P loses the line on ``competition``, the lead
+    compensator completes the lap (Sec. V). See results/calibration.md for the default
+    plant, on which P completes."""
+    robot = RobotParameters(latency_frames=1)
+    kwargs = {"centroid_method": "threshold", "robot": robot}
+    p = run_episode(PController(), gym.make("AMRTrack-v0", **kwargs), seed=0).row
+    lead = run_episode(LeadCompensator(), gym.make("AMRTrack-v0", **kwargs), seed=0).row
+    assert p["end"] == "line_lost" and not p["completed"]
+    assert lead["end"] == "lap" and lead["completed"]
+
+
+def test_raster_path_drives_like_the_fast_path():
+    fast = gym.make("AMRTrack-v0", track="oval", max_episode_steps=200)
+    raster = gym.make("AMRTrack-v0", track="oval", max_episode_steps=200,
+                      centroid_method="raster")
+    a = run_episode(LeadCompensator(), fast, seed=0)
+    b = run_episode(LeadCompensator(), raster, seed=0)
+    assert np.max(np.abs(a.centroid_px - b.centroid_px)) < 1.5
+
+
+def test_render_shows_track_robot_and_camera_inset():
+    env = gym.make("AMRTrack-v0", render_mode="rgb_array")
+    env.reset(seed=0)
+    env.step(np.zeros(1, np.float32))
+    frame = env.render()
+    assert frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8
+    renderer = env.unwrapped._renderer
+    assert frame.shape[0] > renderer.height  # the panel below the map
+    cam = env.unwrapped.sim.image()
+    h = (renderer.width // 3) * cam.shape[0] // cam.shape[1]
+    panel = frame[renderer.height + 8:renderer.height + 8 + h, 8:8 + renderer.width // 3]
+    assert panel.std() > 20  # the camera image, with its line, is there
+    for _ in range(30):
+        env.step(np.zeros(1, np.float32))
+    assert env.render().shape == frame.shape
+
+
+def test_record_video_writes_a_file(tmp_path):
+    pytest.importorskip("moviepy")
+    from amr_gym.commands.record_video import record
+
+    path, info = record("lead", "oval", out=tmp_path / "videos", max_steps=30)
+    assert path.exists() and path.stat().st_size > 1000
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"obs_mode": "rgb"}, "unknown obs_mode 'rgb'"),
+    ({"obs_mode": "image", "plant": "identified"}, "obs_mode='image' needs plant"),
+    ({"centroid_method": "magic"}, "unknown centroid_method 'magic'"),
+    ({"physics_substeps": 0}, "physics_substeps must be an integer >= 1"),
+])
+def test_bad_arguments(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        AMRTrackEnv(**kwargs)
+
+
+def test_substeps_change_little():
+    def centroids(n):
+        env = gym.make("AMRTrack-v0", track="oval", physics_substeps=n,
+                       max_episode_steps=300)
+        return run_episode(LeadCompensator(), env, seed=0).centroid_px
+
+    assert_allclose(centroids(5), centroids(20), atol=0.05)
