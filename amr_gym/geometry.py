@@ -5,6 +5,7 @@ This module imports no gymnasium: controllers, identification and tests use it d
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -100,6 +101,14 @@ class Polyline:
         for array in (self.xy, self.seg_start, self.seg_vec, self.seg_len, self.seg_dir,
                       self.s, self.heading, self.curvature):
             array.setflags(write=False)
+        # Plain-float copies for the per-step scalar paths (sample, local search): on a
+        # handful of segments, Python floats are several times faster than numpy calls.
+        self._s_list = self.s.tolist()
+        self._segs = list(zip(self.seg_start[:, 0].tolist(), self.seg_start[:, 1].tolist(),
+                              self.seg_dir[:, 0].tolist(), self.seg_dir[:, 1].tolist(),
+                              self.seg_len.tolist(), strict=True))
+        self._heading_list = self.heading.tolist()
+        self._curvature_list = self.curvature.tolist()
 
     @property
     def n_segments(self) -> int:
@@ -137,20 +146,21 @@ class Polyline:
         return float(d)
 
     def _segment_at(self, s: float) -> int:
-        i = int(np.searchsorted(self.s, s, side="right")) - 1
+        i = bisect.bisect_right(self._s_list, s) - 1
         return min(max(i, 0), self.n_segments - 1)
 
     def sample(self, s: float) -> tuple[float, float, float, float]:
         """Point, heading and curvature at arc length ``s``: (x, y, heading, curvature)."""
         s = self.wrap_s(s)
         i = self._segment_at(s)
-        t = (s - self.s[i]) / self.seg_len[i]
-        x, y = self.seg_start[i] + t * self.seg_vec[i]
-        j = (i + 1) % len(self.xy)
-        dh = wrap_angle(self.heading[j] - self.heading[i])
-        heading = wrap_angle(self.heading[i] + t * dh)
-        curvature = (1.0 - t) * self.curvature[i] + t * self.curvature[j]
-        return float(x), float(y), float(heading), float(curvature)
+        x0, y0, dx, dy, length = self._segs[i]
+        u = s - self._s_list[i]
+        t = u / length
+        j = i + 1 if i + 1 < len(self._s_list) else 0
+        h0 = self._heading_list[i]
+        heading = wrap_angle(h0 + t * wrap_angle(self._heading_list[j] - h0))
+        curvature = (1.0 - t) * self._curvature_list[i] + t * self._curvature_list[j]
+        return x0 + u * dx, y0 + u * dy, heading, curvature
 
     def pose_at(self, s: float, lateral: float = 0.0, heading_error: float = 0.0) -> Pose:
         """The pose at arc length ``s``, ``lateral`` metres to the left, turned by
@@ -164,21 +174,44 @@ class Polyline:
         """Signed curvature at arc length ``s``, 1/m."""
         return self.sample(s)[3]
 
-    def _project_on(self, idx: np.ndarray, px: float, py: float):
-        rel_x = px - self.seg_start[idx, 0]
-        rel_y = py - self.seg_start[idx, 1]
-        t = (rel_x * self.seg_dir[idx, 0] + rel_y * self.seg_dir[idx, 1]) / self.seg_len[idx]
-        t = np.clip(t, 0.0, 1.0)
-        fx = self.seg_start[idx, 0] + t * self.seg_vec[idx, 0]
-        fy = self.seg_start[idx, 1] + t * self.seg_vec[idx, 1]
-        d2 = (px - fx) ** 2 + (py - fy) ** 2
-        return t, d2
+    def _foot(self, i: int, px: float, py: float) -> tuple[float, float]:
+        """Squared distance from (px, py) to segment ``i`` and the foot's arc length along
+        it (metres from the segment's start).
+        """
+        x0, y0, dx, dy, length = self._segs[i]
+        u = (px - x0) * dx + (py - y0) * dy
+        u = 0.0 if u < 0.0 else (length if u > length else u)
+        ex, ey = px - x0 - u * dx, py - y0 - u * dy
+        return ex * ex + ey * ey, u
 
-    def _window(self, centre: int) -> np.ndarray:
-        idx = np.arange(centre - _LOCAL_HALF_WINDOW, centre + _LOCAL_HALF_WINDOW + 1)
-        if self.closed:
-            return idx % self.n_segments
-        return np.unique(np.clip(idx, 0, self.n_segments - 1))
+    def _local_search(self, px: float, py: float, near_s: float) -> tuple[int, float]:
+        """Nearest segment to (px, py) around the tangent's guess from ``near_s``: the
+        best of a window of segments, the window moved while its best is at an edge.
+        """
+        x0, y0, h0, _ = self.sample(near_s)
+        guess = near_s + (px - x0) * math.cos(h0) + (py - y0) * math.sin(h0)
+        centre = self._segment_at(self.wrap_s(guess))
+        n, closed = self.n_segments, self.closed
+        for _ in range(_MAX_WINDOW_SHIFTS):
+            best = (math.inf, 0.0, centre)
+            lo_edge = hi_edge = None
+            for k in range(-_LOCAL_HALF_WINDOW, _LOCAL_HALF_WINDOW + 1):
+                i = centre + k
+                if closed:
+                    i %= n
+                elif not 0 <= i < n:
+                    continue
+                if lo_edge is None:
+                    lo_edge = i
+                hi_edge = i
+                d2, u = self._foot(i, px, py)
+                if d2 < best[0]:
+                    best = (d2, u, i)
+            seg = best[2]
+            if seg == centre or seg not in (lo_edge, hi_edge):
+                return seg, best[1]
+            centre = seg
+        return seg, best[1]
 
     def local_coordinates(self, pose: Pose, near_s: float | None = None) -> LocalCoordinates:
         """Project a pose onto the curve.
@@ -191,30 +224,21 @@ class Polyline:
         """
         px, py = pose.x, pose.y
         if near_s is None:
-            idx = np.arange(self.n_segments)
-            t, d2 = self._project_on(idx, px, py)
-            k = int(np.argmin(d2))
-            seg, tk = int(idx[k]), float(t[k])
+            rel = np.array([px, py]) - self.seg_start
+            u = np.clip(np.einsum("ij,ij->i", rel, self.seg_dir), 0.0, self.seg_len)
+            err = rel - u[:, None] * self.seg_dir
+            seg = int(np.argmin(np.einsum("ij,ij->i", err, err)))
+            along = float(u[seg])
         else:
-            x0, y0, h0, _ = self.sample(near_s)
-            guess = near_s + (px - x0) * math.cos(h0) + (py - y0) * math.sin(h0)
-            centre = self._segment_at(self.wrap_s(guess))
-            for _ in range(_MAX_WINDOW_SHIFTS):
-                idx = self._window(centre)
-                t, d2 = self._project_on(idx, px, py)
-                k = int(np.argmin(d2))
-                seg, tk = int(idx[k]), float(t[k])
-                at_edge = k in (0, len(idx) - 1) and seg != centre
-                if not at_edge:
-                    break
-                centre = seg
-        s = self.s[seg] + tk * self.seg_len[seg]
-        fx, fy = self.seg_start[seg] + tk * self.seg_vec[seg]
-        x, y, heading, _ = self.sample(s)
+            seg, along = self._local_search(px, py, near_s)
+        s = self._s_list[seg] + along
+        x0, y0, dx, dy, _ = self._segs[seg]
+        fx, fy = x0 + along * dx, y0 + along * dy
+        _, _, heading, _ = self.sample(s)
         lateral = -(px - fx) * math.sin(heading) + (py - fy) * math.cos(heading)
         return LocalCoordinates(
             s=self.wrap_s(s),
-            lateral=float(lateral),
+            lateral=lateral,
             heading_error=wrap_angle(pose.theta - heading),
             segment=seg,
         )

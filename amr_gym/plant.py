@@ -128,25 +128,37 @@ class IdentifiedPlant:
         self.robot = robot or RobotParameters()
         self.ts = ts
         self.a, self.b, self.c = identified_state_space(ts)
-        self.state = np.zeros(2)
+        if not np.array_equal(self.c, [1.0, 0.0]):
+            raise AssertionError("the ZOH realisation must keep y as its first state")
+        # The step in plain floats: at 2 x 2, numpy's call overhead dominates.
+        (self._a11, self._a12), (self._a21, self._a22) = self.a.tolist()
+        self._b1, self._b2 = self.b.tolist()
+        self.reset()
 
     def reset(self, offset_px: float = 0.0) -> float:
         """Put the plant at rest with the centroid ``offset_px`` from the reference."""
-        self.state = np.array([offset_px, 0.0])
-        return self.output
+        self._y, self._dy = float(offset_px), 0.0
+        return self._y
+
+    @property
+    def state(self) -> np.ndarray:
+        """The state ``[y, dy/dt]`` (pixels, pixels per second)."""
+        return np.array([self._y, self._dy])
 
     @property
     def output(self) -> float:
         """Centroid minus reference, pixels."""
-        return float(self.c @ self.state)
+        return self._y
 
     def step(self, dv: float, curvature: float) -> float:
         """Apply ``dv`` volts for one sample while the line has ``curvature``; returns the
         new output (centroid minus reference, pixels).
         """
         u = dv - self.robot.curvature_voltage(curvature)
-        self.state = self.a @ self.state + self.b * u
-        return self.output
+        y, dy = self._y, self._dy
+        self._y = self._a11 * y + self._a12 * dy + self._b1 * u
+        self._dy = self._a21 * y + self._a22 * dy + self._b2 * u
+        return self._y
 
 
 class IdentifiedRobot:
