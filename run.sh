@@ -21,7 +21,7 @@ case "${1:-}" in
     main)
         shift
         setup
-        amr-gym paper-check "$@"
+        amr-gym leaderboard "$@"
         ;;
     test)
         shift

@@ -227,10 +227,12 @@ def markdown(result: Result, extra_sections: Sequence[str] = ()) -> str:
     ]
     for row in sorted(result.summaries, key=lambda r: (-r["completed"], r["rms_error_px"])):
         lap = f"{row['lap_time_s']:.2f}" if math.isfinite(row["lap_time_s"]) else "-"
+        ratio = row["effort_vs_lead"]
+        ratio = f"{ratio:.2f}" if math.isfinite(ratio) else "- (no lead entry)"
         lines.append(
             f"| {row['policy']} | {_ci(row, 'completed', '.0f', 100.0)} "
             f"| {_ci(row, 'rms_error_px', '.2f')} | {row['max_error_px']:.1f} "
-            f"| {_ci(row, 'rms_dv', '.3f')} | {row['effort_vs_lead']:.2f} | {lap} |"
+            f"| {_ci(row, 'rms_dv', '.3f')} | {ratio} | {lap} |"
         )
     if result.failures:
         lines += ["", "## Entries that failed", ""]

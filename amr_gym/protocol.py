@@ -7,7 +7,7 @@ Split (protocol version 1):
 |------------|-------------------------------------------------|--------------------------------|
 | train      | ``generated-0`` .. ``generated-199``            | training learned policies      |
 | validation | ``generated-500`` .. ``generated-503``          | periodic evaluation, selection |
-| test       | ``competition``, ``generated-1000`` .. ``-1003`` | the leaderboard (held out)    |
+| test       | ``competition``, ``generated-1000`` .. ``-1007`` | the leaderboard (held out)    |
 
 The ``competition`` track (the paper's figure-8 road) is never a training track: it has a
 tighter curve (the inner line of its second loop, radius 1.75 m) and curvature of both
@@ -49,11 +49,11 @@ VALIDATION_TRACKS: tuple[str, ...] = tuple(f"generated-{i}" for i in range(500, 
 
 #: Held-out test tracks of the leaderboard.
 TEST_TRACKS: tuple[str, ...] = ("competition",) + tuple(
-    f"generated-{i}" for i in range(1000, 1004)
+    f"generated-{i}" for i in range(1000, 1008)
 )
 
 #: Seeds of ``env.reset`` for every test episode.
-EVAL_SEEDS: tuple[int, ...] = (0, 1, 2)
+EVAL_SEEDS: tuple[int, ...] = (0, 1, 2, 3, 4)
 
 #: Noise of the protocol: keyword arguments of ``AMRTrack-v0``.
 CONDITIONS: dict[str, float] = {"measurement_noise_px": 1.0, "start_offset_px": 10.0}
@@ -80,7 +80,7 @@ class Protocol:
 
     >>> p = default_protocol()
     >>> len(p.episodes), p.episodes[:2]
-    (15, [('competition', 0), ('competition', 1)])
+    (45, [('competition', 0), ('competition', 1)])
     >>> p.env_kwargs == {"plant": default_plant(), **CONDITIONS}
     True
     """
@@ -136,7 +136,7 @@ class Protocol:
 
 
 def default_protocol(plant: str | None = None) -> Protocol:
-    """The leaderboard's protocol: 5 held-out tracks x 3 seeds, with noise."""
+    """The leaderboard's protocol: 9 held-out tracks x 5 seeds, with noise."""
     return Protocol(plant=plant)
 
 

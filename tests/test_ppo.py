@@ -1,6 +1,7 @@
 """PPO: the shared pre-processing, the training pipeline on a tiny budget, the shipped
 model."""
 
+import csv
 import json
 import warnings
 
@@ -126,6 +127,11 @@ def test_tiny_training_saves_loads_evaluates_and_resumes(tmp_path):
     config["total_timesteps"] = 384
     resumed = train_ppo.train(config, tmp_path, resume=True, progress_bar=False)
     assert resumed["resumed"] and resumed["timesteps"] == 384
+    assert (tmp_path / "resume_256.monitor.csv").is_file()
+    assert (tmp_path / "monitor.csv").is_file()  # the first segment is kept
+    with (tmp_path / "eval.csv").open() as fh:
+        steps = [int(r["timesteps"]) for r in csv.DictReader(fh)]
+    assert steps == sorted(steps) and steps[-1] == 384
 
 
 def test_policy_matches_the_training_wrapper(tmp_path):
@@ -183,3 +189,23 @@ def test_same_seed_same_training(tmp_path):
         params.append([p.detach().numpy().copy() for p in policy.model.policy.parameters()])
     for a, b in zip(params[0], params[1], strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.slow
+def test_default_config_learns_to_beat_lead(tmp_path, request):
+    # The real learning check (a few minutes): the shipped config, half its budget.
+    if "slow" not in (request.config.getoption("markexpr") or ""):
+        pytest.skip("a few minutes of training: run with -m slow")
+    from amr_gym.protocol import VALIDATION_TRACKS
+    from baselines import LeadCompensator
+
+    config = train_ppo.load_config()
+    config["total_timesteps"] = 150_000
+    train_ppo.train(config, tmp_path, progress_bar=False)
+    policy = PPOPolicy(tmp_path / "best_model.zip")
+    kwargs = {"plant": tiny_protocol().plant, **CONDITIONS}
+    ppo = evaluate(policy, tracks=VALIDATION_TRACKS, seeds=[0], env_kwargs=kwargs)
+    lead = evaluate(LeadCompensator(), tracks=VALIDATION_TRACKS, seeds=[0], env_kwargs=kwargs)
+    assert all(r["completed"] == 1.0 for r in ppo)
+    assert np.mean([r["rms_error_px"] for r in ppo]) < np.mean([r["rms_error_px"] for r in lead])
+    assert np.mean([r["rms_dv"] for r in ppo]) < 2.0 * np.mean([r["rms_dv"] for r in lead])

@@ -8,11 +8,13 @@ Usage::
 
 A run directory holds ``config.json`` (the resolved config), ``checkpoints/`` (every
 ``checkpoint_every`` steps, with the step count in the name), ``tb/`` (TensorBoard),
-``monitor.csv`` (training episodes), ``eval.csv`` (periodic evaluation on the validation
-tracks), ``best_model.zip`` (best on validation), ``model.zip`` (final),
-``curve.png`` and ``summary.json`` (wall-clock, steps/s, final validation scores).
+``monitor.csv`` (training episodes; ``resume_<steps>.monitor.csv`` after a resume),
+``eval.csv`` (periodic evaluation on the validation tracks), ``best_model.zip`` (best on
+validation), ``model.zip`` (final), ``curve.png`` and ``summary.json`` (wall-clock,
+steps/s, final validation scores).
 
-Resume continues from the newest checkpoint with its step count; the optimiser state is
+A fresh start (no ``--resume``) in an existing run directory clears its checkpoints and
+records. Resume continues from the newest checkpoint with its step count; the optimiser state is
 in the checkpoint, the environments' random streams restart from the seed, so a resumed
 run is a valid continuation, not a bit-identical replay of the uninterrupted one.
 
@@ -96,8 +98,12 @@ def training_record(config: dict[str, Any]) -> dict[str, Any]:
 
 
 # ----------------------------------------------------------------------------- build
-def make_vec_env(config: dict[str, Any], seed: int, run_dir: Path | None):
-    """``n_envs`` training envs in a DummyVecEnv with a VecMonitor."""
+def make_vec_env(config: dict[str, Any], seed: int, run_dir: Path | None,
+                 start_steps: int = 0):
+    """``n_envs`` training envs in a DummyVecEnv with a VecMonitor (episodes go to
+    ``monitor.csv``, or to ``resume_<steps>.monitor.csv`` for a run resumed at
+    ``start_steps``).
+    """
     from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
 
     from train.wrappers import make_training_env
@@ -112,7 +118,10 @@ def make_vec_env(config: dict[str, Any], seed: int, run_dir: Path | None):
 
     venv = DummyVecEnv([factory] * int(config["n_envs"]))
     venv.seed(seed)
-    monitor = str(run_dir / "monitor.csv") if run_dir is not None else None
+    monitor = None
+    if run_dir is not None:
+        name = "monitor.csv" if start_steps == 0 else f"resume_{start_steps}.monitor.csv"
+        monitor = str(run_dir / name)
     return VecMonitor(venv, filename=monitor)
 
 
@@ -175,6 +184,12 @@ def _callbacks(config: dict[str, Any], run_dir: Path, features: FeatureConfig):
 
         def _on_training_start(self) -> None:
             t = self.model.num_timesteps
+            # A resumed run keeps the best validation score logged before the checkpoint.
+            if (run_dir / "eval.csv").exists() and (run_dir / "best_model.zip").exists():
+                with (run_dir / "eval.csv").open(encoding="utf-8") as fh:
+                    scores = [(float(r["completed"]), -float(r["rms_error_px"]))
+                              for r in csv.DictReader(fh)]
+                self.best = max(scores) if scores else None
             self.next_eval = (t // eval_every + 1) * eval_every
             self.next_ckpt = (t // ckpt_every + 1) * ckpt_every
 
@@ -256,11 +271,18 @@ def train(config: dict[str, Any], run_dir: str | Path, *, resume: bool = False,
     features = FeatureConfig.from_dict(config["features"])
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "config.json").write_text(json.dumps(config, indent=2) + "\n")
-    venv = make_vec_env(config, seed, run_dir)
     tb_dir = str(run_dir / "tb")
     found = latest_checkpoint(run_dir) if resume else None
     if resume and found is None:
         print(f"no checkpoint under {run_dir / 'checkpoints'}: starting afresh")
+    if found is not None:
+        _truncate_evals(run_dir / "eval.csv", found[1])
+    else:  # a fresh start clears the records of an earlier run in the same directory
+        stale = [run_dir / "eval.csv", run_dir / "best_model.zip",
+                 *run_dir.glob("resume_*.monitor.csv"), *run_dir.glob("checkpoints/ckpt_*.zip")]
+        for path in stale:
+            path.unlink(missing_ok=True)
+    venv = make_vec_env(config, seed, run_dir, found[1] if found is not None else 0)
     if found is not None:
         from stable_baselines3 import PPO
 
@@ -294,6 +316,32 @@ def train(config: dict[str, Any], run_dir: str | Path, *, resume: bool = False,
     return summary
 
 
+def _truncate_evals(path: Path, steps: int) -> None:
+    """Drop validation rows logged after the checkpoint a run resumes from."""
+    if not path.exists():
+        return
+    with path.open(encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    kept = [r for r in rows if int(float(r["timesteps"])) <= steps]
+    path.unlink()
+    for row in kept:
+        append_csv(path, row)
+
+
+def _monitor_segments(run_dir: Path) -> list[tuple[int, np.ndarray]]:
+    """(first step, episodes as rows of r, l, t) of every monitor file of a run."""
+    files = [(0, run_dir / "monitor.csv")] + sorted(
+        (int(p.name.split("_")[1].split(".")[0]), p)
+        for p in run_dir.glob("resume_*.monitor.csv"))
+    out = []
+    for start, path in files:
+        if path.exists():
+            data = np.genfromtxt(path, delimiter=",", skip_header=2, ndmin=2)
+            if data.size:
+                out.append((start, data))
+    return out
+
+
 def _previous_wall(run_dir: Path) -> float:
     path = run_dir / "eval.csv"
     if not path.exists():
@@ -312,15 +360,20 @@ def plot_curve(run_dir: Path) -> Path | None:
 
     run_dir = Path(run_dir)
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
-    monitor = run_dir / "monitor.csv"
-    if monitor.exists():
-        data = np.genfromtxt(monitor, delimiter=",", skip_header=2)
-        if data.ndim == 2 and data.shape[0] > 0:
-            steps = np.cumsum(data[:, 1])
-            ax1.plot(steps, data[:, 0], ".", ms=2, alpha=0.4, label="episode return")
-            k = min(50, len(data))
-            smooth = np.convolve(data[:, 0], np.ones(k) / k, mode="valid")
-            ax1.plot(steps[k - 1:], smooth, label=f"mean of {k}")
+    segments = _monitor_segments(run_dir)
+    returns, steps = [], []
+    for i, (start, data) in enumerate(segments):
+        t = start + np.cumsum(data[:, 1])
+        end = segments[i + 1][0] if i + 1 < len(segments) else np.inf
+        keep = t <= end  # episodes after the checkpoint a later segment resumed from
+        returns.append(data[keep, 0])
+        steps.append(t[keep])
+    if returns and sum(len(r) for r in returns):
+        r, t = np.concatenate(returns), np.concatenate(steps)
+        ax1.plot(t, r, ".", ms=2, alpha=0.4, label="episode return")
+        k = min(50, len(r))
+        ax1.plot(t[k - 1:], np.convolve(r, np.ones(k) / k, mode="valid"),
+                 label=f"mean of {k}")
     ax1.set_ylabel("training return")
     ax1.legend(loc="lower right")
     evals = run_dir / "eval.csv"

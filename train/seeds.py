@@ -126,7 +126,7 @@ def seeds_markdown(rows: list[dict], total_wall_s: float | None, jobs: int) -> s
     steps = [int(r["timesteps"]) for r in ppo]
     lines += ["", f"Training: {steps[0]} environment steps per seed, "
               f"{np.mean(walls):.0f} s wall-clock per seed on average "
-              f"({jobs} seeds at a time, one torch thread each, on this 2-core machine)"
+              f"(up to {jobs} seeds at a time, one torch thread each, on this 2-core machine)"
               + (f"; {total_wall_s:.0f} s for all seeds." if total_wall_s else ".")]
     return "\n".join(lines) + "\n"
 

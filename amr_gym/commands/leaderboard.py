@@ -16,7 +16,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="extra entries: path/to/file.py:callable, path/to/model.zip, "
                              "or NAME=SPEC to name one")
     parser.add_argument("--protocol", default="default", choices=("default", "tiny"),
-                        help="default: 5 held-out tracks x 3 seeds; tiny: 2 x 1 (tests)")
+                        help="default: 9 held-out tracks x 5 seeds; tiny: 2 x 1 (tests)")
     parser.add_argument("--no-builtins", action="store_true",
                         help="score only the given entries, not P, lead, PID and PPO")
     parser.add_argument("--out", type=Path, default=Path("results"),
