@@ -97,8 +97,9 @@ def response(sys: control.TransferFunction, w: np.ndarray, delay: float = 0.0) -
     return np.asarray(sys(1j * w)).reshape(-1) * np.exp(-1j * w * delay)
 
 
-def camera_sensitivities(camera: CameraParameters | None = None,
-                         robot: RobotParameters | None = None) -> tuple[float, float]:
+def camera_sensitivities(
+    camera: CameraParameters | None = None, robot: RobotParameters | None = None
+) -> tuple[float, float]:
     """``(c_e, c_psi)``: centroid pixels per metre of leftward offset and per radian of
     leftward heading error, on a straight line (central differences of the fast path).
     """
@@ -117,8 +118,9 @@ def camera_sensitivities(camera: CameraParameters | None = None,
     return c_e, c_psi
 
 
-def kinematic_tf(robot: RobotParameters | None = None,
-                 camera: CameraParameters | None = None) -> control.TransferFunction:
+def kinematic_tf(
+    robot: RobotParameters | None = None, camera: CameraParameters | None = None
+) -> control.TransferFunction:
     """The rational part of the kinematic plant's linearisation (delay excluded)."""
     robot = robot or RobotParameters()
     c_e, c_psi = camera_sensitivities(camera, robot)
@@ -163,12 +165,17 @@ def fit_quality(model: np.ndarray, w: np.ndarray) -> FitQuality:
     db, deg = errors(model, w)
     lo, hi = crossover_band()
     near = (w >= lo) & (w <= hi)
-    return FitQuality(float(np.max(np.abs(db))), float(np.max(np.abs(deg))),
-                      float(np.max(np.abs(db[near]))), float(np.max(np.abs(deg[near]))))
+    return FitQuality(
+        float(np.max(np.abs(db))),
+        float(np.max(np.abs(deg))),
+        float(np.max(np.abs(db[near]))),
+        float(np.max(np.abs(deg[near]))),
+    )
 
 
-def quality(robot: RobotParameters | None = None,
-            camera: CameraParameters | None = None) -> FitQuality:
+def quality(
+    robot: RobotParameters | None = None, camera: CameraParameters | None = None
+) -> FitQuality:
     """How well the kinematic plant's linearisation matches ``G_ol``."""
     w = frequencies()
     model = response(kinematic_tf(robot, camera), w, kinematic_delay(robot))
@@ -201,17 +208,21 @@ def fit_structure(latency_frames: int) -> StructuralFit:
 
     def residual(p: np.ndarray) -> np.ndarray:
         ratio = model(p) / target
-        return np.concatenate([weights * 20 * np.log10(np.abs(ratio)),
-                               weights * np.degrees(np.angle(ratio)) / DEG_PER_DB])
+        return np.concatenate(
+            [
+                weights * 20 * np.log10(np.abs(ratio)),
+                weights * np.degrees(np.angle(ratio)) / DEG_PER_DB,
+            ]
+        )
 
     sol = least_squares(residual, np.log([3000.0, 0.5, 0.3]))
     k, a, tau = (float(x) for x in np.exp(sol.x))
-    return StructuralFit(latency_frames, k, a, tau, fit_quality(model(sol.x), w),
-                         float(sol.cost))
+    return StructuralFit(latency_frames, k, a, tau, fit_quality(model(sol.x), w), float(sol.cost))
 
 
-def solve_camera(lookahead: float, metres_per_pixel: float,
-                 base: CameraParameters | None = None) -> CameraParameters:
+def solve_camera(
+    lookahead: float, metres_per_pixel: float, base: CameraParameters | None = None
+) -> CameraParameters:
     """Tilt and focal length for which ``c_psi / c_e = lookahead`` (metres) and
     ``c_e = 1 / metres_per_pixel``; the other camera fields as in ``base``.
     """
@@ -223,8 +234,13 @@ def solve_camera(lookahead: float, metres_per_pixel: float,
         return np.array([c_psi / c_e / lookahead - 1.0, c_e * metres_per_pixel - 1.0])
 
     lo_tilt = 0.5 * base.vfov + 0.05
-    sol = least_squares(residual, [max(base.tilt, lo_tilt + 0.01), base.focal_px],
-                        bounds=([lo_tilt, 150.0], [1.5, 900.0]), xtol=1e-12, ftol=1e-12)
+    sol = least_squares(
+        residual,
+        [max(base.tilt, lo_tilt + 0.01), base.focal_px],
+        bounds=([lo_tilt, 150.0], [1.5, 900.0]),
+        xtol=1e-12,
+        ftol=1e-12,
+    )
     return replace(base, tilt=float(sol.x[0]), focal_px=float(sol.x[1]))
 
 
@@ -240,8 +256,9 @@ class Calibration:
     camera: CameraParameters
 
 
-def calibrate(robot: RobotParameters | None = None,
-              camera: CameraParameters | None = None) -> Calibration:
+def calibrate(
+    robot: RobotParameters | None = None, camera: CameraParameters | None = None
+) -> Calibration:
     """Fit the linearisation to ``G_ol`` and derive the physical parameters (keeping the
     wheel base, nominal speed, pixel scale, camera height and mount of the inputs).
     """
@@ -254,15 +271,19 @@ def calibrate(robot: RobotParameters | None = None,
     motor_gain = best.gain * robot.wheel_base / (2.0 * c_e * v)
     dead_zone = paper.V_NOMINAL - v / motor_gain
     if not 0.0 <= dead_zone < paper.V_NOMINAL:
-        raise ValueError(f"the fit implies a dead-zone of {dead_zone:.3f} V, outside "
-                         f"[0, {paper.V_NOMINAL}) V: change the fixed parameters")
-    new_robot = replace(robot, dead_zone=dead_zone, motor_time_constant=best.tau,
-                        latency_frames=best.latency_frames)
+        raise ValueError(
+            f"the fit implies a dead-zone of {dead_zone:.3f} V, outside "
+            f"[0, {paper.V_NOMINAL}) V: change the fixed parameters"
+        )
+    new_robot = replace(
+        robot, dead_zone=dead_zone, motor_time_constant=best.tau, latency_frames=best.latency_frames
+    )
     return Calibration(fits, best, new_robot, cam)
 
 
-def discrete_plant(robot: RobotParameters | None = None,
-                   camera: CameraParameters | None = None) -> control.TransferFunction:
+def discrete_plant(
+    robot: RobotParameters | None = None, camera: CameraParameters | None = None
+) -> control.TransferFunction:
     """The linearisation sampled by zero-order hold at ``Ts``, latency included."""
     robot = robot or RobotParameters()
     plant = control.c2d(kinematic_tf(robot, camera), paper.TS, "zoh")
@@ -271,9 +292,13 @@ def discrete_plant(robot: RobotParameters | None = None,
     return plant
 
 
-def linear_closed_loop(controller: control.TransferFunction, t: np.ndarray,
-                       reference: np.ndarray, robot: RobotParameters | None = None,
-                       camera: CameraParameters | None = None) -> np.ndarray:
+def linear_closed_loop(
+    controller: control.TransferFunction,
+    t: np.ndarray,
+    reference: np.ndarray,
+    robot: RobotParameters | None = None,
+    camera: CameraParameters | None = None,
+) -> np.ndarray:
     """Centroid predicted by the linearised discrete loop ``controller * plant`` under
     unit negative feedback for the reference samples ``reference`` at times ``t``.
     """

@@ -20,12 +20,12 @@ from amr_gym.plant import RobotParameters
 _REASONS = {
     "wheel_base": "laptop (about 0.33 m wide) between two screwdriver drives (estimate)",
     "nominal_speed": "walking pace or slower at V_nominal (estimate; shared with the "
-                     "identified plant)",
+    "identified plant)",
     "metres_per_pixel": "shared pixel scale of both plants; the camera is solved to it",
     "dead_zone": "static friction of a screwdriver gear motor under a laptop: calibrated "
-                 "(the paper's gain needs a steep speed-per-volt slope above it)",
+    "(the paper's gain needs a steep speed-per-volt slope above it)",
     "motor_time_constant": "armature plus about 3 kg of robot and laptop, near the "
-                           "dead-zone: calibrated",
+    "dead-zone: calibrated",
     "latency_frames": "USB webcam frames: calibrated (the fit is best without delay)",
     "height": "webcam at the top of the laptop's lid",
     "mount_x": "lid hinge just ahead of the wheel axle",
@@ -74,19 +74,25 @@ def _closed_loop_section(out: Path) -> list[str]:
     from baselines.classical import LeadCompensator, PController
 
     lines = ["## The paper's results on the kinematic plant", ""]
-    lines += ["### One lap of `competition` (Sec. V)", "",
-              "| controller | end | completion | RMS error [px] | max error [px] | "
-              "RMS dV [V] |", "|---|---|---|---|---|---|"]
+    lines += [
+        "### One lap of `competition` (Sec. V)",
+        "",
+        "| controller | end | completion | RMS error [px] | max error [px] | RMS dV [V] |",
+        "|---|---|---|---|---|---|",
+    ]
     fig, ax = plt.subplots(figsize=(8, 3))
     for controller in (PController(), LeadCompensator()):
         ep = experiments.competition_lap(controller, plant="kinematic", name=controller.name)
         row = ep.row
         err = ep.centroid_px - paper.REFERENCE_PX
-        lines.append(f"| {controller.name} | {row['end']} | {row['completion']:.3f} | "
-                     f"{row['rms_error_px']:.1f} | {np.max(np.abs(err)):.1f} | "
-                     f"{np.sqrt(np.mean(ep.dv ** 2)):.4f} |")
-        ax.plot(np.arange(ep.centroid_px.size) * paper.TS, ep.centroid_px,
-                label=controller.name, lw=1)
+        lines.append(
+            f"| {controller.name} | {row['end']} | {row['completion']:.3f} | "
+            f"{row['rms_error_px']:.1f} | {np.max(np.abs(err)):.1f} | "
+            f"{np.sqrt(np.mean(ep.dv**2)):.4f} |"
+        )
+        ax.plot(
+            np.arange(ep.centroid_px.size) * paper.TS, ep.centroid_px, label=controller.name, lw=1
+        )
     ax.axhline(paper.REFERENCE_PX, color="k", lw=0.5)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("centroid [px]")
@@ -97,23 +103,27 @@ def _closed_loop_section(out: Path) -> list[str]:
     lines += ["", "![competition](calibration/competition.png)", ""]
     lines += _paper_conditions()
 
-    lines += ["### Reference step of "
-              f"{experiments.STEP_PX:.0f} px on `straight` (Fig. 12)", "",
-              "| controller | overshoot [%] | 5 % settling [s] | rise 10-90 % [s] | "
-              "crossings | RMS error 15-20 s after [px] | RMS nonlinear - linear [px] |",
-              "|---|---|---|---|---|---|---|"]
+    lines += [
+        f"### Reference step of {experiments.STEP_PX:.0f} px on `straight` (Fig. 12)",
+        "",
+        "| controller | overshoot [%] | 5 % settling [s] | rise 10-90 % [s] | "
+        "crossings | RMS error 15-20 s after [px] | RMS nonlinear - linear [px] |",
+        "|---|---|---|---|---|---|---|",
+    ]
     fig, ax = plt.subplots(figsize=(8, 3.5))
-    lead_z = paper.LEAD_GAIN * control.tf(list(paper.LEAD_Z_NUM), list(paper.LEAD_Z_DEN),
-                                          paper.TS)
+    lead_z = paper.LEAD_GAIN * control.tf(list(paper.LEAD_Z_NUM), list(paper.LEAD_Z_DEN), paper.TS)
     p_z = control.tf([paper.K_P], [1.0], paper.TS)
     for controller, ctf in ((PController(), p_z), (LeadCompensator(), lead_z)):
         t, centroid, reference, m = experiments.reference_step(
-            controller, plant="kinematic", name=controller.name)
+            controller, plant="kinematic", name=controller.name
+        )
         linear = cal.linear_closed_loop(ctf, t, reference)
         gap = float(np.sqrt(np.mean((centroid - linear) ** 2)))
-        lines.append(f"| {controller.name} | {m.overshoot_pct:.1f} | {m.settling_time_s:.2f} "
-                     f"| {m.rise_time_s:.2f} | {m.oscillations} | {m.steady_error_px:.2f} "
-                     f"| {gap:.2f} |")
+        lines.append(
+            f"| {controller.name} | {m.overshoot_pct:.1f} | {m.settling_time_s:.2f} "
+            f"| {m.rise_time_s:.2f} | {m.oscillations} | {m.steady_error_px:.2f} "
+            f"| {gap:.2f} |"
+        )
         ax.plot(t, centroid, label=f"{controller.name} (kinematic plant)", lw=1)
         ax.plot(t, linear, "--", lw=0.8, label=f"{controller.name} (linearisation)")
     ax.plot(t, reference, "k", lw=0.5, label="reference")
@@ -124,9 +134,14 @@ def _closed_loop_section(out: Path) -> list[str]:
     fig.tight_layout()
     fig.savefig(out / "calibration" / "step.png", dpi=110)
     plt.close(fig)
-    lines += ["", "The last column compares the nonlinear env with the discrete closed loop "
-              "of the linearisation: the linearisation is what the simulator does.", "",
-              "![step](calibration/step.png)", ""]
+    lines += [
+        "",
+        "The last column compares the nonlinear env with the discrete closed loop "
+        "of the linearisation: the linearisation is what the simulator does.",
+        "",
+        "![step](calibration/step.png)",
+        "",
+    ]
     return lines
 
 
@@ -142,9 +157,11 @@ def _lap_rows(env_kwargs: dict) -> list[str]:
         ep = run_episode(controller, env, seed=0, name=controller.name)
         err = ep.centroid_px - paper.REFERENCE_PX
         r = ep.row
-        rows.append(f"| {controller.name} | {r['end']} | {r['completion']:.3f} | "
-                    f"{r['rms_error_px']:.1f} | {np.max(np.abs(err)):.1f} | "
-                    f"{np.sqrt(np.mean(ep.dv ** 2)):.4f} |")
+        rows.append(
+            f"| {controller.name} | {r['end']} | {r['completion']:.3f} | "
+            f"{r['rms_error_px']:.1f} | {np.max(np.abs(err)):.1f} | "
+            f"{np.sqrt(np.mean(ep.dv**2)):.4f} |"
+        )
     return rows
 
 
@@ -152,11 +169,12 @@ def loop_margins() -> dict[str, dict[str, tuple[float, float, float]]]:
     """Discrete (ZOH at Ts) loops of P and lead on both plants: (phase margin deg, gain
     margin dB, largest closed-loop pole modulus).
     """
-    lead_z = paper.LEAD_GAIN * control.tf(list(paper.LEAD_Z_NUM), list(paper.LEAD_Z_DEN),
-                                          paper.TS)
+    lead_z = paper.LEAD_GAIN * control.tf(list(paper.LEAD_Z_NUM), list(paper.LEAD_Z_DEN), paper.TS)
     p_z = control.tf([paper.K_P], [1.0], paper.TS)
-    plants = {"identified": control.c2d(cal.identified_tf(), paper.TS, "zoh"),
-              "kinematic": cal.discrete_plant()}
+    plants = {
+        "identified": control.c2d(cal.identified_tf(), paper.TS, "zoh"),
+        "kinematic": cal.discrete_plant(),
+    }
     out: dict[str, dict[str, tuple[float, float, float]]] = {}
     for name, plant in plants.items():
         out[name] = {}
@@ -168,12 +186,16 @@ def loop_margins() -> dict[str, dict[str, tuple[float, float, float]]]:
 
 
 def _margins_table(margins) -> list[str]:
-    lines = ["| plant | P: PM [deg] | P: GM [dB] | P: max pole | lead: PM [deg] | "
-             "lead: GM [dB] | lead: max pole |", "|---|---|---|---|---|---|---|"]
+    lines = [
+        "| plant | P: PM [deg] | P: GM [dB] | P: max pole | lead: PM [deg] | "
+        "lead: GM [dB] | lead: max pole |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for name, m in margins.items():
         (ppm, pgm, pp), (lpm, lgm, lp) = m["P"], m["lead"]
-        lines.append(f"| {name} | {ppm:.1f} | {pgm:.1f} | {pp:.4f} | {lpm:.1f} | "
-                     f"{lgm:.1f} | {lp:.4f} |")
+        lines.append(
+            f"| {name} | {ppm:.1f} | {pgm:.1f} | {pp:.4f} | {lpm:.1f} | {lgm:.1f} | {lp:.4f} |"
+        )
     return lines
 
 
@@ -218,7 +240,7 @@ def _paper_conditions() -> list[str]:
         "at P's gain) is about six times what the calibrated physics implies.",
         "",
         "The paper's result appears under the paper's own image processing, thresholding "
-        "the whole image (`centroid_method=\"threshold\"`: the zebra crossing and the lines "
+        'the whole image (`centroid_method="threshold"`: the zebra crossing and the lines '
         "crossing at the figure-8's centre pull the centroid) with one frame of webcam "
         "latency more than calibrated (`latency_frames="
         f"{robot.latency_frames}`: the P loop's margin is then gone):",
@@ -254,10 +276,8 @@ def write(out: Path, *, closed_loop: bool = True) -> Path:
         "",
         "| band | worst magnitude error [dB] | worst phase error [deg] |",
         "|---|---|---|",
-        f"| crossover {lo:.2f} .. {hi:.2f} rad/s | {q.crossover_db:.2f} | "
-        f"{q.crossover_deg:.2f} |",
-        f"| {cal.FIT_BAND[0]} .. {cal.FIT_BAND[1]} rad/s | {q.band_db:.2f} | "
-        f"{q.band_deg:.2f} |",
+        f"| crossover {lo:.2f} .. {hi:.2f} rad/s | {q.crossover_db:.2f} | {q.crossover_deg:.2f} |",
+        f"| {cal.FIT_BAND[0]} .. {cal.FIT_BAND[1]} rad/s | {q.band_db:.2f} | {q.band_deg:.2f} |",
         "",
         f"Stated band (tested): crossover errors <= {cal.STATED_MAX_DB} dB and "
         f"<= {cal.STATED_MAX_DEG} deg. Below about 1 rad/s the magnitudes part: G_ol has an "
@@ -276,10 +296,12 @@ def write(out: Path, *, closed_loop: bool = True) -> Path:
     ]
     for f in solved.fits:
         mark = " (chosen)" if f is solved.chosen else ""
-        lines.append(f"| {f.latency_frames}{mark} | {f.gain:.0f} | {f.lookahead_time:.3f} | "
-                     f"{f.tau:.3f} | {f.quality.crossover_db:.2f} | "
-                     f"{f.quality.crossover_deg:.2f} | {f.quality.band_db:.2f} | "
-                     f"{f.quality.band_deg:.2f} |")
+        lines.append(
+            f"| {f.latency_frames}{mark} | {f.gain:.0f} | {f.lookahead_time:.3f} | "
+            f"{f.tau:.3f} | {f.quality.crossover_db:.2f} | "
+            f"{f.quality.crossover_deg:.2f} | {f.quality.band_db:.2f} | "
+            f"{f.quality.band_deg:.2f} |"
+        )
     lines += [
         "",
         "## Physical parameters",
@@ -296,8 +318,10 @@ def write(out: Path, *, closed_loop: bool = True) -> Path:
         for fld in fields(obj):
             a, b = getattr(obj, fld.name), getattr(new, fld.name)
             fmt = (lambda x: f"{x:.4g}") if isinstance(a, float) else str
-            lines.append(f"| `{type(obj).__name__}.{fld.name}` | {fmt(a)} | {fmt(b)} | "
-                         f"{_REASONS.get(fld.name, '')} |")
+            lines.append(
+                f"| `{type(obj).__name__}.{fld.name}` | {fmt(a)} | {fmt(b)} | "
+                f"{_REASONS.get(fld.name, '')} |"
+            )
     lines += [
         "",
         "A consequence worth knowing: the identified plant's curvature disturbance, "

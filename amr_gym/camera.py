@@ -149,11 +149,13 @@ class CameraParameters:
         c, s = math.cos(self.tilt), math.sin(self.tilt)
         f, cx, cy = self.focal_px, 0.5 * self.width_px, 0.5 * self.height_px
         k = self.height * s - self.mount_x * c
-        return np.array([
-            [cx * c, -f, cx * k],
-            [cy * c - f * s, 0.0, cy * k + f * (self.mount_x * s + self.height * c)],
-            [c, 0.0, k],
-        ])
+        return np.array(
+            [
+                [cx * c, -f, cx * k],
+                [cy * c - f * s, 0.0, cy * k + f * (self.mount_x * s + self.height * c)],
+                [c, 0.0, k],
+            ]
+        )
 
     @property
     def footprint(self) -> np.ndarray:
@@ -216,9 +218,9 @@ def clip_half_plane(poly: np.ndarray, a: float, b: float, c: float) -> np.ndarra
         if not inside[i]:  # entering: the inside run up to the next crossing
             stop = crossings[(j + 1) % len(crossings)]
             if stop >= i + 1:
-                pieces.append(poly[i + 1: stop + 1])
+                pieces.append(poly[i + 1 : stop + 1])
             else:
-                pieces += [poly[i + 1:], poly[: stop + 1]]
+                pieces += [poly[i + 1 :], poly[: stop + 1]]
     return np.concatenate(pieces)
 
 
@@ -323,8 +325,7 @@ class TrackCamera:
         """Robot-frame floor points (K, 2), all in front of the camera, to image (u, v)."""
         return _apply(self.homography, robot_xy)
 
-    def line_polygon(self, s: float, half_window: float,
-                     ahead: float | None = None) -> np.ndarray:
+    def line_polygon(self, s: float, half_window: float, ahead: float | None = None) -> np.ndarray:
         """The followed line from ``s - half_window`` to ``s + half_window`` (or to
         ``s + ahead``) as one polygon in world coordinates (left edge forward, right edge
         back).
@@ -339,7 +340,7 @@ class TrackCamera:
                 return np.concatenate([self._left[idx], self._right[idx[::-1]]])
         else:
             i0, i1 = max(i0, 0), min(i1, self._n - 1)
-        return np.concatenate([self._left[i0:i1 + 1], self._right[i0:i1 + 1][::-1]])
+        return np.concatenate([self._left[i0 : i1 + 1], self._right[i0 : i1 + 1][::-1]])
 
     def view(self, pose: Pose) -> tuple[list, list, np.ndarray]:
         """Per-frame geometry in the world frame: the footprint's corners, the footprint's
@@ -347,15 +348,16 @@ class TrackCamera:
         ``(x, y, 1)`` to ``(u w, v w, w)``.
         """
         ct, st, x, y = math.cos(pose.theta), math.sin(pose.theta), pose.x, pose.y
-        corners = [(x + ct * cx - st * cy, y + st * cx + ct * cy)
-                   for cx, cy in self._footprint_list]
+        corners = [
+            (x + ct * cx - st * cy, y + st * cx + ct * cy) for cx, cy in self._footprint_list
+        ]
         planes = [_plane_to_world(plane, ct, st, x, y) for plane in self._footprint_planes]
-        to_robot = np.array([[ct, st, -(ct * x + st * y)], [-st, ct, st * x - ct * y],
-                             [0.0, 0.0, 1.0]])
+        to_robot = np.array(
+            [[ct, st, -(ct * x + st * y)], [-st, ct, st * x - ct * y], [0.0, 0.0, 1.0]]
+        )
         return corners, planes, self.homography @ to_robot
 
-    def arc_window(self, pose: Pose, s: float,
-                   corners: list | None = None) -> tuple[float, float]:
+    def arc_window(self, pose: Pose, s: float, corners: list | None = None) -> tuple[float, float]:
         """Arc lengths ``(s_lo, s_hi)`` between which every point of the followed line
         that the footprint can contain lies.
 
@@ -392,8 +394,9 @@ class TrackCamera:
 
     # ----------------------------------------------------------------------------------
     # the centroid
-    def measure(self, pose: Pose, s: float, lateral: float = 0.0,
-                method: str = "fast") -> LineMeasurement:
+    def measure(
+        self, pose: Pose, s: float, lateral: float = 0.0, method: str = "fast"
+    ) -> LineMeasurement:
         """The line's centroid in the frame taken at ``pose``.
 
         Args:
@@ -519,8 +522,9 @@ def _apply(hom: np.ndarray, xy: np.ndarray) -> np.ndarray:
     return p[:, :2] / p[:, 2:]
 
 
-def _plane_to_world(plane: tuple[float, float, float], ct: float, st: float, x: float,
-                    y: float) -> tuple[float, float, float]:
+def _plane_to_world(
+    plane: tuple[float, float, float], ct: float, st: float, x: float, y: float
+) -> tuple[float, float, float]:
     """A robot-frame half-plane ``a X + b Y + c >= 0`` in world coordinates, for a robot
     at ``(x, y)`` with heading cosine ``ct`` and sine ``st``.
     """
@@ -542,8 +546,13 @@ def _inner_half_planes(quad: np.ndarray) -> list[tuple[float, float, float]]:
     return planes
 
 
-def _fill(image: np.ndarray, uv: np.ndarray, value: int, antialias: bool = False,
-          erase_outline: bool = False) -> None:
+def _fill(
+    image: np.ndarray,
+    uv: np.ndarray,
+    value: int,
+    antialias: bool = False,
+    erase_outline: bool = False,
+) -> None:
     """Fill a polygon given in continuous (corner-convention) coordinates: OpenCV's
     integer coordinates are pixel centres, hence the -0.5 (sub-pixel positions count only
     for the anti-aliased fill).

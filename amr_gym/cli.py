@@ -17,6 +17,7 @@ COMMANDS: tuple[str, ...] = (
     "amr_gym.commands.leaderboard",
     "amr_gym.commands.paper_figures",
     "amr_gym.commands.record_video",
+    "amr_gym.commands.calibrate",
 )
 
 

@@ -97,8 +97,11 @@ def p_loop_settling(
     best = int(np.flatnonzero(times <= np.min(times) * (1.0 + 1e-9))[0])
     stable = np.flatnonzero(np.isfinite(times))
     return PLoopSettling(
-        plant.poles(), float(gains[best]), np.roots(den + gains[best] * padded),
-        float(times[best]), float(gains[stable[0]]) if stable.size else math.nan,
+        plant.poles(),
+        float(gains[best]),
+        np.roots(den + gains[best] * padded),
+        float(times[best]),
+        float(gains[stable[0]]) if stable.size else math.nan,
     )
 
 
@@ -114,8 +117,9 @@ def desired_poles(
     (-2.0, 2.040408)
     """
     if not (time_constant > 0.0 and 0.0 < damping < 1.0):
-        raise ValueError(f"need time_constant > 0 and 0 < damping < 1, got "
-                         f"{time_constant!r}, {damping!r}")
+        raise ValueError(
+            f"need time_constant > 0 and 0 < damping < 1, got {time_constant!r}, {damping!r}"
+        )
     sigma = 1.0 / time_constant
     return complex(-sigma, sigma / damping * math.sqrt(1.0 - damping * damping))
 
@@ -169,8 +173,10 @@ def design_lead(
     zero = -s_d.real if zero is None else float(zero)
     pole_angle = np.angle(s_d + zero) - deficiency
     if not 0.0 < pole_angle < np.angle(s_d + zero):
-        raise ValueError(f"no lead pole meets the angle condition (deficiency "
-                         f"{math.degrees(deficiency):.1f} deg with the zero at {-zero})")
+        raise ValueError(
+            f"no lead pole meets the angle condition (deficiency "
+            f"{math.degrees(deficiency):.1f} deg with the zero at {-zero})"
+        )
     pole = -s_d.real + s_d.imag / math.tan(pole_angle)
     k = abs((s_d + pole) / (s_d + zero)) / abs(g)
     return LeadDesign(float(k), float(zero), float(pole), s_d)
@@ -211,8 +217,9 @@ def margins(loop: ct.TransferFunction) -> Margins:
     gm = np.atleast_1d(np.asarray(gm, dtype=float))
     with np.errstate(divide="ignore"):
         gm_db = 20.0 * np.log10(gm)
-    return Margins(gm_db, np.atleast_1d(wpc), np.atleast_1d(np.asarray(pm, dtype=float)),
-                   np.atleast_1d(wgc))
+    return Margins(
+        gm_db, np.atleast_1d(wpc), np.atleast_1d(np.asarray(pm, dtype=float)), np.atleast_1d(wgc)
+    )
 
 
 def nyquist_encirclements(loop: ct.TransferFunction) -> int:

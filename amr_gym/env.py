@@ -17,7 +17,7 @@ from amr_gym.track import LapCounter, Track
 from amr_gym.tracks import make_track
 
 #: Largest |dV| the env applies: both wheel voltages stay within +-V_max.
-DV_MAX = paper.V_MAX - paper.V_NOMINAL
+DV_MAX = paper.DV_MAX
 
 PLANTS: tuple[str, ...] = ("kinematic", "identified")
 OBS_MODES: tuple[str, ...] = ("centroid", "image")
@@ -150,15 +150,19 @@ class AMRTrackEnv(gym.Env):
                 f"unknown obs_mode {obs_mode!r}: expected one of {', '.join(OBS_MODES)}"
             )
         if obs_mode == "image" and plant != "kinematic":
-            raise ValueError(f"obs_mode='image' needs plant='kinematic' (a camera), got "
-                             f"plant={plant!r}")
+            raise ValueError(
+                f"obs_mode='image' needs plant='kinematic' (a camera), got plant={plant!r}"
+            )
         if centroid_method not in METHODS:
-            raise ValueError(f"unknown centroid_method {centroid_method!r}: expected one of "
-                             f"{', '.join(METHODS)}")
-        if (isinstance(physics_substeps, bool) or not isinstance(physics_substeps, int)
-                or physics_substeps < 1):
-            raise ValueError(f"physics_substeps must be an integer >= 1, got "
-                             f"{physics_substeps!r}")
+            raise ValueError(
+                f"unknown centroid_method {centroid_method!r}: expected one of {', '.join(METHODS)}"
+            )
+        if (
+            isinstance(physics_substeps, bool)
+            or not isinstance(physics_substeps, int)
+            or physics_substeps < 1
+        ):
+            raise ValueError(f"physics_substeps must be an integer >= 1, got {physics_substeps!r}")
         if isinstance(track, str):
             track = make_track(track)
         elif not isinstance(track, Track):
@@ -184,8 +188,7 @@ class AMRTrackEnv(gym.Env):
         self.action_space = spaces.Box(-DV_MAX, DV_MAX, shape=(1,), dtype=np.float32)
         if obs_mode == "image":
             width, height = IMAGE_OBS_SIZE
-            self.observation_space = spaces.Box(0, 255, shape=(height, width, 1),
-                                                dtype=np.uint8)
+            self.observation_space = spaces.Box(0, 255, shape=(height, width, 1), dtype=np.uint8)
         else:
             self.observation_space = spaces.Box(
                 0.0, float(paper.IMAGE_WIDTH_PX), shape=(1,), dtype=np.float32
@@ -196,8 +199,9 @@ class AMRTrackEnv(gym.Env):
         if plant == "identified":
             self.sim = IdentifiedRobot(track, self.robot, paper.TS)
         else:
-            self.sim = KinematicRobot(track, self.robot, camera, paper.TS,
-                                      physics_substeps, centroid_method)
+            self.sim = KinematicRobot(
+                track, self.robot, camera, paper.TS, physics_substeps, centroid_method
+            )
         self.lap_counter = LapCounter(track, self.laps)
         self._renderer = None
         self._reset_state()
@@ -297,9 +301,12 @@ class AMRTrackEnv(gym.Env):
             return self._renderer.draw(self.sim.pose, self._trail, self._centroids)
         sim = self.sim
         return self._renderer.draw(
-            sim.pose, self._trail, self._centroids,
+            sim.pose,
+            self._trail,
+            self._centroids,
             footprint=sim.camera.footprint_world(sim.pose),
-            camera_image=sim.image(), camera_centroid=sim.measurement,
+            camera_image=sim.image(),
+            camera_centroid=sim.measurement,
         )
 
 

@@ -92,7 +92,10 @@ def run_episode(
         "plant": base.plant_name,
         "seed": seed,
         **scoring.episode_metrics(
-            errors, dvs, completion=info["total_progress"], completed=laps_done,
+            errors,
+            dvs,
+            completion=info["total_progress"],
+            completed=laps_done,
             lap_time_s=info["lap_times"][0] if info["lap_times"] else None,
         ),
         "steps": k,

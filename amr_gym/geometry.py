@@ -98,15 +98,30 @@ class Polyline:
         self.curvature = np.asarray(curvature, dtype=np.float64)
         if self.heading.shape != (len(xy),) or self.curvature.shape != (len(xy),):
             raise ValueError("heading and curvature need one value per vertex")
-        for array in (self.xy, self.seg_start, self.seg_vec, self.seg_len, self.seg_dir,
-                      self.s, self.heading, self.curvature):
+        for array in (
+            self.xy,
+            self.seg_start,
+            self.seg_vec,
+            self.seg_len,
+            self.seg_dir,
+            self.s,
+            self.heading,
+            self.curvature,
+        ):
             array.setflags(write=False)
         # Plain-float copies for the per-step scalar paths (sample, local search): on a
         # handful of segments, Python floats are several times faster than numpy calls.
         self._s_list = self.s.tolist()
-        self._segs = list(zip(self.seg_start[:, 0].tolist(), self.seg_start[:, 1].tolist(),
-                              self.seg_dir[:, 0].tolist(), self.seg_dir[:, 1].tolist(),
-                              self.seg_len.tolist(), strict=True))
+        self._segs = list(
+            zip(
+                self.seg_start[:, 0].tolist(),
+                self.seg_start[:, 1].tolist(),
+                self.seg_dir[:, 0].tolist(),
+                self.seg_dir[:, 1].tolist(),
+                self.seg_len.tolist(),
+                strict=True,
+            )
+        )
         self._heading_list = self.heading.tolist()
         self._curvature_list = self.curvature.tolist()
 
@@ -120,8 +135,9 @@ class Polyline:
             prev_dir = np.roll(self.seg_dir, 1, axis=0)
             mean = prev_dir + self.seg_dir
         else:
-            mean = np.vstack([self.seg_dir[:1], self.seg_dir[:-1] + self.seg_dir[1:],
-                              self.seg_dir[-1:]])
+            mean = np.vstack(
+                [self.seg_dir[:1], self.seg_dir[:-1] + self.seg_dir[1:], self.seg_dir[-1:]]
+            )
         return np.arctan2(mean[:, 1], mean[:, 0])
 
     def _estimate_curvature(self, heading: np.ndarray) -> np.ndarray:
@@ -167,8 +183,11 @@ class Polyline:
         ``heading_error``: the inverse of :meth:`local_coordinates`.
         """
         x, y, heading, _ = self.sample(s)
-        return Pose(x - lateral * math.sin(heading), y + lateral * math.cos(heading),
-                    wrap_angle(heading + heading_error))
+        return Pose(
+            x - lateral * math.sin(heading),
+            y + lateral * math.cos(heading),
+            wrap_angle(heading + heading_error),
+        )
 
     def curvature_at(self, s: float) -> float:
         """Signed curvature at arc length ``s``, 1/m."""
@@ -255,8 +274,12 @@ class Polyline:
                 f"offset {distance} m exceeds the radius of curvature (min {1 / worst:.3f} m)"
             )
         normal = np.stack([-np.sin(self.heading), np.cos(self.heading)], axis=1)
-        return Polyline(self.xy + distance * normal, closed=self.closed,
-                        heading=self.heading.copy(), curvature=self.curvature / denom)
+        return Polyline(
+            self.xy + distance * normal,
+            closed=self.closed,
+            heading=self.heading.copy(),
+            curvature=self.curvature / denom,
+        )
 
 
 def integrate_segments(

@@ -153,13 +153,22 @@ def run_experiment(
     from baselines.classical import PController
 
     track = identification_track() if track is None else track
-    env = gym.make("AMRTrack-v0", plant=plant, track=track,
-                   measurement_noise_px=measurement_noise_px, max_episode_steps=100_000)
+    env = gym.make(
+        "AMRTrack-v0",
+        plant=plant,
+        track=track,
+        measurement_noise_px=measurement_noise_px,
+        max_episode_steps=100_000,
+    )
     base = env.unwrapped
     horizon = max_steps or int(base.track.lap_length / (base.robot.nominal_speed * paper.TS))
     if excitation is None:
-        excitation = prbs(horizon + 100, dwell=PRBS_DWELL_SAMPLES,
-                          amplitude=PRBS_AMPLITUDE_PX, rng=np.random.default_rng(seed))
+        excitation = prbs(
+            horizon + 100,
+            dwell=PRBS_DWELL_SAMPLES,
+            amplitude=PRBS_AMPLITUDE_PX,
+            rng=np.random.default_rng(seed),
+        )
     excitation = np.asarray(excitation, dtype=np.float64)
     controller = PController(gain)
     obs, _ = env.reset(seed=seed)
@@ -179,8 +188,16 @@ def run_experiment(
                 break
     finally:
         env.close()
-    return ExperimentData(np.asarray(refs), np.asarray(ys), np.asarray(dvs), plant,
-                          base.track.name, gain, paper.TS, completed)
+    return ExperimentData(
+        np.asarray(refs),
+        np.asarray(ys),
+        np.asarray(dvs),
+        plant,
+        base.track.name,
+        gain,
+        paper.TS,
+        completed,
+    )
 
 
 # --------------------------------------------------------------------------- estimation
@@ -209,7 +226,7 @@ class ArmaxModel:
 
 
 def _lagged(x: np.ndarray, lags: Sequence[int], start: int) -> np.ndarray:
-    return np.column_stack([x[start - lag: x.size - lag] for lag in lags])
+    return np.column_stack([x[start - lag : x.size - lag] for lag in lags])
 
 
 def fit_armax(
@@ -253,17 +270,20 @@ def fit_armax(
     # Start from the least-squares ARX estimate (C = 1); the noise variance is
     # concentrated out of the likelihood. Both only speed the optimiser up.
     arx, *_ = np.linalg.lstsq(exog, y[start:], rcond=None)
-    model = SARIMAX(y[start:], exog=exog, order=(0, 0, nc), trend="n",
-                    concentrate_scale=True)
+    model = SARIMAX(y[start:], exog=exog, order=(0, 0, nc), trend="n", concentrate_scale=True)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
         warnings.simplefilter("ignore", EstimationWarning)
-        res = model.fit(start_params=np.concatenate([arx, np.zeros(nc)]), disp=False,
-                        maxiter=500, cov_type="none")
+        res = model.fit(
+            start_params=np.concatenate([arx, np.zeros(nc)]),
+            disp=False,
+            maxiter=500,
+            cov_type="none",
+        )
     params = np.asarray(res.params)
     a = np.concatenate([[1.0], params[:na]])
-    b = params[na: na + nb]
-    c = np.concatenate([[1.0], params[na + nb: na + nb + nc]])
+    b = params[na : na + nb]
+    c = np.concatenate([[1.0], params[na + nb : na + nb + nc]])
     return ArmaxModel(a, b, c, nk, ts, float(res.scale))
 
 
@@ -323,8 +343,10 @@ def zoh_inverse(hg: ct.TransferFunction, *, rtol: float = 1e-9) -> ct.TransferFu
     poles = hg.poles()
     bad = poles[(np.abs(poles.imag) < 1e-12) & (poles.real <= 0.0)]
     if bad.size:
-        raise ValueError(f"poles {bad.real.tolist()} on the non-positive real axis have no "
-                         "continuous-time ZOH equivalent")
+        raise ValueError(
+            f"poles {bad.real.tolist()} on the non-positive real axis have no "
+            "continuous-time ZOH equivalent"
+        )
     sys = ct.tf2ss(hg)
     n = sys.nstates
     m = np.eye(n + 1)
@@ -395,8 +417,10 @@ def identify(
     differenced noise). Set it False for the plain fit.
     """
     if not data.completed:
-        raise ValueError(f"the experiment on {data.track!r} lost the line: refit on a "
-                         "completed run (smaller excitation or gain)")
+        raise ValueError(
+            f"the experiment on {data.track!r} lost the line: refit on a "
+            "completed run (smaller excitation or gain)"
+        )
     y, r = (np.diff(data.y), np.diff(data.r)) if difference else (data.y, data.r)
     armax = fit_armax(y, r, na=na, nb=nb, nc=nc, nk=nk, ts=data.ts)
     g_cl = armax.transfer_function()

@@ -34,16 +34,38 @@ DEFAULT_ENTRIES: tuple[str, ...] = ("P", "lead", "PID", "PPO")
 
 #: Columns of ``leaderboard_episodes.csv``.
 EPISODE_FILE_COLUMNS: tuple[str, ...] = scoring.EPISODE_COLUMNS + (
-    "source", "env_id", "package_version", "protocol", "protocol_version",
-    "measurement_noise_px", "start_offset_px",
+    "source",
+    "env_id",
+    "package_version",
+    "protocol",
+    "protocol_version",
+    "measurement_noise_px",
+    "start_offset_px",
 )
 
 #: Columns of ``leaderboard.csv``.
 SUMMARY_COLUMNS: tuple[str, ...] = (
-    "policy", "episodes", "completed", "completed_lo", "completed_hi",
-    "rms_error_px", "rms_error_px_lo", "rms_error_px_hi", "max_error_px",
-    "rms_dv", "rms_dv_lo", "rms_dv_hi", "effort_vs_lead", "lap_time_s", "plant",
-    "env_id", "package_version", "protocol", "protocol_version", "seeds", "tracks",
+    "policy",
+    "episodes",
+    "completed",
+    "completed_lo",
+    "completed_hi",
+    "rms_error_px",
+    "rms_error_px_lo",
+    "rms_error_px_hi",
+    "max_error_px",
+    "rms_dv",
+    "rms_dv_lo",
+    "rms_dv_hi",
+    "effort_vs_lead",
+    "lap_time_s",
+    "plant",
+    "env_id",
+    "package_version",
+    "protocol",
+    "protocol_version",
+    "seeds",
+    "tracks",
 )
 
 BOOTSTRAP_RESAMPLES = 2000
@@ -69,8 +91,13 @@ class Result:
     files: list[Path] = field(default_factory=list)
 
 
-def bootstrap_ci(values: Sequence[float], *, resamples: int = BOOTSTRAP_RESAMPLES,
-                 seed: int = BOOTSTRAP_SEED, level: float = 0.95) -> tuple[float, float, float]:
+def bootstrap_ci(
+    values: Sequence[float],
+    *,
+    resamples: int = BOOTSTRAP_RESAMPLES,
+    seed: int = BOOTSTRAP_SEED,
+    level: float = 0.95,
+) -> tuple[float, float, float]:
     """Mean and percentile bootstrap confidence interval of the mean.
 
     NaNs are dropped; an empty input gives NaNs; a single value gives a zero-width
@@ -86,8 +113,9 @@ def bootstrap_ci(values: Sequence[float], *, resamples: int = BOOTSTRAP_RESAMPLE
     return float(x.mean()), float(lo), float(hi)
 
 
-def run_entry(entry, protocol: Protocol, *, tick: Callable[[], None] | None = None
-              ) -> list[dict[str, Any]]:
+def run_entry(
+    entry, protocol: Protocol, *, tick: Callable[[], None] | None = None
+) -> list[dict[str, Any]]:
     """Every episode of the protocol for one loaded entry; raises ``PolicyError``."""
     import gymnasium as gym
 
@@ -98,8 +126,11 @@ def run_entry(entry, protocol: Protocol, *, tick: Callable[[], None] | None = No
     if trained_on is not None and trained_on != protocol.plant:
         import warnings
 
-        warnings.warn(f"entry {entry.name!r} was trained on plant {trained_on!r}, the "
-                      f"protocol runs plant {protocol.plant!r}", stacklevel=2)
+        warnings.warn(
+            f"entry {entry.name!r} was trained on plant {trained_on!r}, the "
+            f"protocol runs plant {protocol.plant!r}",
+            stacklevel=2,
+        )
     rows = []
     for track, seed in protocol.episodes:
         env = gym.make(ENV_ID, track=track, **protocol.env_kwargs)
@@ -113,8 +144,9 @@ def run_entry(entry, protocol: Protocol, *, tick: Callable[[], None] | None = No
     return rows
 
 
-def summarise(policy: str, rows: Sequence[dict[str, Any]], protocol: Protocol,
-              lead_rms_dv: float | None) -> dict[str, Any]:
+def summarise(
+    policy: str, rows: Sequence[dict[str, Any]], protocol: Protocol, lead_rms_dv: float | None
+) -> dict[str, Any]:
     """One leaderboard row from an entry's episodes."""
     out: dict[str, Any] = {"policy": policy, "episodes": len(rows)}
     for key in ("completed", "rms_error_px", "rms_dv"):
@@ -123,20 +155,29 @@ def summarise(policy: str, rows: Sequence[dict[str, Any]], protocol: Protocol,
     agg = scoring.aggregate(rows)
     out["max_error_px"] = agg["max_error_px"]
     out["lap_time_s"] = agg["lap_time_s"]
-    out["effort_vs_lead"] = (out["rms_dv"] / lead_rms_dv if lead_rms_dv else math.nan)
-    out.update({
-        "plant": protocol.plant, **{k: protocol.row_fields()[k] for k in
-                                    ("env_id", "package_version", "protocol",
-                                     "protocol_version")},
-        "seeds": " ".join(str(s) for s in protocol.seeds),
-        "tracks": " ".join(protocol.tracks),
-    })
+    out["effort_vs_lead"] = out["rms_dv"] / lead_rms_dv if lead_rms_dv else math.nan
+    out.update(
+        {
+            "plant": protocol.plant,
+            **{
+                k: protocol.row_fields()[k]
+                for k in ("env_id", "package_version", "protocol", "protocol_version")
+            },
+            "seeds": " ".join(str(s) for s in protocol.seeds),
+            "tracks": " ".join(protocol.tracks),
+        }
+    )
     return out
 
 
-def run(specs: Sequence[str] = DEFAULT_ENTRIES, protocol: Protocol | None = None,
-        out_dir: str | Path | None = "results", *, progress: bool = True,
-        extra_sections: Sequence[str] = ()) -> Result:
+def run(
+    specs: Sequence[str] = DEFAULT_ENTRIES,
+    protocol: Protocol | None = None,
+    out_dir: str | Path | None = "results",
+    *,
+    progress: bool = True,
+    extra_sections: Sequence[str] = (),
+) -> Result:
     """Score every entry and write the files (``out_dir=None``: write nothing)."""
     from amr_gym.evaluation import PolicyError
     from baselines.loader import EntryError, load_entry
@@ -148,8 +189,7 @@ def run(specs: Sequence[str] = DEFAULT_ENTRIES, protocol: Protocol | None = None
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=len(specs) * len(protocol.episodes), unit="episode",
-                   desc="leaderboard")
+        bar = tqdm(total=len(specs) * len(protocol.episodes), unit="episode", desc="leaderboard")
     try:
         for spec in specs:
             if bar is not None:
@@ -186,10 +226,12 @@ def run(specs: Sequence[str] = DEFAULT_ENTRIES, protocol: Protocol | None = None
 def write(result: Result, out_dir: Path, extra_sections: Sequence[str] = ()) -> list[Path]:
     """The four result files."""
     files = [
-        scoring.write_atomic(out_dir / "leaderboard_episodes.csv",
-                             scoring.to_csv(result.rows, EPISODE_FILE_COLUMNS)),
-        scoring.write_atomic(out_dir / "leaderboard.csv",
-                             scoring.to_csv(result.summaries, SUMMARY_COLUMNS)),
+        scoring.write_atomic(
+            out_dir / "leaderboard_episodes.csv", scoring.to_csv(result.rows, EPISODE_FILE_COLUMNS)
+        ),
+        scoring.write_atomic(
+            out_dir / "leaderboard.csv", scoring.to_csv(result.summaries, SUMMARY_COLUMNS)
+        ),
         scoring.write_atomic(out_dir / "leaderboard.md", markdown(result, extra_sections)),
     ]
     files.append(chart(result, out_dir / "leaderboard.png"))
@@ -239,8 +281,11 @@ def markdown(result: Result, extra_sections: Sequence[str] = ()) -> str:
         lines += [f"- {f.message}" for f in result.failures]
     for section in extra_sections:
         lines += ["", section.rstrip()]
-    lines += ["", "Per-episode rows: `leaderboard_episodes.csv`. Regenerate with "
-              "`amr-gym leaderboard`.", ""]
+    lines += [
+        "",
+        "Per-episode rows: `leaderboard_episodes.csv`. Regenerate with `amr-gym leaderboard`.",
+        "",
+    ]
     return "\n".join(lines)
 
 
@@ -255,22 +300,30 @@ def chart(result: Result, path: Path) -> Path:
     names = [r["policy"] for r in rows]
     x = np.arange(len(rows))
     fig, axes = plt.subplots(1, 3, figsize=(11, 3.6))
-    for ax, key, label, scale in ((axes[0], "completed", "laps completed, %", 100.0),
-                                  (axes[1], "rms_error_px", "RMS error, px", 1.0),
-                                  (axes[2], "rms_dv", "RMS dV, V", 1.0)):
+    for ax, key, label, scale in (
+        (axes[0], "completed", "laps completed, %", 100.0),
+        (axes[1], "rms_error_px", "RMS error, px", 1.0),
+        (axes[2], "rms_dv", "RMS dV, V", 1.0),
+    ):
         mean = np.array([r[key] for r in rows]) * scale
-        err = np.array([[r[key] - r[f"{key}_lo"], r[f"{key}_hi"] - r[key]]
-                        for r in rows]).T * scale if rows else None
+        err = (
+            np.array([[r[key] - r[f"{key}_lo"], r[f"{key}_hi"] - r[key]] for r in rows]).T * scale
+            if rows
+            else None
+        )
         ax.bar(x, mean, yerr=err, capsize=4, color=[f"C{i}" for i in range(len(rows))])
         ax.set_xticks(x, names, rotation=30, ha="right")
         ax.set_title(label)
         lead = next((r for r in rows if r["policy"] == "lead"), None)
         if key == "rms_dv" and lead is not None:
             ax.axhline(2.0 * lead["rms_dv"], color="k", ls="--", lw=1)
-            ax.annotate("2x lead", (x[-1], 2.0 * lead["rms_dv"]), va="bottom", ha="right",
-                        fontsize=8)
-    fig.suptitle(f"{ENV_ID}, protocol {result.protocol.name} v{result.protocol.version}, "
-                 f"plant {result.protocol.plant} (95 % bootstrap CI)")
+            ax.annotate(
+                "2x lead", (x[-1], 2.0 * lead["rms_dv"]), va="bottom", ha="right", fontsize=8
+            )
+    fig.suptitle(
+        f"{ENV_ID}, protocol {result.protocol.name} v{result.protocol.version}, "
+        f"plant {result.protocol.plant} (95 % bootstrap CI)"
+    )
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=90)

@@ -22,6 +22,10 @@ V_NOMINAL_FRACTION: float = 0.3
 #: (Sec. III-A, III-B).
 V_NOMINAL: float = V_NOMINAL_FRACTION * V_MAX
 
+#: Largest |dV| for which both ``V_NOMINAL + dV`` and ``V_NOMINAL - dV`` stay within
+#: ``[-V_MAX, V_MAX]``, volts (derived).
+DV_MAX: float = V_MAX - V_NOMINAL
+
 #: Proportional gain used for the closed-loop identification and as the P baseline,
 #: volts per pixel (Sec. III-B, IV).
 K_P: float = 0.0015

@@ -79,8 +79,12 @@ def _design_on(g_ol: ct.TransferFunction) -> dict:
     except ValueError as exc:
         return {"design_error": str(exc)}
     _, (b1, b0) = lead.paper_form()
-    return {"p_fastest_settling_s": design.p_loop_settling(g_ol).settling_time_s,
-            "design_b1": b1, "design_b0": b0, "design_pole": lead.pole}
+    return {
+        "p_fastest_settling_s": design.p_loop_settling(g_ol).settling_time_s,
+        "design_b1": b1,
+        "design_b0": b0,
+        "design_pole": lead.pole,
+    }
 
 
 def compute_numbers(plants: list[str]) -> dict:
@@ -90,8 +94,10 @@ def compute_numbers(plants: list[str]) -> dict:
         d = identification.paper_derivation(num)
         g_num, g_den = identification.scaled(d["G_ol"], paper.G_OL_DEN[0])
         n[f"derivation_{key}"] = {
-            "hg_num": d["HG_ol"].num[0][0].tolist(), "hg_den": d["HG_ol"].den[0][0].tolist(),
-            "g_ol_num": g_num.tolist(), "g_ol_den": g_den.tolist(),
+            "hg_num": d["HG_ol"].num[0][0].tolist(),
+            "hg_den": d["HG_ol"].den[0][0].tolist(),
+            "g_ol_num": g_num.tolist(),
+            "g_ol_den": g_den.tolist(),
             "g_ol_poles": np.sort(d["G_ol"].poles().real).tolist(),
         }
     zoh = design.sampled_plant()
@@ -110,20 +116,31 @@ def compute_numbers(plants: list[str]) -> dict:
     }
     lead = design.design_lead()
     gain, (b1, b0) = lead.paper_form()
-    n["lead_design"] = {"k": lead.k, "zero": lead.zero, "pole": lead.pole, "b1": b1, "b0": b0,
-                        "poles": [complex(p) for p in design.closed_loop_poles(
-                            lead.transfer_function())]}
+    n["lead_design"] = {
+        "k": lead.k,
+        "zero": lead.zero,
+        "pole": lead.pole,
+        "b1": b1,
+        "b0": b0,
+        "poles": [complex(p) for p in design.closed_loop_poles(lead.transfer_function())],
+    }
     n["paper_lead_cl_poles"] = [complex(p) for p in design.closed_loop_poles(design.paper_lead())]
     cz = design.paper_lead_z()
-    n["paper_lead_z_cl_poles_s"] = [complex(np.log(p) / paper.TS)
-                                    for p in design.closed_loop_poles(cz)]
+    n["paper_lead_z_cl_poles_s"] = [
+        complex(np.log(p) / paper.TS) for p in design.closed_loop_poles(cz)
+    ]
     mc = design.margins(design.paper_lead() * design.paper_plant())
     ms = design.margins(cz * zoh)
     n["margins"] = {
-        "cont_pm": mc.pm_deg, "cont_upper_gm": mc.upper_gm_db, "cont_lower_gm": mc.lower_gm_db,
+        "cont_pm": mc.pm_deg,
+        "cont_upper_gm": mc.upper_gm_db,
+        "cont_lower_gm": mc.lower_gm_db,
         "cont_wgc": float(mc.gain_crossovers[0]),
-        "samp_pm": ms.pm_deg, "samp_upper_gm": ms.upper_gm_db, "samp_lower_gm": ms.lower_gm_db,
-        "samp_wgc": float(ms.gain_crossovers[0]), "samp_wpc": float(np.max(ms.phase_crossovers)),
+        "samp_pm": ms.pm_deg,
+        "samp_upper_gm": ms.upper_gm_db,
+        "samp_lower_gm": ms.lower_gm_db,
+        "samp_wgc": float(ms.gain_crossovers[0]),
+        "samp_wpc": float(np.max(ms.phase_crossovers)),
         "nyquist_cont": design.nyquist_encirclements(design.paper_lead() * design.paper_plant()),
         "nyquist_samp": design.nyquist_encirclements(cz * zoh),
     }
@@ -155,18 +172,32 @@ def fig3_fig4(res: identification.Identification, out: Path) -> list[Path]:
     fig, ax = plt.subplots(figsize=(7, 3.2))
     ax.plot(d.t, d.reference_px, lw=0.8, label="reference")
     ax.plot(d.t, d.centroid_px, lw=0.8, label="centroid (measured)")
-    ax.set(xlabel="time [s]", ylabel="pixel",
-           title=f"Fig. 3: P-loop identification data (K={d.gain}, plant={d.plant})")
+    ax.set(
+        xlabel="time [s]",
+        ylabel="pixel",
+        title=f"Fig. 3: P-loop identification data (K={d.gain}, plant={d.plant})",
+    )
     ax.legend(loc="upper right", fontsize=8)
     paths = [_save(fig, out, "fig03_identification_data.png")]
     paper_cl = ct.feedback(paper.K_P * design.sampled_plant(), 1)
     fig, ax = plt.subplots(figsize=(7, 3.2))
     ax.plot(d.t, d.centroid_px, lw=0.9, label="measured")
-    ax.plot(d.t, res.closed_loop_simulation(), lw=0.9, ls="--",
-            label=f"simulated, identified G_ol (fit {res.fit_percent:.0f} %)")
+    ax.plot(
+        d.t,
+        res.closed_loop_simulation(),
+        lw=0.9,
+        ls="--",
+        label=f"simulated, identified G_ol (fit {res.fit_percent:.0f} %)",
+    )
     sim_paper = identification.simulate(paper_cl, d.r) + paper.REFERENCE_PX
-    ax.plot(d.t, sim_paper, lw=0.7, ls=":", label=f"simulated, paper's G_ol (fit "
-            f"{identification.fit_percent(d.centroid_px, sim_paper):.0f} %)")
+    ax.plot(
+        d.t,
+        sim_paper,
+        lw=0.7,
+        ls=":",
+        label=f"simulated, paper's G_ol (fit "
+        f"{identification.fit_percent(d.centroid_px, sim_paper):.0f} %)",
+    )
     ax.set(xlabel="time [s]", ylabel="pixel", title="Fig. 4: measured vs. simulated closed loop")
     ax.legend(loc="upper right", fontsize=7)
     paths.append(_save(fig, out, "fig04_model_vs_measured.png"))
@@ -189,10 +220,15 @@ def fig5(out: Path) -> Path:
     ax.plot(g.poles().real, g.poles().imag, "ks", label="open-loop poles")
     at = design.closed_loop_poles(paper.K_P * ct.tf([1], [1]), g)
     ax.plot(at.real, at.imag, "r^", label=f"K = {paper.K_P}")
-    ax.axvline(best.best_poles[0].real, color="g", ls=":",
-               label=f"Re s = {best.best_poles[0].real:.3f}: t_s = {best.settling_time_s:.1f} s")
-    ax.set(xlabel="Re s", ylabel="Im s", title="Fig. 5: root locus, proportional gain",
-           xlim=(-2, 1.2))
+    ax.axvline(
+        best.best_poles[0].real,
+        color="g",
+        ls=":",
+        label=f"Re s = {best.best_poles[0].real:.3f}: t_s = {best.settling_time_s:.1f} s",
+    )
+    ax.set(
+        xlabel="Re s", ylabel="Im s", title="Fig. 5: root locus, proportional gain", xlim=(-2, 1.2)
+    )
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     return _save(fig, out, "fig05_root_locus_p.png")
@@ -211,10 +247,20 @@ def fig6(out: Path) -> Path:
     ax.plot(shape.poles().real, shape.poles().imag, "kx", label="open-loop poles")
     ax.plot(shape.zeros().real, shape.zeros().imag, "ko", mfc="none", label="zero")
     ax.plot(at.real, at.imag, "ks", label=f"closed loop, K = {paper.LEAD_GAIN}")
-    ax.plot([target.real] * 2, [target.imag, -target.imag], "g*", ms=9,
-            label="spec: tau 0.5 s, zeta 0.7")
-    ax.set(xlabel="Re s", ylabel="Im s", title="Fig. 6: root locus with the lead",
-           xlim=(-12, 2), ylim=(-8, 8))
+    ax.plot(
+        [target.real] * 2,
+        [target.imag, -target.imag],
+        "g*",
+        ms=9,
+        label="spec: tau 0.5 s, zeta 0.7",
+    )
+    ax.set(
+        xlabel="Re s",
+        ylabel="Im s",
+        title="Fig. 6: root locus with the lead",
+        xlim=(-12, 2),
+        ylim=(-8, 8),
+    )
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
     return _save(fig, out, "fig06_root_locus_lead.png")
@@ -223,8 +269,10 @@ def fig6(out: Path) -> Path:
 def fig7(out: Path) -> Path:
     """Bode diagram of the lead loop, continuous and sampled, with the margins."""
     omega = np.geomspace(0.01, 0.99 * math.pi / paper.TS, 800)
-    loops = {"continuous G_c(s) G_ol(s)": design.paper_lead() * design.paper_plant(),
-             "sampled G_c(z) HG_ol(z)": design.paper_lead_z() * design.sampled_plant()}
+    loops = {
+        "continuous G_c(s) G_ol(s)": design.paper_lead() * design.paper_plant(),
+        "sampled G_c(z) HG_ol(z)": design.paper_lead_z() * design.sampled_plant(),
+    }
     fig, (ax_m, ax_p) = plt.subplots(2, 1, figsize=(6.5, 5.5), sharex=True)
     for label, loop in loops.items():
         resp = ct.frequency_response(loop, omega)
@@ -257,21 +305,35 @@ def fig11_fig12(out: Path, plant: str) -> tuple[list[Path], dict]:
     fig, ax = plt.subplots(figsize=(7, 3))
     ax.plot(t, episode.centroid_px, lw=0.8)
     ax.axhline(paper.REFERENCE_PX, color="k", lw=0.5)
-    ax.set(xlabel="time [s]", ylabel="centroid [pixel]",
-           title=f"Fig. 11: one lap of 'competition' with the lead (reference 160, {plant})")
+    ax.set(
+        xlabel="time [s]",
+        ylabel="centroid [pixel]",
+        title=f"Fig. 11: one lap of 'competition' with the lead (reference 160, {plant})",
+    )
     paths = [_save(fig, out, "fig11_lap_lead.png")]
-    numbers = {"lap_completed": bool(episode.row["completed"]),
-               "lap_rms_error_px": float(episode.row["rms_error_px"])}
+    numbers = {
+        "lap_completed": bool(episode.row["completed"]),
+        "lap_rms_error_px": float(episode.row["rms_error_px"]),
+    }
     fig, ax = plt.subplots(figsize=(7, 3.2))
     for ctrl in (PController(), LeadCompensator()):
-        t, centroid, reference, metrics = experiments.reference_step(ctrl, plant=plant,
-                                                                     name=ctrl.name)
-        ax.plot(t, centroid, lw=0.9, label=f"{ctrl.name}: settling "
-                f"{metrics.settling_time_s:.1f} s, overshoot {metrics.overshoot_pct:.0f} %")
+        t, centroid, reference, metrics = experiments.reference_step(
+            ctrl, plant=plant, name=ctrl.name
+        )
+        ax.plot(
+            t,
+            centroid,
+            lw=0.9,
+            label=f"{ctrl.name}: settling "
+            f"{metrics.settling_time_s:.1f} s, overshoot {metrics.overshoot_pct:.0f} %",
+        )
         numbers[f"step_{ctrl.name}"] = {k: float(v) for k, v in vars(metrics).items()}
     ax.plot(t, reference, "k--", lw=0.7, label="reference")
-    ax.set(xlabel="time [s]", ylabel="centroid [pixel]",
-           title="Fig. 12: reference step, lead vs. proportional")
+    ax.set(
+        xlabel="time [s]",
+        ylabel="centroid [pixel]",
+        title="Fig. 12: reference step, lead vs. proportional",
+    )
     ax.legend(fontsize=7)
     paths.append(_save(fig, out, "fig12_step_lead_vs_p.png"))
     return paths, numbers
@@ -303,19 +365,34 @@ def _identified_g_cl_rows(n: dict) -> list[str]:
     r = n.get("identification", {}).get(plant, {}).get("curves", {})
     if not r.get("completed"):
         return []
-    why = (f"ARMAX on the `{plant}` plant (soft curves); ours has nb = 2 (ZOH zero), the "
-           "paper one numerator term")
+    why = (
+        f"ARMAX on the `{plant}` plant (soft curves); ours has nb = 2 (ZOH zero), the "
+        "paper one numerator term"
+    )
     return [
-        _row("G_cl(z) numerator (III-B)", paper.G_CL_NUM[0], float(np.sum(r["b"])),
-             why + "; compared: sum of B (DC contribution)", fmt=".5g"),
+        _row(
+            "G_cl(z) numerator (III-B)",
+            paper.G_CL_NUM[0],
+            float(np.sum(r["b"])),
+            why + "; compared: sum of B (DC contribution)",
+            fmt=".5g",
+        ),
         _row("G_cl(z) denominator z^1 (III-B)", paper.G_CL_DEN[1], r["a"][1], why, fmt=".5g"),
-        _row("G_cl(z) denominator z^0 (III-B)", paper.G_CL_DEN[2], r["a"][2],
-             f"abs(z) = {math.sqrt(r['a'][2]):.4f}; paper's G_cl "
-             f"{n['p_loop']['paper_g_cl_poles_abs']:.4f}; K x ZOH(paper G_ol) "
-             f"{n['p_loop']['sampled_poles_abs']:.4f}", fmt=".5g"),
-        _row("G_cl(1) DC gain, identified (III-B)", float(sum(paper.G_CL_NUM) /
-                                                        sum(paper.G_CL_DEN)),
-             r["cl_dc_gain"], why),
+        _row(
+            "G_cl(z) denominator z^0 (III-B)",
+            paper.G_CL_DEN[2],
+            r["a"][2],
+            f"abs(z) = {math.sqrt(r['a'][2]):.4f}; paper's G_cl "
+            f"{n['p_loop']['paper_g_cl_poles_abs']:.4f}; K x ZOH(paper G_ol) "
+            f"{n['p_loop']['sampled_poles_abs']:.4f}",
+            fmt=".5g",
+        ),
+        _row(
+            "G_cl(1) DC gain, identified (III-B)",
+            float(sum(paper.G_CL_NUM) / sum(paper.G_CL_DEN)),
+            r["cl_dc_gain"],
+            why,
+        ),
     ]
 
 
@@ -330,93 +407,175 @@ def report_markdown(n: dict, figures: list[str]) -> str:
     rows = [
         "| quantity | paper | ours | difference | explanation |",
         "|---|---|---|---|---|",
-        _row("sampling time Ts [s] (III-B)", paper.TS, paper.TS,
-             "used as given (env and controllers run at 20 Hz)"),
+        _row(
+            "sampling time Ts [s] (III-B)",
+            paper.TS,
+            paper.TS,
+            "used as given (env and controllers run at 20 Hz)",
+        ),
         _row("V_max [V] (III-B)", paper.V_MAX, paper.V_MAX, "used as given"),
-        _row("V_nominal = 0.3 V_max [V] (III-B)", paper.V_NOMINAL, paper.V_NOMINAL,
-             "used as given"),
+        _row(
+            "V_nominal = 0.3 V_max [V] (III-B)", paper.V_NOMINAL, paper.V_NOMINAL, "used as given"
+        ),
         _row("P gain K (III-B)", paper.K_P, paper.K_P, "identification experiment and P baseline"),
-        _row("image width / reference [px] (Fig. 11)", f"{paper.IMAGE_WIDTH_PX} / "
-             f"{paper.REFERENCE_PX:g}", f"{paper.IMAGE_WIDTH_PX} / {paper.REFERENCE_PX:g}",
-             "observation space and reference"),
+        _row(
+            "image width / reference [px] (Fig. 11)",
+            f"{paper.IMAGE_WIDTH_PX} / {paper.REFERENCE_PX:g}",
+            f"{paper.IMAGE_WIDTH_PX} / {paper.REFERENCE_PX:g}",
+            "observation space and reference",
+        ),
         _row("robot cost [EUR] (II)", "< 200", "n/a", "hardware; not simulated"),
-        _row("introduction: 100 competitions, DARPA 175 miles / 2 M$ / 2007, RoboCup 2050",
-             "(as stated)", "n/a", "context, not results of the paper"),
-        _row("derived HG_ol(z) from printed G_cl", "not stated",
-             f"{_poly(dp['hg_num'])}/{_poly(dp['hg_den'])}",
-             "HG_ol = N/(K(D-N)) with N = 0.01347 (G_cl as printed)"),
-        _row("derived G_ol(s) from printed G_cl", "5.446/[0.001, 0.0004073, -0.0009205]",
-             f"{_poly(dp['g_ol_num'])}/{_poly(dp['g_ol_den'])}",
-             "does not reproduce: poles " + _poly(dp["g_ol_poles"]) + " vs paper "
-             "[-1.184, 0.777]"),
-        _row("derived G_ol(s), G_cl read as 0.01347 z^-1/(1-1.969z^-1+0.9798z^-2)",
-             "5.446/[0.001, 0.0004073, -0.0009205]",
-             f"{_poly(dd['g_ol_num'])}/{_poly(dd['g_ol_den'])}",
-             "s^1 coefficient reproduces (0.2 %); s^0 is ill-conditioned (see below); "
-             "numerator is the paper's / 1.5 (see below)"),
-        _row("HG_ol(z) denominator, z^1 coefficient (paper: ZOH of its G_ol)",
-             n["paper_g_ol_zoh"]["den"][1], dd["hg_den"][1],
-             "with the z^-1 reading, HG_ol's denominator is z^2 - 1.98247 z + 0.9798; "
-             "the paper's G_ol samples to z^2 - 1.98212 z + 0.97984: equal within the "
-             "4-digit rounding of 1.969", fmt=".6g"),
+        _row(
+            "introduction: 100 competitions, DARPA 175 miles / 2 M$ / 2007, RoboCup 2050",
+            "(as stated)",
+            "n/a",
+            "context, not results of the paper",
+        ),
+        _row(
+            "derived HG_ol(z) from printed G_cl",
+            "not stated",
+            f"{_poly(dp['hg_num'])}/{_poly(dp['hg_den'])}",
+            "HG_ol = N/(K(D-N)) with N = 0.01347 (G_cl as printed)",
+        ),
+        _row(
+            "derived G_ol(s) from printed G_cl",
+            "5.446/[0.001, 0.0004073, -0.0009205]",
+            f"{_poly(dp['g_ol_num'])}/{_poly(dp['g_ol_den'])}",
+            "does not reproduce: poles " + _poly(dp["g_ol_poles"]) + " vs paper [-1.184, 0.777]",
+        ),
+        _row(
+            "derived G_ol(s), G_cl read as 0.01347 z^-1/(1-1.969z^-1+0.9798z^-2)",
+            "5.446/[0.001, 0.0004073, -0.0009205]",
+            f"{_poly(dd['g_ol_num'])}/{_poly(dd['g_ol_den'])}",
+            "s^1 coefficient reproduces (0.2 %); s^0 is ill-conditioned (see below); "
+            "numerator is the paper's / 1.5 (see below)",
+        ),
+        _row(
+            "HG_ol(z) denominator, z^1 coefficient (paper: ZOH of its G_ol)",
+            n["paper_g_ol_zoh"]["den"][1],
+            dd["hg_den"][1],
+            "with the z^-1 reading, HG_ol's denominator is z^2 - 1.98247 z + 0.9798; "
+            "the paper's G_ol samples to z^2 - 1.98212 z + 0.97984: equal within the "
+            "4-digit rounding of 1.969",
+            fmt=".6g",
+        ),
         *_identified_g_cl_rows(n),
-        _row("G_cl(z) poles, abs(z) (III-B)", pl["paper_g_cl_poles_abs"],
-             pl["sampled_poles_abs"], "ours: K x ZOH(paper G_ol) closed; the paper's G_ol "
-             "does not close back to the paper's G_cl"),
-        _row("G_cl(1) DC gain (III-B)", pl["paper_g_cl_dc_gain"], pl["sampled_dc_gain"],
-             "same cause"),
-        _row("fastest P settling, 5 % [s] (IV)", paper.P_SETTLING_TIME_S,
-             pl["fastest_settling_s"], "closed form 2 ln 20 / 0.4073; any K past the "
-             "breakaway gives it; the paper rounds"),
-        _row("P loop at K=0.0015, continuous: settling [s]", paper.P_SETTLING_TIME_S,
-             pl["cont_settling_s"], f"poles {pl['cont_poles'][0]:.3f} +- "
-             f"{pl['cont_poles'][1]:.3f}j"),
-        _row("P loop at K=0.0015, sampled (ZOH): settling [s]", paper.P_SETTLING_TIME_S,
-             pl["sampled_settling_s"], f"abs(z) = {pl['sampled_poles_abs']:.4f}: the ZOH's "
-             "half-sample lag halves the damping"),
-        _row("lead spec: time constant [s], damping (IV)",
-             f"{paper.LEAD_SPEC_TIME_CONSTANT_S}, {paper.LEAD_SPEC_DAMPING}",
-             f"{paper.LEAD_SPEC_TIME_CONSTANT_S}, {paper.LEAD_SPEC_DAMPING}",
-             "target s = -2 +- 2.04j"),
-        _row("lead zero (IV)", paper.LEAD_S_NUM[1] / paper.LEAD_S_NUM[0], ld["zero"],
-             "our procedure puts the zero below the target pole: the paper's zero"),
+        _row(
+            "G_cl(z) poles, abs(z) (III-B)",
+            pl["paper_g_cl_poles_abs"],
+            pl["sampled_poles_abs"],
+            "ours: K x ZOH(paper G_ol) closed; the paper's G_ol "
+            "does not close back to the paper's G_cl",
+        ),
+        _row(
+            "G_cl(1) DC gain (III-B)", pl["paper_g_cl_dc_gain"], pl["sampled_dc_gain"], "same cause"
+        ),
+        _row(
+            "fastest P settling, 5 % [s] (IV)",
+            paper.P_SETTLING_TIME_S,
+            pl["fastest_settling_s"],
+            "closed form 2 ln 20 / 0.4073; any K past the breakaway gives it; the paper rounds",
+        ),
+        _row(
+            "P loop at K=0.0015, continuous: settling [s]",
+            paper.P_SETTLING_TIME_S,
+            pl["cont_settling_s"],
+            f"poles {pl['cont_poles'][0]:.3f} +- {pl['cont_poles'][1]:.3f}j",
+        ),
+        _row(
+            "P loop at K=0.0015, sampled (ZOH): settling [s]",
+            paper.P_SETTLING_TIME_S,
+            pl["sampled_settling_s"],
+            f"abs(z) = {pl['sampled_poles_abs']:.4f}: the ZOH's half-sample lag halves the damping",
+        ),
+        _row(
+            "lead spec: time constant [s], damping (IV)",
+            f"{paper.LEAD_SPEC_TIME_CONSTANT_S}, {paper.LEAD_SPEC_DAMPING}",
+            f"{paper.LEAD_SPEC_TIME_CONSTANT_S}, {paper.LEAD_SPEC_DAMPING}",
+            "target s = -2 +- 2.04j",
+        ),
+        _row(
+            "lead zero (IV)",
+            paper.LEAD_S_NUM[1] / paper.LEAD_S_NUM[0],
+            ld["zero"],
+            "our procedure puts the zero below the target pole: the paper's zero",
+        ),
         _row("lead pole (IV)", paper.LEAD_S_DEN[1], ld["pole"], "from the angle condition"),
-        _row("lead gain K x b1 (IV)", paper.LEAD_GAIN * paper.LEAD_S_NUM[0], ld["k"],
-             "magnitude condition at the target; the paper's larger gain moves the "
-             "dominant poles to " + ", ".join(f"{p.real:.2f}{p.imag:+.2f}j"
-                                              for p in n["paper_lead_cl_poles"][:1])
-             + " (sigma 3.3, zeta 0.76): faster than specified"),
-        _row("lead 5s+10 in paper form, b1 / b0", f"{paper.LEAD_S_NUM[0]:g} / "
-             f"{paper.LEAD_S_NUM[1]:g}", f"{ld['b1']:.3f} / {ld['b0']:.3f}",
-             "same, with K = 0.0015 factored out"),
-        _row("phase margin [deg] (IV), continuous loop", paper.LEAD_PHASE_MARGIN_DEG,
-             mg["cont_pm"], f"at {mg['cont_wgc']:.2f} rad/s; rounding of the model"),
-        _row("phase margin [deg] (IV), sampled loop", paper.LEAD_PHASE_MARGIN_DEG,
-             mg["samp_pm"], "G_c(z) x ZOH(G_ol): the ZOH lag costs omega Ts/2 = 5.7 deg"),
-        _row("gain margin [dB] (IV), continuous, upper", paper.LEAD_GAIN_MARGIN_DB,
-             mg["cont_upper_gm"], "no phase crossover above 0: infinite"),
-        _row("gain margin [dB], continuous, lower", "not stated", mg["cont_lower_gm"],
-             "L(0) < 0 (unstable pole): gain may drop by this much"),
-        _row("gain margin [dB] (IV), sampled, upper", paper.LEAD_GAIN_MARGIN_DB,
-             mg["samp_upper_gm"], f"at {mg['samp_wpc']:.2f} rad/s; the paper's value is "
-             "close to this one (see notes)"),
+        _row(
+            "lead gain K x b1 (IV)",
+            paper.LEAD_GAIN * paper.LEAD_S_NUM[0],
+            ld["k"],
+            "magnitude condition at the target; the paper's larger gain moves the "
+            "dominant poles to "
+            + ", ".join(f"{p.real:.2f}{p.imag:+.2f}j" for p in n["paper_lead_cl_poles"][:1])
+            + " (sigma 3.3, zeta 0.76): faster than specified",
+        ),
+        _row(
+            "lead 5s+10 in paper form, b1 / b0",
+            f"{paper.LEAD_S_NUM[0]:g} / {paper.LEAD_S_NUM[1]:g}",
+            f"{ld['b1']:.3f} / {ld['b0']:.3f}",
+            "same, with K = 0.0015 factored out",
+        ),
+        _row(
+            "phase margin [deg] (IV), continuous loop",
+            paper.LEAD_PHASE_MARGIN_DEG,
+            mg["cont_pm"],
+            f"at {mg['cont_wgc']:.2f} rad/s; rounding of the model",
+        ),
+        _row(
+            "phase margin [deg] (IV), sampled loop",
+            paper.LEAD_PHASE_MARGIN_DEG,
+            mg["samp_pm"],
+            "G_c(z) x ZOH(G_ol): the ZOH lag costs omega Ts/2 = 5.7 deg",
+        ),
+        _row(
+            "gain margin [dB] (IV), continuous, upper",
+            paper.LEAD_GAIN_MARGIN_DB,
+            mg["cont_upper_gm"],
+            "no phase crossover above 0: infinite",
+        ),
+        _row(
+            "gain margin [dB], continuous, lower",
+            "not stated",
+            mg["cont_lower_gm"],
+            "L(0) < 0 (unstable pole): gain may drop by this much",
+        ),
+        _row(
+            "gain margin [dB] (IV), sampled, upper",
+            paper.LEAD_GAIN_MARGIN_DB,
+            mg["samp_upper_gm"],
+            f"at {mg['samp_wpc']:.2f} rad/s; the paper's value is close to this one (see notes)",
+        ),
         _row("gain margin [dB], sampled, lower", "not stated", mg["samp_lower_gm"], "as above"),
-        _row("pole-zero matched c1 (V)", paper.LEAD_Z_NUM[0], mt["c1"], "exp(-2 Ts), exp(-10 Ts)"
-             ", DC gain kept"),
+        _row(
+            "pole-zero matched c1 (V)",
+            paper.LEAD_Z_NUM[0],
+            mt["c1"],
+            "exp(-2 Ts), exp(-10 Ts), DC gain kept",
+        ),
         _row("pole-zero matched c0 (V)", -paper.LEAD_Z_NUM[1], mt["c0"], "as above"),
         _row("pole-zero matched pole (V)", -paper.LEAD_Z_DEN[1], mt["p"], "as above"),
     ]
     fig11 = n.get("fig11_12", {})
     if fig11:
-        rows.append(_row("lap of the track with the lead (V, Fig. 11)", "completed",
-                         "completed" if fig11["lap_completed"] else "not completed",
-                         f"RMS error {fig11['lap_rms_error_px']:.1f} px"))
+        rows.append(
+            _row(
+                "lap of the track with the lead (V, Fig. 11)",
+                "completed",
+                "completed" if fig11["lap_completed"] else "not completed",
+                f"RMS error {fig11['lap_rms_error_px']:.1f} px",
+            )
+        )
         for name in ("P", "lead"):
             s = fig11[f"step_{name}"]
-            rows.append(_row(f"reference step, {name} (Fig. 12)", "qualitative",
-                             f"settling {s['settling_time_s']:.1f} s, overshoot "
-                             f"{s['overshoot_pct']:.0f} %", "lead far faster and less "
-                             "oscillatory, as the paper says"))
+            rows.append(
+                _row(
+                    f"reference step, {name} (Fig. 12)",
+                    "qualitative",
+                    f"settling {s['settling_time_s']:.1f} s, overshoot {s['overshoot_pct']:.0f} %",
+                    "lead far faster and less oscillatory, as the paper says",
+                )
+            )
     ident = []
     for plant, by_track in n["identification"].items():
         for track, r in by_track.items():
@@ -428,7 +587,8 @@ def report_markdown(n: dict, figures: list[str]) -> str:
                 f"{r['fit_percent']:.1f} | {r['paper_model_fit_percent']:.1f} | "
                 f"{_poly(r['g_ol_num'])}/{_poly(r['g_ol_den'])} | {_poly(r['g_ol_poles'])} | "
                 f"{r['max_mag_err_db']:.2f} dB / {r['max_phase_err_deg']:.1f} deg | "
-                f"{r['lead_pm_deg']:.1f} deg / {r['lead_upper_gm_db']:.1f} dB |")
+                f"{r['lead_pm_deg']:.1f} deg / {r['lead_upper_gm_db']:.1f} dB |"
+            )
     redesign = []
     for plant, by_track in n["identification"].items():
         for track, r in by_track.items():
@@ -436,7 +596,8 @@ def report_markdown(n: dict, figures: list[str]) -> str:
                 redesign.append(
                     f"| {plant} | {track} | {r['p_fastest_settling_s']:.1f} | 0.0015 "
                     f"({r['design_b1']:.3f} s + {r['design_b0']:.3f}) / "
-                    f"(s + {r['design_pole']:.3f}) |")
+                    f"(s + {r['design_pole']:.3f}) |"
+                )
     text = [
         "# Reproduction of the paper's identification and design",
         "",
@@ -565,9 +726,11 @@ def generate(out: str | Path = "results/paper", plant: str | None = None) -> lis
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of the command."""
     parser.add_argument("--out", default="results/paper", help="output folder")
-    parser.add_argument("--plant", default=None,
-                        help="plant for Figs. 3, 4, 11, 12 (amr_gym.env.PLANTS; default: the "
-                        "env's default)")
+    parser.add_argument(
+        "--plant",
+        default=None,
+        help="plant for Figs. 3, 4, 11, 12 (amr_gym.env.PLANTS; default: the env's default)",
+    )
 
 
 def main(argv: list[str] | None = None) -> int:

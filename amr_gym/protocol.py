@@ -48,9 +48,7 @@ TRAIN_TRACKS: tuple[str, ...] = tuple(f"generated-{i}" for i in range(200))
 VALIDATION_TRACKS: tuple[str, ...] = tuple(f"generated-{i}" for i in range(500, 504))
 
 #: Held-out test tracks of the leaderboard.
-TEST_TRACKS: tuple[str, ...] = ("competition",) + tuple(
-    f"generated-{i}" for i in range(1000, 1008)
-)
+TEST_TRACKS: tuple[str, ...] = ("competition",) + tuple(f"generated-{i}" for i in range(1000, 1008))
 
 #: Seeds of ``env.reset`` for every test episode.
 EVAL_SEEDS: tuple[int, ...] = (0, 1, 2, 3, 4)
@@ -98,8 +96,9 @@ class Protocol:
         object.__setattr__(self, "tracks", tuple(self.tracks))
         object.__setattr__(self, "seeds", tuple(int(s) for s in self.seeds))
         if not self.tracks or not self.seeds:
-            raise ValueError(f"a protocol needs tracks and seeds, got tracks={self.tracks}, "
-                             f"seeds={self.seeds}")
+            raise ValueError(
+                f"a protocol needs tracks and seeds, got tracks={self.tracks}, seeds={self.seeds}"
+            )
         leaked = sorted(set(self.tracks) & set(TRAIN_TRACKS))
         if leaked:
             raise ValueError(f"test tracks overlap the training split: {', '.join(leaked)}")
@@ -159,8 +158,11 @@ def split_of(track: str, splits: Sequence[tuple[str, Sequence[str]]] | None = No
     """Which split a track name belongs to: ``"train"``, ``"validation"``, ``"test"`` or
     ``"none"``.
     """
-    splits = splits or (("train", TRAIN_TRACKS), ("validation", VALIDATION_TRACKS),
-                        ("test", TEST_TRACKS))
+    splits = splits or (
+        ("train", TRAIN_TRACKS),
+        ("validation", VALIDATION_TRACKS),
+        ("test", TEST_TRACKS),
+    )
     for label, names in splits:
         if track in names:
             return label

@@ -34,8 +34,13 @@ class TopDownRenderer:
         robot_size: (length, width) of the robot's drawn body, metres.
     """
 
-    def __init__(self, track: Track, width: int = 800, margin: float = 0.5,
-                 robot_size: tuple[float, float] = (0.4, 0.35)) -> None:
+    def __init__(
+        self,
+        track: Track,
+        width: int = 800,
+        margin: float = 0.5,
+        robot_size: tuple[float, float] = (0.4, 0.35),
+    ) -> None:
         pts = np.vstack([track.left_line.xy, track.reference.xy])
         lo, hi = pts.min(axis=0) - margin, pts.max(axis=0) + margin
         self.scale = width / float(hi[0] - lo[0])
@@ -45,8 +50,9 @@ class TopDownRenderer:
         self.robot_size = robot_size
         self.background = np.full((self.height, width, 3), _FLOOR, dtype=np.uint8)
         for marking in track.markings():
-            cv2.fillPoly(self.background, [self.to_pixels(marking.polygon)], _PAINT,
-                         lineType=cv2.LINE_AA)
+            cv2.fillPoly(
+                self.background, [self.to_pixels(marking.polygon)], _PAINT, lineType=cv2.LINE_AA
+            )
         ref = self.to_pixels(track.reference.xy)
         cv2.polylines(self.background, [ref], track.closed, _REFERENCE, 1, cv2.LINE_AA)
 
@@ -57,9 +63,16 @@ class TopDownRenderer:
         v = self.height - (xy[..., 1] - self.origin[1]) * self.scale
         return np.stack([u, v], axis=-1).round().astype(np.int32)
 
-    def draw(self, pose: Pose, trail: Sequence[tuple[float, float]],
-             centroids: Sequence[float], *, footprint: np.ndarray | None = None,
-             camera_image: np.ndarray | None = None, camera_centroid=None) -> np.ndarray:
+    def draw(
+        self,
+        pose: Pose,
+        trail: Sequence[tuple[float, float]],
+        centroids: Sequence[float],
+        *,
+        footprint: np.ndarray | None = None,
+        camera_image: np.ndarray | None = None,
+        camera_centroid=None,
+    ) -> np.ndarray:
         """A frame: the robot at ``pose``, its ``trail`` of (x, y) points, and an inset plot
         of the recent ``centroids`` (pixels) against the reference.
 
@@ -75,11 +88,9 @@ class TopDownRenderer:
         """
         frame = self.background.copy()
         if len(trail) > 1:
-            cv2.polylines(frame, [self.to_pixels(np.asarray(trail))], False, _TRAIL, 2,
-                          cv2.LINE_AA)
+            cv2.polylines(frame, [self.to_pixels(np.asarray(trail))], False, _TRAIL, 2, cv2.LINE_AA)
         if footprint is not None:
-            cv2.polylines(frame, [self.to_pixels(footprint)], True, _FOOTPRINT, 1,
-                          cv2.LINE_AA)
+            cv2.polylines(frame, [self.to_pixels(footprint)], True, _FOOTPRINT, 1, cv2.LINE_AA)
         cv2.fillPoly(frame, [self.to_pixels(self._body(pose))], _ROBOT, lineType=cv2.LINE_AA)
         if camera_image is None:
             self._inset(frame, centroids)
@@ -95,40 +106,43 @@ class TopDownRenderer:
         w = min(cam_w // 2, self.width // 3)
         h = max(int(round(w * cam_h / cam_w)), 1)
         strip = np.full((h + 16, self.width, 3), _FLOOR, dtype=np.uint8)
-        strip[8:8 + h, 8:8 + w] = self._camera_panel(image, measurement, w, h)
+        strip[8 : 8 + h, 8 : 8 + w] = self._camera_panel(image, measurement, w, h)
         if self.width - w - 24 > 16:
-            self._plot(strip[8:8 + h, w + 16:self.width - 8], centroids)
+            self._plot(strip[8 : 8 + h, w + 16 : self.width - 8], centroids)
         return strip
 
     def _camera_panel(self, image: np.ndarray, measurement, w: int, h: int) -> np.ndarray:
         """The camera image resized to (w, h), the reference column and the centroid."""
         cam_w = image.shape[1]
         scale = w / cam_w
-        panel = cv2.cvtColor(cv2.resize(image, (w, h), interpolation=cv2.INTER_AREA),
-                             cv2.COLOR_GRAY2RGB)
+        panel = cv2.cvtColor(
+            cv2.resize(image, (w, h), interpolation=cv2.INTER_AREA), cv2.COLOR_GRAY2RGB
+        )
         ref_u = int(round(paper.REFERENCE_PX * scale))
         cv2.line(panel, (ref_u, 0), (ref_u, h - 1), _REFERENCE, 1)
         if measurement is not None and measurement.visible:
             u = int(round(measurement.centroid_px * scale))
             v = int(round(measurement.row_px * scale))
             cv2.drawMarker(panel, (u, v), _CENTROID, cv2.MARKER_CROSS, 10, 2)
-        cv2.putText(panel, "camera", (4, 12), cv2.FONT_HERSHEY_SIMPLEX, 0.35, _REFERENCE, 1,
-                    cv2.LINE_AA)
+        cv2.putText(
+            panel, "camera", (4, 12), cv2.FONT_HERSHEY_SIMPLEX, 0.35, _REFERENCE, 1, cv2.LINE_AA
+        )
         cv2.rectangle(panel, (0, 0), (w - 1, h - 1), _PAINT, 1)
         return panel
 
     def _body(self, pose: Pose) -> np.ndarray:
         length, width = self.robot_size
         c, s = math.cos(pose.theta), math.sin(pose.theta)
-        local = np.array([[0.6 * length, 0.0], [-0.4 * length, 0.5 * width],
-                          [-0.4 * length, -0.5 * width]])
+        local = np.array(
+            [[0.6 * length, 0.0], [-0.4 * length, 0.5 * width], [-0.4 * length, -0.5 * width]]
+        )
         rot = np.array([[c, -s], [s, c]])
         return local @ rot.T + np.array([pose.x, pose.y])
 
     def _inset(self, frame: np.ndarray, centroids: Sequence[float], samples: int = 200) -> None:
         h, w = min(120, frame.shape[0] // 3), min(260, frame.shape[1] // 3)
         x0, y0 = frame.shape[1] - w - 8, 8
-        self._plot(frame[y0:y0 + h, x0:x0 + w], centroids, samples)
+        self._plot(frame[y0 : y0 + h, x0 : x0 + w], centroids, samples)
 
     def _plot(self, panel: np.ndarray, centroids: Sequence[float], samples: int = 200) -> None:
         """The recent centroids against the reference, filling ``panel``."""
@@ -138,10 +152,11 @@ class TopDownRenderer:
         cv2.line(panel, (0, ref_v), (w - 1, ref_v), _REFERENCE, 1)
         recent = np.asarray(centroids[-samples:], dtype=np.float64)
         if recent.size > 1:
-            u = np.linspace(0, w - 1, samples)[-recent.size:]
+            u = np.linspace(0, w - 1, samples)[-recent.size :]
             v = h * (1 - np.clip(recent, 0, paper.IMAGE_WIDTH_PX) / paper.IMAGE_WIDTH_PX)
             pts = np.stack([u, v], axis=1).round().astype(np.int32)
             cv2.polylines(panel, [pts], False, _TRAIL, 1, cv2.LINE_AA)
-        cv2.putText(panel, "centroid [px]", (4, 12), cv2.FONT_HERSHEY_SIMPLEX, 0.35,
-                    _PAINT, 1, cv2.LINE_AA)
+        cv2.putText(
+            panel, "centroid [px]", (4, 12), cv2.FONT_HERSHEY_SIMPLEX, 0.35, _PAINT, 1, cv2.LINE_AA
+        )
         cv2.rectangle(panel, (0, 0), (w - 1, h - 1), _PAINT, 1)

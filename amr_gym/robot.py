@@ -48,12 +48,15 @@ def advance_arc(pose: Pose, v: float, omega: float, dt: float) -> Pose:
     theta1 = pose.theta + omega * dt
     if abs(omega * dt) < 1e-9:
         mid = pose.theta + 0.5 * omega * dt
-        return Pose(pose.x + v * dt * math.cos(mid), pose.y + v * dt * math.sin(mid),
-                    wrap_angle(theta1))
+        return Pose(
+            pose.x + v * dt * math.cos(mid), pose.y + v * dt * math.sin(mid), wrap_angle(theta1)
+        )
     r = v / omega
-    return Pose(pose.x + r * (math.sin(theta1) - math.sin(pose.theta)),
-                pose.y - r * (math.cos(theta1) - math.cos(pose.theta)),
-                wrap_angle(theta1))
+    return Pose(
+        pose.x + r * (math.sin(theta1) - math.sin(pose.theta)),
+        pose.y - r * (math.cos(theta1) - math.cos(pose.theta)),
+        wrap_angle(theta1),
+    )
 
 
 class DifferentialDrive:
@@ -65,8 +68,12 @@ class DifferentialDrive:
         substeps: physics sub-steps per control period.
     """
 
-    def __init__(self, robot: RobotParameters | None = None, ts: float = paper.TS,
-                 substeps: int = DEFAULT_SUBSTEPS) -> None:
+    def __init__(
+        self,
+        robot: RobotParameters | None = None,
+        ts: float = paper.TS,
+        substeps: int = DEFAULT_SUBSTEPS,
+    ) -> None:
         if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
             raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
         if not (math.isfinite(ts) and ts > 0):
@@ -81,8 +88,7 @@ class DifferentialDrive:
         self._mean_gap = tau / self.dt * (1.0 - self._decay)
         self.reset(Pose(0.0, 0.0, 0.0))
 
-    def reset(self, pose: Pose, v_right: float | None = None,
-              v_left: float | None = None) -> None:
+    def reset(self, pose: Pose, v_right: float | None = None, v_left: float | None = None) -> None:
         """Place the robot; wheel speeds default to the steady state of ``V_nominal``."""
         nominal = wheel_speed_target(paper.V_NOMINAL, self.robot)
         self.pose = pose
@@ -116,8 +122,10 @@ class DifferentialDrive:
                 x, y = x + v * cos(mid), y + v * sin(mid)
             else:
                 r = v / turn
-                x, y = x + r * (sin(theta + turn) - sin(theta)), y - r * (cos(theta + turn)
-                                                                        - cos(theta))
+                x, y = (
+                    x + r * (sin(theta + turn) - sin(theta)),
+                    y - r * (cos(theta + turn) - cos(theta)),
+                )
             theta += turn
             vr = target_r + (vr - target_r) * decay
             vl = target_l + (vl - target_l) * decay
@@ -146,12 +154,19 @@ class KinematicRobot:
             :meth:`TrackCamera.measure`).
     """
 
-    def __init__(self, track, robot: RobotParameters | None = None,
-                 camera: CameraParameters | None = None, ts: float = paper.TS,
-                 substeps: int = DEFAULT_SUBSTEPS, centroid_method: str = "fast") -> None:
+    def __init__(
+        self,
+        track,
+        robot: RobotParameters | None = None,
+        camera: CameraParameters | None = None,
+        ts: float = paper.TS,
+        substeps: int = DEFAULT_SUBSTEPS,
+        centroid_method: str = "fast",
+    ) -> None:
         if centroid_method not in METHODS:
-            raise ValueError(f"unknown centroid_method {centroid_method!r}: expected one of "
-                             f"{', '.join(METHODS)}")
+            raise ValueError(
+                f"unknown centroid_method {centroid_method!r}: expected one of {', '.join(METHODS)}"
+            )
         self.track = track
         self.robot = robot or RobotParameters()
         self.camera = TrackCamera(track, camera)
@@ -169,8 +184,9 @@ class KinematicRobot:
         self.drive.reset(self.track.start_pose(lateral))
         self.local = self.track.local_coordinates(self.drive.pose, near_s=self.track.start_s)
         frame = self._frame()
-        self._frames: deque = deque([frame] * (self.robot.latency_frames + 1),
-                                    maxlen=self.robot.latency_frames + 1)
+        self._frames: deque = deque(
+            [frame] * (self.robot.latency_frames + 1), maxlen=self.robot.latency_frames + 1
+        )
 
     def step(self, dv: float) -> None:
         """Apply ``dv`` volts for one control period, then take a frame."""

@@ -18,13 +18,30 @@ import numpy as np
 
 #: Columns of a per-episode row, in order.
 EPISODE_COLUMNS: tuple[str, ...] = (
-    "policy", "track", "plant", "seed", "completion", "completed", "lap_time_s",
-    "rms_error_px", "max_error_px", "rms_dv", "smoothness_dv", "steps", "return", "end",
+    "policy",
+    "track",
+    "plant",
+    "seed",
+    "completion",
+    "completed",
+    "lap_time_s",
+    "rms_error_px",
+    "max_error_px",
+    "rms_dv",
+    "smoothness_dv",
+    "steps",
+    "return",
+    "end",
 )
 
 #: Metrics averaged over episodes by :func:`aggregate`.
 METRICS: tuple[str, ...] = (
-    "completion", "completed", "lap_time_s", "rms_error_px", "max_error_px", "rms_dv",
+    "completion",
+    "completed",
+    "lap_time_s",
+    "rms_error_px",
+    "max_error_px",
+    "rms_dv",
     "smoothness_dv",
 )
 
@@ -101,8 +118,9 @@ def write_atomic(path: str | os.PathLike, text: str) -> Path:
 def to_csv(rows: Sequence[Mapping[str, object]], columns: Sequence[str]) -> str:
     """Rows as CSV text with the given columns (floats with 6 significant digits)."""
     buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=list(columns), extrasaction="ignore",
-                            lineterminator="\n")
+    writer = csv.DictWriter(
+        buf, fieldnames=list(columns), extrasaction="ignore", lineterminator="\n"
+    )
     writer.writeheader()
     for row in rows:
         writer.writerow({k: _fmt(row.get(k)) for k in columns})

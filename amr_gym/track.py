@@ -61,8 +61,11 @@ class Track:
         zebra_s: float | None = None,
         dash_length: float = 0.3,
     ) -> None:
-        for label, value in (("lane_width", lane_width), ("line_width", line_width),
-                             ("dash_length", dash_length)):
+        for label, value in (
+            ("lane_width", lane_width),
+            ("line_width", line_width),
+            ("dash_length", dash_length),
+        ):
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{label} must be a positive finite number, got {value!r}")
         self.name = name
@@ -119,8 +122,10 @@ class Track:
         half = 0.5 * self.line_width
         for kind, line in (("left_line", self.left_line), ("right_line", self.reference)):
             out += [Marking(kind, p) for p in _strips(line, half, 0.5, 0.5)]
-        out += [Marking("centre_dash", p)
-                for p in _strips(self.centre, half, self.dash_length, 2 * self.dash_length)]
+        out += [
+            Marking("centre_dash", p)
+            for p in _strips(self.centre, half, self.dash_length, 2 * self.dash_length)
+        ]
         if self.zebra_s is not None:
             out += [Marking("zebra", p) for p in self._zebra()]
         return out
@@ -135,8 +140,12 @@ class Track:
         for k in range(stripes):
             a = -0.5 * road + 2 * k * width
             c = np.array([x, y])
-            corners = [c + a * n - 0.5 * depth * t, c + (a + width) * n - 0.5 * depth * t,
-                       c + (a + width) * n + 0.5 * depth * t, c + a * n + 0.5 * depth * t]
+            corners = [
+                c + a * n - 0.5 * depth * t,
+                c + (a + width) * n - 0.5 * depth * t,
+                c + (a + width) * n + 0.5 * depth * t,
+                c + a * n + 0.5 * depth * t,
+            ]
             polys.append(np.array(corners))
         return polys
 

@@ -49,8 +49,9 @@ def competition_track(
     )
     centre = Polyline(xy, closed=True, heading=heading, curvature=kappa)
     ref_length = centre.offset(-lane_width).length
-    return Track("competition", centre, lane_width=lane_width, start_s=ref_length - 1.0,
-                 zebra_s=0.0)
+    return Track(
+        "competition", centre, lane_width=lane_width, start_s=ref_length - 1.0, zebra_s=0.0
+    )
 
 
 def oval_track(straight: float = 4.0, radius: float = 1.5, lane_width: float = 0.75) -> Track:
@@ -67,8 +68,9 @@ def straight_track(length: float = 40.0, lane_width: float = 0.75) -> Track:
     """An open straight road, for step-response experiments (Fig. 12)."""
     n = int(math.ceil(length / SAMPLE_SPACING_M)) + 1
     x = np.linspace(0.0, length, n)
-    centre = Polyline(np.stack([x, np.zeros(n)], axis=1), closed=False,
-                      heading=np.zeros(n), curvature=np.zeros(n))
+    centre = Polyline(
+        np.stack([x, np.zeros(n)], axis=1), closed=False, heading=np.zeros(n), curvature=np.zeros(n)
+    )
     return Track("straight", centre, lane_width=lane_width, start_s=1.0)
 
 

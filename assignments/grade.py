@@ -117,25 +117,43 @@ def grade_beat_lead(module: ModuleType, *, protocol=None) -> Verdict:
         controller = module.make_controller()
     except Exception as exc:  # student code may raise anything
         return _student_error(name, "make_controller()", exc)
-    kwargs = {"tracks": protocol.tracks, "seeds": protocol.seeds,
-              "env_kwargs": protocol.env_kwargs}
+    kwargs = {"tracks": protocol.tracks, "seeds": protocol.seeds, "env_kwargs": protocol.env_kwargs}
     try:
         student = scoring.aggregate(evaluate(controller, name="student", **kwargs))
     except PolicyError as exc:
         return _student_error(name, "the controller", exc)
     lead = scoring.aggregate(evaluate(LeadCompensator(), name="lead", **kwargs))
-    scores = {"student": student, "lead": lead, "episodes": len(protocol.episodes),
-              "plant": protocol.plant}
+    scores = {
+        "student": student,
+        "lead": lead,
+        "episodes": len(protocol.episodes),
+        "plant": protocol.plant,
+    }
     if student["completed"] < lead["completed"]:
-        return Verdict(name, False, f"completes {student['completed']:.0%} of the episodes, "
-                       f"the lead {lead['completed']:.0%}", scores)
+        return Verdict(
+            name,
+            False,
+            f"completes {student['completed']:.0%} of the episodes, "
+            f"the lead {lead['completed']:.0%}",
+            scores,
+        )
     if not student["rms_error_px"] < lead["rms_error_px"]:
-        return Verdict(name, False, f"RMS error {student['rms_error_px']:.2f} px is not "
-                       f"below the lead's {lead['rms_error_px']:.2f} px", scores)
-    return Verdict(name, True, f"RMS error {student['rms_error_px']:.2f} px < lead's "
-                   f"{lead['rms_error_px']:.2f} px, completing {student['completed']:.0%} "
-                   f"(lead {lead['completed']:.0%}) of {len(protocol.episodes)} held-out "
-                   "episodes", scores)
+        return Verdict(
+            name,
+            False,
+            f"RMS error {student['rms_error_px']:.2f} px is not "
+            f"below the lead's {lead['rms_error_px']:.2f} px",
+            scores,
+        )
+    return Verdict(
+        name,
+        True,
+        f"RMS error {student['rms_error_px']:.2f} px < lead's "
+        f"{lead['rms_error_px']:.2f} px, completing {student['completed']:.0%} "
+        f"(lead {lead['completed']:.0%}) of {len(protocol.episodes)} held-out "
+        "episodes",
+        scores,
+    )
 
 
 # --------------------------------------------------------------------------- reidentify
@@ -176,10 +194,12 @@ def _reidentify_reference(plant: str):
     """
     from amr_gym import identification as idn
 
-    train = idn.run_experiment(plant=plant, track="straight", seed=TRAIN_SEED,
-                               measurement_noise_px=NOISE_PX)
-    valid = idn.run_experiment(plant=plant, track="straight", seed=VALIDATION_SEED,
-                               measurement_noise_px=NOISE_PX)
+    train = idn.run_experiment(
+        plant=plant, track="straight", seed=TRAIN_SEED, measurement_noise_px=NOISE_PX
+    )
+    valid = idn.run_experiment(
+        plant=plant, track="straight", seed=VALIDATION_SEED, measurement_noise_px=NOISE_PX
+    )
     return train, valid, _validation_fit(idn.identify(train).g_ol, valid)
 
 
@@ -198,12 +218,19 @@ def grade_reidentify_noise(module: ModuleType, *, plant: str | None = None) -> V
     except Exception as exc:  # student code may raise anything
         return _student_error(name, "identify(data)", exc)
     fit = _validation_fit(g_student, valid)
-    scores = {"plant": plant, "fit_percent": fit, "reference_fit_percent": fit_ref,
-              "student_poles": np.sort_complex(g_student.poles()).tolist()}
+    scores = {
+        "plant": plant,
+        "fit_percent": fit,
+        "reference_fit_percent": fit_ref,
+        "student_poles": np.sort_complex(g_student.poles()).tolist(),
+    }
     if not fit >= fit_ref - FIT_SLACK:
-        why = ("the P loop closed around your model is unstable" if fit == -np.inf
-               else f"validation fit {fit:.1f} % is more than {FIT_SLACK:g} points below "
-               f"the reference pipeline's {fit_ref:.1f} %")
+        why = (
+            "the P loop closed around your model is unstable"
+            if fit == -np.inf
+            else f"validation fit {fit:.1f} % is more than {FIT_SLACK:g} points below "
+            f"the reference pipeline's {fit_ref:.1f} %"
+        )
         return Verdict(name, False, why, scores)
     if plant == "identified":
         from amr_gym.design import paper_plant
@@ -212,12 +239,16 @@ def grade_reidentify_noise(module: ModuleType, *, plant: str | None = None) -> V
         scores["max_mag_err_db"] = float(np.max(np.abs(mag)))
         scores["max_phase_err_deg"] = float(np.max(np.abs(ph)))
         if scores["max_mag_err_db"] > MAX_MAG_DB or scores["max_phase_err_deg"] > MAX_PHASE_DEG:
-            return Verdict(name, False, f"frequency response off the true plant by "
-                           f"{scores['max_mag_err_db']:.2f} dB / "
-                           f"{scores['max_phase_err_deg']:.1f} deg near crossover (allowed "
-                           f"{MAX_MAG_DB:g} dB / {MAX_PHASE_DEG:g} deg)", scores)
-    return Verdict(name, True, f"validation fit {fit:.1f} % (reference {fit_ref:.1f} %)",
-                   scores)
+            return Verdict(
+                name,
+                False,
+                f"frequency response off the true plant by "
+                f"{scores['max_mag_err_db']:.2f} dB / "
+                f"{scores['max_phase_err_deg']:.1f} deg near crossover (allowed "
+                f"{MAX_MAG_DB:g} dB / {MAX_PHASE_DEG:g} deg)",
+                scores,
+            )
+    return Verdict(name, True, f"validation fit {fit:.1f} % (reference {fit_ref:.1f} %)", scores)
 
 
 # --------------------------------------------------------------------------- entry point
@@ -227,8 +258,10 @@ def grade(path: str | Path, assignment: str | None = None, **options) -> Verdict
     """Grade the student file at ``path`` (assignment: its folder's name by default)."""
     assignment = assignment or Path(path).resolve().parent.name
     if assignment not in ASSIGNMENTS:
-        raise ValueError(f"unknown assignment {assignment!r}: expected one of "
-                         f"{', '.join(ASSIGNMENTS)} (pass --assignment)")
+        raise ValueError(
+            f"unknown assignment {assignment!r}: expected one of "
+            f"{', '.join(ASSIGNMENTS)} (pass --assignment)"
+        )
     try:
         module = load_student(path)
     except Exception as exc:  # a student's file may fail to import in any way

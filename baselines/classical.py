@@ -57,8 +57,10 @@ def pole_zero_match(
     if d1 != 1.0:
         raise ValueError(f"denominator must be monic (s + a0), got {tuple(den)}")
     if b1 == 0.0 or a0 <= 0.0 or b0 <= 0.0:
-        raise ValueError(f"need a first-order lead/lag with a stable pole and zero, got "
-                         f"num={tuple(num)}, den={tuple(den)}")
+        raise ValueError(
+            f"need a first-order lead/lag with a stable pole and zero, got "
+            f"num={tuple(num)}, den={tuple(den)}"
+        )
     zero = math.exp(-b0 / b1 * ts)
     pole = math.exp(-a0 * ts)
     dc_continuous = b0 / a0

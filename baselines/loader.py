@@ -34,7 +34,6 @@ import numpy as np
 
 from amr_gym import paper
 
-_DV_MAX = paper.V_MAX - paper.V_NOMINAL
 _NAMED = re.compile(r"^([A-Za-z0-9_.+-]+)=(.+)$")
 
 
@@ -90,7 +89,7 @@ class RawSB3Policy:
         self.name = name
         low = float(np.asarray(model.action_space.low).reshape(-1)[0])
         high = float(np.asarray(model.action_space.high).reshape(-1)[0])
-        self.scale = _DV_MAX if (low, high) == (-1.0, 1.0) else 1.0
+        self.scale = paper.DV_MAX if (low, high) == (-1.0, 1.0) else 1.0
 
     def reset(self) -> None:
         """Stateless (an MLP on one frame)."""
@@ -126,15 +125,18 @@ def load_entry(spec: str) -> Entry:
         try:
             controller = builtins[spec]()
         except Exception as exc:
-            raise EntryError(f"entry {spec!r}: could not be built: "
-                             f"{type(exc).__name__}: {exc}") from exc
+            raise EntryError(
+                f"entry {spec!r}: could not be built: {type(exc).__name__}: {exc}"
+            ) from exc
         return Entry(name or spec, controller, "built-in")
     if spec.endswith(".zip"):
         return _load_zip(spec, name)
     if ":" in spec:
         return _load_callable(spec, name)
-    raise EntryError(f"entry {spec!r}: expected one of {', '.join(builtins)}, "
-                     "'path/to/file.py:callable' or 'path/to/model.zip'")
+    raise EntryError(
+        f"entry {spec!r}: expected one of {', '.join(builtins)}, "
+        "'path/to/file.py:callable' or 'path/to/model.zip'"
+    )
 
 
 def _load_zip(spec: str, name: str | None) -> Entry:
@@ -147,14 +149,17 @@ def _load_zip(spec: str, name: str | None) -> Entry:
     try:
         model = load_model(path)
     except Exception as exc:
-        raise EntryError(f"entry {label!r}: {spec} is not a loadable SB3 PPO zip: "
-                         f"{type(exc).__name__}: {exc}") from exc
+        raise EntryError(
+            f"entry {label!r}: {spec} is not a loadable SB3 PPO zip: {type(exc).__name__}: {exc}"
+        ) from exc
     if getattr(model, FEATURES_ATTRIBUTE, None) is not None:
         return Entry(label, PPOPolicy(model, name=label), spec)
     if tuple(model.observation_space.shape) != (1,):
-        raise EntryError(f"entry {label!r}: model observes shape "
-                         f"{model.observation_space.shape} and carries no feature config; "
-                         "expected the raw (1,) centroid")
+        raise EntryError(
+            f"entry {label!r}: model observes shape "
+            f"{model.observation_space.shape} and carries no feature config; "
+            "expected the raw (1,) centroid"
+        )
     return Entry(label, RawSB3Policy(model, label), spec)
 
 
@@ -173,8 +178,9 @@ def _load_callable(spec: str, name: str | None) -> Entry:
         sys.modules[module_name] = module
         module_spec.loader.exec_module(module)
     except Exception as exc:
-        raise EntryError(f"entry {label!r}: importing {file_part} raised "
-                         f"{type(exc).__name__}: {exc}") from exc
+        raise EntryError(
+            f"entry {label!r}: importing {file_part} raised {type(exc).__name__}: {exc}"
+        ) from exc
     if not hasattr(module, attr):
         raise EntryError(f"entry {label!r}: {file_part} has no attribute {attr!r}")
     try:
@@ -182,8 +188,9 @@ def _load_callable(spec: str, name: str | None) -> Entry:
     except EntryError:
         raise
     except Exception as exc:
-        raise EntryError(f"entry {label!r}: building the controller raised "
-                         f"{type(exc).__name__}: {exc}") from exc
+        raise EntryError(
+            f"entry {label!r}: building the controller raised {type(exc).__name__}: {exc}"
+        ) from exc
     return Entry(label, controller, spec)
 
 
@@ -193,12 +200,16 @@ def _as_controller(obj, label: str, depth: int = 0):
     if inspect.isclass(obj):
         return _as_controller(obj(), label, depth + 1)
     if callable(obj):
-        required = [p for p in inspect.signature(obj).parameters.values()
-                    if p.default is p.empty and p.kind in (p.POSITIONAL_ONLY,
-                                                           p.POSITIONAL_OR_KEYWORD)]
+        required = [
+            p
+            for p in inspect.signature(obj).parameters.values()
+            if p.default is p.empty and p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)
+        ]
         if len(required) == 1:
             return FunctionPolicy(obj, label)
         if not required and depth == 0:
             return _as_controller(obj(), label, depth + 1)
-    raise EntryError(f"entry {label!r}: {type(obj).__name__} object is neither a "
-                     "controller (reset/act), a class, a factory nor a function of obs")
+    raise EntryError(
+        f"entry {label!r}: {type(obj).__name__} object is neither a "
+        "controller (reset/act), a class, a factory nor a function of obs"
+    )

@@ -52,7 +52,6 @@ from amr_gym import paper
 from amr_gym.plant import identified_state_space
 
 #: Largest |dV| the env applies (``V_max - V_nominal``); the controller clips to it.
-_DV_MAX = paper.V_MAX - paper.V_NOMINAL
 
 
 @dataclass(frozen=True)
@@ -94,8 +93,10 @@ def desired_poles(
     at ``-alpha omega``, mapped by ``z = exp(s ts)``.
     """
     if not (omega > 0 and 0 < zeta < 1 and alpha > 0):
-        raise ValueError(f"need omega > 0, 0 < zeta < 1, alpha > 0; got omega={omega!r}, "
-                         f"zeta={zeta!r}, alpha={alpha!r}")
+        raise ValueError(
+            f"need omega > 0, 0 < zeta < 1, alpha > 0; got omega={omega!r}, "
+            f"zeta={zeta!r}, alpha={alpha!r}"
+        )
     wd = omega * math.sqrt(1.0 - zeta * zeta)
     s_pair = complex(-zeta * omega, wd)
     s = (s_pair, s_pair.conjugate(), -alpha * omega, -alpha * omega)
@@ -209,9 +210,14 @@ class PIDController:
             raise ValueError(f"observation must be finite, got {centroid!r}")
         d = self.design
         e = self.reference - centroid
-        u = ((1.0 + d.p) * self._u[0] - d.p * self._u[1]
-             + d.n2 * e + d.n1 * self._e[0] + d.n0 * self._e[1])
-        u = min(max(u, -_DV_MAX), _DV_MAX)
+        u = (
+            (1.0 + d.p) * self._u[0]
+            - d.p * self._u[1]
+            + d.n2 * e
+            + d.n1 * self._e[0]
+            + d.n0 * self._e[1]
+        )
+        u = min(max(u, -paper.DV_MAX), paper.DV_MAX)
         self._e = [e, self._e[0]]
         self._u = [u, self._u[0]]
         return np.array([u], dtype=np.float32)

@@ -36,7 +36,6 @@ import numpy as np
 from amr_gym import paper
 
 _HALF_WIDTH = paper.IMAGE_WIDTH_PX / 2
-_DV_MAX = paper.V_MAX - paper.V_NOMINAL
 
 #: Name of the attribute of a saved SB3 model that carries its :class:`FeatureConfig`.
 FEATURES_ATTRIBUTE = "amr_features"
@@ -58,15 +57,16 @@ class FeatureConfig:
     integral_decay: float | None = None
 
     def __post_init__(self) -> None:
-        if isinstance(self.history, bool) or not isinstance(self.history, int) or \
-                self.history < 1:
+        if isinstance(self.history, bool) or not isinstance(self.history, int) or self.history < 1:
             raise ValueError(f"history must be an integer >= 1, got {self.history!r}")
-        if not (math.isfinite(self.action_limit_v) and 0 < self.action_limit_v <= _DV_MAX):
-            raise ValueError(f"action_limit_v must be in (0, {_DV_MAX}], got "
-                             f"{self.action_limit_v!r}")
+        if not (math.isfinite(self.action_limit_v) and 0 < self.action_limit_v <= paper.DV_MAX):
+            raise ValueError(
+                f"action_limit_v must be in (0, {paper.DV_MAX}], got {self.action_limit_v!r}"
+            )
         if self.integral_decay is not None and not 0.0 <= self.integral_decay < 1.0:
-            raise ValueError(f"integral_decay must be None or in [0, 1), got "
-                             f"{self.integral_decay!r}")
+            raise ValueError(
+                f"integral_decay must be None or in [0, 1), got {self.integral_decay!r}"
+            )
 
     @property
     def size(self) -> int:
@@ -142,20 +142,25 @@ class PPOPolicy:
         name: the entry's name in result rows.
     """
 
-    def __init__(self, model: Any, features: FeatureConfig | None = None,
-                 name: str = "PPO") -> None:
+    def __init__(
+        self, model: Any, features: FeatureConfig | None = None, name: str = "PPO"
+    ) -> None:
         if isinstance(model, (str, Path)):
             model = load_model(model)
         if features is None:
             stored = getattr(model, FEATURES_ATTRIBUTE, None)
             if stored is None:
-                raise ValueError("the model carries no feature config (attribute "
-                                 f"{FEATURES_ATTRIBUTE!r}): pass features=")
+                raise ValueError(
+                    "the model carries no feature config (attribute "
+                    f"{FEATURES_ATTRIBUTE!r}): pass features="
+                )
             features = FeatureConfig.from_dict(stored)
         expected = (features.size,)
         if tuple(model.observation_space.shape) != expected:
-            raise ValueError(f"model observes shape {model.observation_space.shape}, the "
-                             f"features have shape {expected}")
+            raise ValueError(
+                f"model observes shape {model.observation_space.shape}, the "
+                f"features have shape {expected}"
+            )
         self.model = model
         self.features = PolicyFeatures(features)
         self.name = name

@@ -91,10 +91,10 @@ def breakdown(kinematic_rate: float, calls: int = 3000) -> dict[str, float]:
 
     parts = {
         "Track.local_coordinates (geometry.py)": per_call(
-            lambda: track.local_coordinates(pose, near_s=local.s)),
+            lambda: track.local_coordinates(pose, near_s=local.s)
+        ),
         "camera fast path": per_call(lambda: cam.measure(pose, local.s, local.lateral)),
-        "camera raster path": per_call(
-            lambda: cam.measure(pose, local.s, local.lateral, "raster")),
+        "camera raster path": per_call(lambda: cam.measure(pose, local.s, local.lateral, "raster")),
         "camera image (80 x 60)": per_call(lambda: cam.image(pose, (80, 60))),
         f"{sim.drive.substeps} physics sub-steps": per_call(lambda: sim.drive.step(0.0)),
     }
@@ -115,16 +115,24 @@ def main(argv: list[str] | None = None) -> int:
         ("CartPole-v1", gym.make("CartPole-v1"), lambda obs, info: 0),
         ("identified", gym.make("AMRTrack-v0", plant="identified"), lead_policy()),
         ("kinematic fast", gym.make("AMRTrack-v0"), lead_policy()),
-        ("kinematic raster", gym.make("AMRTrack-v0", centroid_method="raster"),
-         lead_policy()),
+        ("kinematic raster", gym.make("AMRTrack-v0", centroid_method="raster"), lead_policy()),
         ("kinematic image obs", gym.make("AMRTrack-v0", obs_mode="image"), lead_policy()),
     ]
     for n in (100, 100_000):
-        cases.append((f"kinematic fast, oval of {n} points",
-                      gym.make("AMRTrack-v0", track=resampled_oval(n)), lead_policy()))
-        cases.append((f"identified, oval of {n} points",
-                      gym.make("AMRTrack-v0", plant="identified", track=resampled_oval(n)),
-                      lead_policy()))
+        cases.append(
+            (
+                f"kinematic fast, oval of {n} points",
+                gym.make("AMRTrack-v0", track=resampled_oval(n)),
+                lead_policy(),
+            )
+        )
+        cases.append(
+            (
+                f"identified, oval of {n} points",
+                gym.make("AMRTrack-v0", plant="identified", track=resampled_oval(n)),
+                lead_policy(),
+            )
+        )
     results = {}
     for name, env, policy in cases:
         results[name] = steps_per_second(env, policy, args.steps, args.repeats)
@@ -152,8 +160,13 @@ def main(argv: list[str] | None = None) -> int:
             ok = rate >= RASTER_TARGET
             target = f">= {RASTER_TARGET:.0f} steps/s: {'met' if ok else 'NOT met'}"
         lines.append(f"| {name} | {rate:.0f} | {rate / cart:.3f} | {target} |")
-    lines += ["", "Where a kinematic step goes (microseconds per call, same run):", "",
-              "| part | us |", "|---|---|"]
+    lines += [
+        "",
+        "Where a kinematic step goes (microseconds per call, same run):",
+        "",
+        "| part | us |",
+        "|---|---|",
+    ]
     for part, us in breakdown(results["kinematic fast"]).items():
         lines.append(f"| {part} | {us:.1f} |")
     small = results["kinematic fast, oval of 100 points"]

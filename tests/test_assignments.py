@@ -15,8 +15,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def load_grader():
-    spec = importlib.util.spec_from_file_location("assignments_grade",
-                                                  ROOT / "assignments" / "grade.py")
+    spec = importlib.util.spec_from_file_location(
+        "assignments_grade", ROOT / "assignments" / "grade.py"
+    )
     module = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = module  # dataclasses look their module up there
     spec.loader.exec_module(module)
@@ -73,20 +74,28 @@ def test_beat_lead_passes_a_better_controller(grader, tmp_path):
 
 
 def test_beat_lead_fails_the_p_controller(grader, tmp_path):
-    text = "from baselines.classical import PController\ndef make_controller():\n" \
-           "    return PController()\n"
+    text = (
+        "from baselines.classical import PController\ndef make_controller():\n"
+        "    return PController()\n"
+    )
     v = grader.grade(write(tmp_path, "beat_lead", text), protocol=TINY)
     assert not v.passed and "completes 50% of the episodes" in v.reason
 
 
-@pytest.mark.parametrize("text, match", [
-    ("def make_controller():\n    raise RuntimeError('oops')\n", "RuntimeError: oops"),
-    ("x = 1\n", "no make_controller"),
-    ("import numpy as np\nclass C:\n    def reset(self): pass\n"
-     "    def act(self, obs): return np.array([np.nan])\n"
-     "def make_controller():\n    return C()\n", "non-finite action"),
-    ("def make_controller(:\n", "SyntaxError"),
-])
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ("def make_controller():\n    raise RuntimeError('oops')\n", "RuntimeError: oops"),
+        ("x = 1\n", "no make_controller"),
+        (
+            "import numpy as np\nclass C:\n    def reset(self): pass\n"
+            "    def act(self, obs): return np.array([np.nan])\n"
+            "def make_controller():\n    return C()\n",
+            "non-finite action",
+        ),
+        ("def make_controller(:\n", "SyntaxError"),
+    ],
+)
 def test_beat_lead_reports_broken_student_code(grader, tmp_path, text, match):
     v = grader.grade(write(tmp_path, "beat_lead", text), protocol=TINY)
     assert v.error and v.exit_code == 2 and match in v.reason
@@ -94,15 +103,16 @@ def test_beat_lead_reports_broken_student_code(grader, tmp_path, text, match):
 
 def test_reidentify_template_fails_with_noise(grader):
     # Least-squares ARX on closed-loop data with noise is biased: the template fails.
-    v = grader.grade(ROOT / "assignments" / "reidentify_noise" / "student.py",
-                     plant="identified")
+    v = grader.grade(ROOT / "assignments" / "reidentify_noise" / "student.py", plant="identified")
     assert not v.passed and not v.error
     assert "below the reference pipeline" in v.reason or "unstable" in v.reason
 
 
 def test_reidentify_passes_the_armax_pipeline(grader, tmp_path):
-    text = ("from amr_gym.identification import identify as pipeline\n"
-            "def identify(data):\n    return pipeline(data).g_ol\n")
+    text = (
+        "from amr_gym.identification import identify as pipeline\n"
+        "def identify(data):\n    return pipeline(data).g_ol\n"
+    )
     v = grader.grade(write(tmp_path, "reidentify_noise", text), plant="identified")
     assert v.passed, v.line()
     assert v.scores["max_mag_err_db"] < 1.0
@@ -117,9 +127,13 @@ def test_reidentify_fails_a_wrong_model(grader, tmp_path):
 
 def test_grade_command_line_prints_a_verdict(tmp_path):
     path = write(tmp_path, "anything", "x = 1\n")
-    run = subprocess.run([sys.executable, "-m", "assignments.grade", str(path),
-                          "--assignment", "beat_lead"], cwd=ROOT, capture_output=True,
-                         text=True, check=False)
+    run = subprocess.run(
+        [sys.executable, "-m", "assignments.grade", str(path), "--assignment", "beat_lead"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     assert run.returncode == 2
     assert "VERDICT: ERROR (beat_lead): the file defines no make_controller()" in run.stdout
 

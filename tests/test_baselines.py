@@ -59,10 +59,13 @@ def test_controllers_follow_the_protocol_and_reset():
         assert_allclose(first, again)
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"p": 1.5}, "pole p must lie inside the unit circle"),
-    ({"gain": float("nan")}, "gain must be finite"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"p": 1.5}, "pole p must lie inside the unit circle"),
+        ({"gain": float("nan")}, "gain must be finite"),
+    ],
+)
 def test_lead_rejects_bad_coefficients(kwargs, match):
     with pytest.raises(ValueError, match=match):
         LeadCompensator(**kwargs)

@@ -43,8 +43,7 @@ def test_calibration_reproduces_the_defaults():
     # The chosen fit is the best one, and its look-ahead is what the camera sees.
     assert result.chosen.cost == min(f.cost for f in result.fits)
     c_e, c_psi = cal.camera_sensitivities(result.camera)
-    assert_allclose(c_psi / c_e, result.chosen.lookahead_time * robot.nominal_speed,
-                    rtol=1e-4)
+    assert_allclose(c_psi / c_e, result.chosen.lookahead_time * robot.nominal_speed, rtol=1e-4)
 
 
 def test_linearisation_structure_matches_its_physics():
@@ -53,8 +52,7 @@ def test_linearisation_structure_matches_its_physics():
     robot = RobotParameters()
     c_e, c_psi = cal.camera_sensitivities()
     sys = cal.kinematic_tf(robot)
-    assert_allclose(sorted(np.real(sys.poles())), [-1 / robot.motor_time_constant, 0, 0],
-                    atol=1e-9)
+    assert_allclose(sorted(np.real(sys.poles())), [-1 / robot.motor_time_constant, 0, 0], atol=1e-9)
     assert_allclose(sys.zeros(), [-c_e * robot.nominal_speed / c_psi])
     w = np.array([1e5])
     hf = cal.response(sys, w) * (1j * w) ** 2
@@ -63,10 +61,8 @@ def test_linearisation_structure_matches_its_physics():
 
 def test_nonlinear_plant_follows_its_linearisation_in_the_step_experiment():
     """The env's reference-step response equals the discrete linear loop's prediction."""
-    lead_z = paper.LEAD_GAIN * control.tf(list(paper.LEAD_Z_NUM), list(paper.LEAD_Z_DEN),
-                                          paper.TS)
-    t, centroid, reference, _ = experiments.reference_step(LeadCompensator(),
-                                                           plant="kinematic")
+    lead_z = paper.LEAD_GAIN * control.tf(list(paper.LEAD_Z_NUM), list(paper.LEAD_Z_DEN), paper.TS)
+    t, centroid, reference, _ = experiments.reference_step(LeadCompensator(), plant="kinematic")
     linear = cal.linear_closed_loop(lead_z, t, reference)
     assert np.max(np.abs(centroid - linear)) < 0.5
 

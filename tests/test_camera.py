@@ -112,8 +112,14 @@ def test_other_markings_do_not_bias_the_centroid_but_threshold_sees_them():
     """At the zebra crossing of ``competition`` the followed line's centroid is the same as
     on a road without the zebra; thresholding the whole image is pulled towards it."""
     track = make_track("competition")
-    no_zebra = Track("plain", track.centre, lane_width=track.lane_width,
-                     line_width=track.line_width, start_s=track.start_s, zebra_s=None)
+    no_zebra = Track(
+        "plain",
+        track.centre,
+        lane_width=track.lane_width,
+        line_width=track.line_width,
+        start_s=track.start_s,
+        zebra_s=None,
+    )
     s = track.start_s + 0.5  # the zebra is 1 m ahead of the start
     pose = track.reference.pose_at(s)
     fast = TrackCamera(track).measure(pose, s)
@@ -150,11 +156,14 @@ def test_work_per_frame_does_not_depend_on_track_sampling():
     assert len(polys[0]) == len(polys[1])
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"tilt": 0.1}, "tilt must lie in"),
-    ({"focal_px": -1.0}, "focal_px must be a positive"),
-    ({"width_px": 8}, "width_px must be an integer >= 16"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"tilt": 0.1}, "tilt must lie in"),
+        ({"focal_px": -1.0}, "focal_px must be a positive"),
+        ({"width_px": 8}, "width_px must be an integer >= 16"),
+    ],
+)
 def test_bad_camera_parameters(kwargs, match):
     with pytest.raises(ValueError, match=match):
         CameraParameters(**kwargs)

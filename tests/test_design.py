@@ -82,13 +82,16 @@ def test_lead_design_places_the_target_pole_and_matches_paper_zero_and_pole():
 def test_paper_lead_loop_poles():
     # Independent: numpy roots of the characteristic polynomial
     # (s + 10)(A2 s^2 + A1 s + A0) + 0.0015 B0 (5 s + 10).
-    char = np.polyadd(np.polymul([1.0, 10.0], paper.G_OL_DEN),
-                      paper.LEAD_GAIN * B0 * np.array(paper.LEAD_S_NUM))
+    char = np.polyadd(
+        np.polymul([1.0, 10.0], paper.G_OL_DEN), paper.LEAD_GAIN * B0 * np.array(paper.LEAD_S_NUM)
+    )
     expected = np.sort_complex(np.roots(char))
-    assert_allclose(np.sort_complex(design.closed_loop_poles(design.paper_lead())), expected,
-                    rtol=1e-9)
-    assert_allclose(np.sort_complex(expected), [-3.8847, -3.2613 - 2.8325j,
-                                                -3.2613 + 2.8325j], atol=1e-4)
+    assert_allclose(
+        np.sort_complex(design.closed_loop_poles(design.paper_lead())), expected, rtol=1e-9
+    )
+    assert_allclose(
+        np.sort_complex(expected), [-3.8847, -3.2613 - 2.8325j, -3.2613 + 2.8325j], atol=1e-4
+    )
     assert np.all(expected.real < 0)
 
 
@@ -122,10 +125,8 @@ def test_lower_gain_margin_is_the_dc_gain():
     # the gain may drop by 1 / |L(0)|: -18.96 dB, for both loops (ZOH keeps DC gain).
     dc = paper.LEAD_GAIN * B0 / A0
     assert dc < 0
-    assert_allclose(design.margins(continuous_loop()).lower_gm_db, -20 * math.log10(-dc),
-                    atol=1e-6)
-    assert_allclose(design.margins(sampled_loop()).lower_gm_db, -20 * math.log10(-dc),
-                    atol=0.02)
+    assert_allclose(design.margins(continuous_loop()).lower_gm_db, -20 * math.log10(-dc), atol=1e-6)
+    assert_allclose(design.margins(sampled_loop()).lower_gm_db, -20 * math.log10(-dc), atol=0.02)
 
 
 def test_sampled_margins():
@@ -139,8 +140,11 @@ def test_sampled_margins():
     assert_allclose(m.pm_deg, 180.0 + _phase_deg(loop, wgc), atol=1e-3)
     # Values: GM 18.24 dB at 16.68 rad/s, PM 41.0 deg. The paper's 16.7 dB is matched only
     # within 1.6 dB (see results/paper/README.md); 16.68 is the crossover in rad/s.
-    assert_allclose([m.upper_gm_db, float(np.max(m.phase_crossovers)), m.pm_deg],
-                    [18.24, 16.68, 41.02], atol=0.01)
+    assert_allclose(
+        [m.upper_gm_db, float(np.max(m.phase_crossovers)), m.pm_deg],
+        [18.24, 16.68, 41.02],
+        atol=0.01,
+    )
     assert_allclose(m.upper_gm_db, paper.LEAD_GAIN_MARGIN_DB, atol=1.6)
 
 
@@ -184,13 +188,26 @@ def test_reproduction_table_covers_every_number_of_the_paper():
 
     numbers = paper_figures.compute_numbers([])
     text = paper_figures.report_markdown(numbers, [])
-    for value in ("0.05", "0.0015", "1.5", "320 / 160", "15", "0.5, 0.7", "46.9", "16.7",
-                  "4.135", "3.741", "0.6065", "5.446/[0.001, 0.0004073, -0.0009205]"):
+    for value in (
+        "0.05",
+        "0.0015",
+        "1.5",
+        "320 / 160",
+        "15",
+        "0.5, 0.7",
+        "46.9",
+        "16.7",
+        "4.135",
+        "3.741",
+        "0.6065",
+        "5.446/[0.001, 0.0004073, -0.0009205]",
+    ):
         assert f"| {value} |" in text, value
     assert "0.01347" in text and "1.969" in text and "0.9798" in text
     assert_allclose(numbers["margins"]["cont_pm"], 47.14, atol=0.01)
-    assert_allclose([numbers["matched"][k] for k in ("c1", "c0", "p")],
-                    [4.1347, 3.7412, 0.6065], atol=1e-4)
+    assert_allclose(
+        [numbers["matched"][k] for k in ("c1", "c0", "p")], [4.1347, 3.7412, 0.6065], atol=1e-4
+    )
 
 
 @pytest.mark.slow

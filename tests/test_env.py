@@ -78,8 +78,9 @@ def _rollout(env, seed, steps, action_seed):
 
 
 def _noisy_env():
-    return gym.make("AMRTrack-v0", plant=PLANT, track="oval", start_offset_px=40.0,
-                    measurement_noise_px=3.0)
+    return gym.make(
+        "AMRTrack-v0", plant=PLANT, track="oval", start_offset_px=40.0, measurement_noise_px=3.0
+    )
 
 
 def test_same_seed_same_rollout_across_a_reset():
@@ -175,12 +176,15 @@ def test_out_of_range_actions_are_clipped():
     assert DV_MAX == paper.V_MAX - paper.V_NOMINAL
 
 
-@pytest.mark.parametrize("action, match", [
-    (np.array([np.nan], np.float32), "action must be finite, got nan"),
-    (np.array([np.inf], np.float32), "action must be finite, got inf"),
-    (np.zeros(2, np.float32), r"shape \(1,\).*got shape \(2,\)"),
-    (np.zeros((1, 1), np.float32), r"got shape \(1, 1\)"),
-])
+@pytest.mark.parametrize(
+    "action, match",
+    [
+        (np.array([np.nan], np.float32), "action must be finite, got nan"),
+        (np.array([np.inf], np.float32), "action must be finite, got inf"),
+        (np.zeros(2, np.float32), r"shape \(1,\).*got shape \(2,\)"),
+        (np.zeros((1, 1), np.float32), r"got shape \(1, 1\)"),
+    ],
+)
 def test_bad_actions_raise(action, match):
     env = gym.make("AMRTrack-v0", plant=PLANT)
     env.reset(seed=0)
@@ -188,17 +192,20 @@ def test_bad_actions_raise(action, match):
         env.step(action)
 
 
-@pytest.mark.parametrize("kwargs, error, match", [
-    ({"track": "moon"}, ValueError, "unknown track 'moon'"),
-    ({"track": 3}, TypeError, "track must be a name or a Track"),
-    ({"plant": "magic"}, ValueError, "unknown plant 'magic'"),
-    ({"laps": 0}, ValueError, "laps must be an integer >= 1, got 0"),
-    ({"laps": 1.5}, ValueError, "laps must be an integer"),
-    ({"start_offset_px": -1.0}, ValueError, r"start_offset_px must be a number in \[0.0, 160"),
-    ({"start_offset_px": 500.0}, ValueError, "start_offset_px"),
-    ({"measurement_noise_px": float("nan")}, ValueError, "measurement_noise_px"),
-    ({"render_mode": "human"}, ValueError, "unknown render_mode 'human'"),
-])
+@pytest.mark.parametrize(
+    "kwargs, error, match",
+    [
+        ({"track": "moon"}, ValueError, "unknown track 'moon'"),
+        ({"track": 3}, TypeError, "track must be a name or a Track"),
+        ({"plant": "magic"}, ValueError, "unknown plant 'magic'"),
+        ({"laps": 0}, ValueError, "laps must be an integer >= 1, got 0"),
+        ({"laps": 1.5}, ValueError, "laps must be an integer"),
+        ({"start_offset_px": -1.0}, ValueError, r"start_offset_px must be a number in \[0.0, 160"),
+        ({"start_offset_px": 500.0}, ValueError, "start_offset_px"),
+        ({"measurement_noise_px": float("nan")}, ValueError, "measurement_noise_px"),
+        ({"render_mode": "human"}, ValueError, "unknown render_mode 'human'"),
+    ],
+)
 def test_bad_keywords_raise(kwargs, error, match):
     with pytest.raises(error, match=match):
         AMRTrackEnv(**{"plant": PLANT, **kwargs})

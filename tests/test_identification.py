@@ -41,8 +41,9 @@ def test_open_loop_from_closed_loop_inverts_feedback():
     hg = idn.open_loop_from_closed_loop(g_cl, paper.K_P)
     back = ct.minreal(ct.feedback(paper.K_P * hg, 1), verbose=False)
     omega = np.linspace(0.1, 30.0, 40)
-    assert_allclose(back(np.exp(1j * omega * paper.TS)), g_cl(np.exp(1j * omega * paper.TS)),
-                    rtol=1e-9)
+    assert_allclose(
+        back(np.exp(1j * omega * paper.TS)), g_cl(np.exp(1j * omega * paper.TS)), rtol=1e-9
+    )
     # ... and the open loop is the ZOH plant itself.
     zoh = ct.c2d(paper_g_ol(), paper.TS, "zoh")
     assert_allclose(hg.den[0][0], zoh.den[0][0], rtol=1e-9)
@@ -63,8 +64,11 @@ def test_zoh_inverse_then_c2d_is_identity_on_a_delayed_model():
     hg = idn.paper_derivation((paper.G_CL_NUM[0], 0.0))["HG_ol"]
     again = ct.c2d(idn.zoh_inverse(hg), paper.TS, "zoh")
     assert_allclose(again.den[0][0], hg.den[0][0], rtol=1e-9)
-    assert_allclose(np.trim_zeros(np.round(again.num[0][0], 12), "b"),
-                    np.trim_zeros(hg.num[0][0], "b"), rtol=1e-9)
+    assert_allclose(
+        np.trim_zeros(np.round(again.num[0][0], 12), "b"),
+        np.trim_zeros(hg.num[0][0], "b"),
+        rtol=1e-9,
+    )
 
 
 def test_zoh_inverse_rejects_a_negative_real_pole():
@@ -106,8 +110,14 @@ def simulate_armax(a, b, c, n, rng, sigma=0.5):
     e = rng.normal(0.0, sigma, n)
     y = np.zeros(n)
     for t in range(3, n):
-        y[t] = (-a[1] * y[t - 1] - a[2] * y[t - 2] + b[0] * u[t - 1] + b[1] * u[t - 2]
-                + e[t] + c[1] * e[t - 1])
+        y[t] = (
+            -a[1] * y[t - 1]
+            - a[2] * y[t - 2]
+            + b[0] * u[t - 1]
+            + b[1] * u[t - 2]
+            + e[t]
+            + c[1] * e[t - 1]
+        )
     return y, u
 
 
@@ -165,8 +175,7 @@ def test_pipeline_recovers_the_identified_plant_from_the_env():
     truth = true_closed_loop()
     assert_allclose(res.g_cl.den[0][0], truth.den[0][0], atol=1e-4)
     assert_allclose(res.g_cl.num[0][0], truth.num[0][0], rtol=1e-2)
-    assert_allclose(np.sort(res.g_ol.poles().real), np.sort(paper_g_ol().poles().real),
-                    rtol=5e-3)
+    assert_allclose(np.sort(res.g_ol.poles().real), np.sort(paper_g_ol().poles().real), rtol=5e-3)
     assert res.fit_percent > 99.0
 
 
@@ -174,8 +183,9 @@ def test_pipeline_recovers_the_identified_plant_from_the_env():
 def test_pipeline_with_noise_stays_near_crossover():
     # 1 px camera noise (the protocol's), straight track: the identified G_ol must stay
     # within 1 dB / 5 deg of the truth over 1-8 rad/s (the crossover band).
-    data = idn.run_experiment(plant="identified", track="straight", seed=1,
-                              measurement_noise_px=1.0)
+    data = idn.run_experiment(
+        plant="identified", track="straight", seed=1, measurement_noise_px=1.0
+    )
     res = idn.identify(data)
     mag, ph = idn.frequency_mismatch(res.g_ol, paper_g_ol(), np.linspace(1.0, 8.0, 30))
     assert np.max(np.abs(mag)) < 1.0
@@ -211,8 +221,9 @@ def test_unfiltered_fit_on_curves_is_biased():
 
 
 def test_identify_refuses_an_experiment_that_lost_the_line():
-    data = idn.run_experiment(plant="identified", track="straight", seed=0,
-                              excitation=np.full(400, 150.0))
+    data = idn.run_experiment(
+        plant="identified", track="straight", seed=0, excitation=np.full(400, 150.0)
+    )
     assert not data.completed
     with pytest.raises(ValueError, match="lost the line"):
         idn.identify(data)

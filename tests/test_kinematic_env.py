@@ -57,10 +57,13 @@ def test_same_info_keys_as_the_identified_plant():
     assert set(kin) == set(ident)
 
 
-@pytest.mark.parametrize("track, obs_mode", [
-    *[(t, "centroid") for t in (*BUILTIN_TRACKS, "generated-5")],
-    *[(t, "image") for t in BUILTIN_TRACKS],
-])
+@pytest.mark.parametrize(
+    "track, obs_mode",
+    [
+        *[(t, "centroid") for t in (*BUILTIN_TRACKS, "generated-5")],
+        *[(t, "image") for t in BUILTIN_TRACKS],
+    ],
+)
 def test_obs_in_space_and_finite_over_full_episodes(track, obs_mode):
     env = gym.make("AMRTrack-v0", track=track, obs_mode=obs_mode, start_offset_px=30.0)
     controller = _LeadOnInfo()
@@ -119,8 +122,7 @@ def test_sb3_cnn_policy_accepts_the_image():
 
 def test_same_seed_same_rollout_and_pickle_round_trip():
     def make():
-        return gym.make("AMRTrack-v0", track="oval", start_offset_px=40.0,
-                        measurement_noise_px=2.0)
+        return gym.make("AMRTrack-v0", track="oval", start_offset_px=40.0, measurement_noise_px=2.0)
 
     a, b = make(), make()
     obs_a, _ = a.reset(seed=7)
@@ -161,8 +163,7 @@ def test_p_loses_the_line_and_lead_completes_under_the_papers_image_processing()
 
 def test_raster_path_drives_like_the_fast_path():
     fast = gym.make("AMRTrack-v0", track="oval", max_episode_steps=200)
-    raster = gym.make("AMRTrack-v0", track="oval", max_episode_steps=200,
-                      centroid_method="raster")
+    raster = gym.make("AMRTrack-v0", track="oval", max_episode_steps=200, centroid_method="raster")
     a = run_episode(LeadCompensator(), fast, seed=0)
     b = run_episode(LeadCompensator(), raster, seed=0)
     assert np.max(np.abs(a.centroid_px - b.centroid_px)) < 1.5
@@ -178,7 +179,7 @@ def test_render_shows_track_robot_and_camera_inset():
     assert frame.shape[0] > renderer.height  # the panel below the map
     cam = env.unwrapped.sim.image()
     h = (renderer.width // 3) * cam.shape[0] // cam.shape[1]
-    panel = frame[renderer.height + 8:renderer.height + 8 + h, 8:8 + renderer.width // 3]
+    panel = frame[renderer.height + 8 : renderer.height + 8 + h, 8 : 8 + renderer.width // 3]
     assert panel.std() > 20  # the camera image, with its line, is there
     for _ in range(30):
         env.step(np.zeros(1, np.float32))
@@ -193,12 +194,15 @@ def test_record_video_writes_a_file(tmp_path):
     assert path.exists() and path.stat().st_size > 1000
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"obs_mode": "rgb"}, "unknown obs_mode 'rgb'"),
-    ({"obs_mode": "image", "plant": "identified"}, "obs_mode='image' needs plant"),
-    ({"centroid_method": "magic"}, "unknown centroid_method 'magic'"),
-    ({"physics_substeps": 0}, "physics_substeps must be an integer >= 1"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"obs_mode": "rgb"}, "unknown obs_mode 'rgb'"),
+        ({"obs_mode": "image", "plant": "identified"}, "obs_mode='image' needs plant"),
+        ({"centroid_method": "magic"}, "unknown centroid_method 'magic'"),
+        ({"physics_substeps": 0}, "physics_substeps must be an integer >= 1"),
+    ],
+)
 def test_bad_arguments(kwargs, match):
     with pytest.raises(ValueError, match=match):
         AMRTrackEnv(**kwargs)
@@ -206,8 +210,7 @@ def test_bad_arguments(kwargs, match):
 
 def test_substeps_change_little():
     def centroids(n):
-        env = gym.make("AMRTrack-v0", track="oval", physics_substeps=n,
-                       max_episode_steps=300)
+        env = gym.make("AMRTrack-v0", track="oval", physics_substeps=n, max_episode_steps=300)
         return run_episode(LeadCompensator(), env, seed=0).centroid_px
 
     assert_allclose(centroids(5), centroids(20), atol=0.05)

@@ -27,7 +27,7 @@ from amr_gym.protocol import (
 
 RESULTS = Path(__file__).resolve().parent.parent / "results"
 
-BROKEN = textwrap.dedent('''
+BROKEN = textwrap.dedent("""
     import numpy as np
 
     def raises(obs):
@@ -41,7 +41,7 @@ BROKEN = textwrap.dedent('''
 
     def good(obs):
         return np.array([0.0015 * (160.0 - float(obs[0]))], dtype=np.float32)
-''')
+""")
 
 
 def test_split_is_disjoint_and_fixed():
@@ -75,8 +75,15 @@ def tiny_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("board")
     path = out / "broken.py"
     path.write_text(BROKEN)
-    specs = ["P", "lead", f"{path}:raises", f"{path}:nan", f"{path}:wrong_shape",
-             f"{path}:good", f"{path}:absent"]
+    specs = [
+        "P",
+        "lead",
+        f"{path}:raises",
+        f"{path}:nan",
+        f"{path}:wrong_shape",
+        f"{path}:good",
+        f"{path}:absent",
+    ]
     return out, leaderboard.run(specs, tiny_protocol(), out, progress=False)
 
 
@@ -91,8 +98,11 @@ def test_rows_record_versions_and_seeds(tiny_run):
     summary = list(csv.DictReader((out / "leaderboard.csv").open()))
     lead = next(r for r in summary if r["policy"] == "lead")
     assert float(lead["effort_vs_lead"]) == pytest.approx(1.0)
-    assert float(lead["rms_error_px_lo"]) <= float(lead["rms_error_px"]) <= \
-        float(lead["rms_error_px_hi"])
+    assert (
+        float(lead["rms_error_px_lo"])
+        <= float(lead["rms_error_px"])
+        <= float(lead["rms_error_px_hi"])
+    )
     assert lead["seeds"] == "0" and lead["tracks"] == " ".join(TEST_TRACKS[:2])
     assert (out / "leaderboard.png").stat().st_size > 1000
 
@@ -127,11 +137,13 @@ def test_reproduces_the_stored_p_and_lead_rows():
     plant = stored[0]["plant"]
     protocol = tiny_protocol(plant=plant)
     fresh = leaderboard.run(["P", "lead"], protocol, None, progress=False).rows
-    fresh_rows = list(csv.DictReader(scoring.to_csv(
-        fresh, leaderboard.EPISODE_FILE_COLUMNS).splitlines()))
+    fresh_rows = list(
+        csv.DictReader(scoring.to_csv(fresh, leaderboard.EPISODE_FILE_COLUMNS).splitlines())
+    )
     keys = [c for c in scoring.EPISODE_COLUMNS]
-    wanted = {(r["policy"], r["track"], r["seed"]): r for r in stored
-              if r["policy"] in ("P", "lead")}
+    wanted = {
+        (r["policy"], r["track"], r["seed"]): r for r in stored if r["policy"] in ("P", "lead")
+    }
     assert len(fresh_rows) == 4
     for row in fresh_rows:
         ref = wanted[(row["policy"], row["track"], row["seed"])]
@@ -142,10 +154,31 @@ def test_reproduces_the_stored_p_and_lead_rows():
 def test_cli_writes_files_and_fails_on_a_broken_entry(tmp_path):
     path = tmp_path / "broken.py"
     path.write_text(BROKEN)
-    code = main(["leaderboard", "--protocol", "tiny", "--no-builtins", "--no-progress",
-                 "--out", str(tmp_path / "a"), "P"])
+    code = main(
+        [
+            "leaderboard",
+            "--protocol",
+            "tiny",
+            "--no-builtins",
+            "--no-progress",
+            "--out",
+            str(tmp_path / "a"),
+            "P",
+        ]
+    )
     assert code == 0 and (tmp_path / "a" / "leaderboard.md").exists()
-    code = main(["leaderboard", "--protocol", "tiny", "--no-builtins", "--no-progress",
-                 "--out", str(tmp_path / "b"), "P", f"{path}:nan"])
+    code = main(
+        [
+            "leaderboard",
+            "--protocol",
+            "tiny",
+            "--no-builtins",
+            "--no-progress",
+            "--out",
+            str(tmp_path / "b"),
+            "P",
+            f"{path}:nan",
+        ]
+    )
     assert code == 1
     assert "| P |" in (tmp_path / "b" / "leaderboard.md").read_text()

@@ -10,7 +10,7 @@ from baselines import LeadCompensator, PController
 from baselines.loader import EntryError, FunctionPolicy, RawSB3Policy, load_entry
 from baselines.pid import PIDController
 
-USER_FILE = textwrap.dedent('''
+USER_FILE = textwrap.dedent("""
     import numpy as np
 
     class Gain:
@@ -35,7 +35,7 @@ USER_FILE = textwrap.dedent('''
 
     no_reset = NoReset()
     not_a_policy = 42
-''')
+""")
 
 
 @pytest.fixture
@@ -45,8 +45,9 @@ def user_file(tmp_path):
     return path
 
 
-@pytest.mark.parametrize("spec, cls", [("P", PController), ("lead", LeadCompensator),
-                                       ("PID", PIDController)])
+@pytest.mark.parametrize(
+    "spec, cls", [("P", PController), ("lead", LeadCompensator), ("PID", PIDController)]
+)
 def test_builtins(spec, cls):
     entry = load_entry(spec)
     assert entry.name == spec and isinstance(entry.controller, cls)
@@ -76,14 +77,17 @@ def test_user_policy_is_scored_like_the_p_controller(user_file):
         assert user[key] == ref[key]
 
 
-@pytest.mark.parametrize("spec, match", [
-    ("nope.py:policy", "no file nope.py"),
-    ("{f}:missing", "has no attribute 'missing'"),
-    ("{f}:not_a_policy", "neither a controller"),
-    ("{f}:1bad", "not a Python name"),
-    ("no_such_builtin", "expected one of P, lead, PID, PPO"),
-    ("missing.zip", "no model file missing.zip"),
-])
+@pytest.mark.parametrize(
+    "spec, match",
+    [
+        ("nope.py:policy", "no file nope.py"),
+        ("{f}:missing", "has no attribute 'missing'"),
+        ("{f}:not_a_policy", "neither a controller"),
+        ("{f}:1bad", "not a Python name"),
+        ("no_such_builtin", "expected one of P, lead, PID, PPO"),
+        ("missing.zip", "no model file missing.zip"),
+    ],
+)
 def test_bad_specs_name_the_entry(user_file, spec, match):
     with pytest.raises(EntryError, match=match):
         load_entry(spec.format(f=user_file))
@@ -107,8 +111,7 @@ def test_sb3_zips(tmp_path):
     from train.wrappers import PolicyObservation
 
     # A raw-observation model (the env as is, actions in volts).
-    raw = PPO("MlpPolicy", gym.make("AMRTrack-v0"), n_steps=64, batch_size=64, seed=0,
-              device="cpu")
+    raw = PPO("MlpPolicy", gym.make("AMRTrack-v0"), n_steps=64, batch_size=64, seed=0, device="cpu")
     raw.save(str(tmp_path / "raw.zip"))
     entry = load_entry(str(tmp_path / "raw.zip"))
     assert entry.name == "raw" and isinstance(entry.controller, RawSB3Policy)

@@ -40,8 +40,11 @@ def test_zoh_plant_matches_python_control():
     ss = control.ss(a, b[:, None], c[None, :], 0, paper.TS)
     expected = control.c2d(open_loop_tf(), paper.TS, "zoh")
     w = np.logspace(-1, 1.5, 20)
-    assert_allclose(ss.frequency_response(w).complex.ravel(),
-                    expected.frequency_response(w).complex.ravel(), rtol=1e-8)
+    assert_allclose(
+        ss.frequency_response(w).complex.ravel(),
+        expected.frequency_response(w).complex.ravel(),
+        rtol=1e-8,
+    )
 
 
 def test_curvature_voltage_holds_the_robot_on_a_curve():

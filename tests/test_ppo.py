@@ -36,11 +36,14 @@ def test_features_fill_history_and_scale():
     np.testing.assert_allclose(f.observe(np.array([160.0])), 0.0)
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"history": 0}, "history"),
-    ({"action_limit_v": 4.0}, "action_limit_v"),
-    ({"integral_decay": 1.0}, "integral_decay"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"history": 0}, "history"),
+        ({"action_limit_v": 4.0}, "action_limit_v"),
+        ({"integral_decay": 1.0}, "integral_decay"),
+    ],
+)
 def test_bad_feature_config(kwargs, match):
     with pytest.raises(ValueError, match=match):
         FeatureConfig(**kwargs)
@@ -86,12 +89,16 @@ def test_training_env_passes_the_checkers():
 
 
 def test_shaping_terms():
-    env = PolicyObservation(gym.make("AMRTrack-v0", track="straight").unwrapped,
-                            FeatureConfig(action_limit_v=1.0), error_weight=1.0,
-                            effort_weight=0.5, smoothness_weight=0.5)
+    env = PolicyObservation(
+        gym.make("AMRTrack-v0", track="straight").unwrapped,
+        FeatureConfig(action_limit_v=1.0),
+        error_weight=1.0,
+        effort_weight=0.5,
+        smoothness_weight=0.5,
+    )
     env.reset(seed=0)
     _, reward, _, _, info = env.step(np.array([0.5], dtype=np.float32))
-    expected = (-abs(info["tracking_error_px"]) / 160.0 - 0.5 * 0.25 - 0.5 * 0.25)
+    expected = -abs(info["tracking_error_px"]) / 160.0 - 0.5 * 0.25 - 0.5 * 0.25
     assert info["shaping"] == pytest.approx(expected)
     assert reward == pytest.approx(sum(info["reward_terms"].values()) + expected)
     assert info["dv"] == pytest.approx(0.5)
@@ -110,17 +117,24 @@ def test_tiny_training_saves_loads_evaluates_and_resumes(tmp_path):
     config = _tiny_config()
     summary = train_ppo.train(config, tmp_path, progress_bar=False)
     assert summary["timesteps"] == 256 and summary["wall_clock_s"] > 0
-    for name in ("model.zip", "best_model.zip", "config.json", "eval.csv", "monitor.csv",
-                 "curve.png", "summary.json"):
+    for name in (
+        "model.zip",
+        "best_model.zip",
+        "config.json",
+        "eval.csv",
+        "monitor.csv",
+        "curve.png",
+        "summary.json",
+    ):
         assert (tmp_path / name).is_file(), name
     assert train_ppo.latest_checkpoint(tmp_path)[1] == 256
-    assert json.loads((tmp_path / "config.json").read_text())["env"]["plant"] == \
-        tiny_protocol().plant
+    assert (
+        json.loads((tmp_path / "config.json").read_text())["env"]["plant"] == tiny_protocol().plant
+    )
 
     policy = PPOPolicy(tmp_path / "model.zip")
     assert policy.features.config == FeatureConfig.from_dict(config["features"])
-    rows = evaluate(policy, tracks=["straight"], seeds=[0], env_kwargs={"laps": 1},
-                    name="tiny-ppo")
+    rows = evaluate(policy, tracks=["straight"], seeds=[0], env_kwargs={"laps": 1}, name="tiny-ppo")
     assert rows[0]["policy"] == "tiny-ppo" and rows[0]["steps"] > 0
     assert np.isfinite(rows[0]["rms_error_px"])
 
@@ -171,8 +185,12 @@ def test_overrides_are_checked():
 @pytest.mark.skipif(not SHIPPED_MODEL.exists(), reason="no shipped model")
 def test_shipped_model_completes_the_competition_track():
     policy = PPOPolicy(SHIPPED_MODEL)
-    row = evaluate(policy, tracks=["competition"], seeds=[0],
-                   env_kwargs={"plant": tiny_protocol().plant, **CONDITIONS})[0]
+    row = evaluate(
+        policy,
+        tracks=["competition"],
+        seeds=[0],
+        env_kwargs={"plant": tiny_protocol().plant, **CONDITIONS},
+    )[0]
     assert row["completed"] == 1.0
     assert row["rms_error_px"] < 0.5 * paper.IMAGE_WIDTH_PX
 

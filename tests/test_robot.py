@@ -47,8 +47,11 @@ def test_equal_wheel_speeds_go_straight_v_t():
     for _ in range(steps):
         drive.step(0.0)
     d = ROBOT.nominal_speed * steps * paper.TS
-    assert_allclose([drive.pose.x, drive.pose.y, drive.pose.theta],
-                    [1.0 + d * math.cos(0.3), -2.0 + d * math.sin(0.3), 0.3], atol=1e-12)
+    assert_allclose(
+        [drive.pose.x, drive.pose.y, drive.pose.theta],
+        [1.0 + d * math.cos(0.3), -2.0 + d * math.sin(0.3), 0.3],
+        atol=1e-12,
+    )
 
 
 def test_opposite_wheel_speeds_spin_in_place():
@@ -74,8 +77,9 @@ def test_constant_unequal_speeds_trace_the_predicted_circle():
     omega = (vr - vl) / ROBOT.wheel_base
     for k in range(1, 60):
         drive.step_voltages(2.0, 1.6)
-        assert_allclose(np.hypot(drive.pose.x - centre[0], drive.pose.y - centre[1]), radius,
-                        rtol=1e-12)
+        assert_allclose(
+            np.hypot(drive.pose.x - centre[0], drive.pose.y - centre[1]), radius, rtol=1e-12
+        )
         assert_allclose(math.cos(drive.pose.theta), math.cos(omega * k * paper.TS), atol=1e-12)
 
 
@@ -87,8 +91,9 @@ def test_motor_lag_is_first_order():
     for _ in range(steps):
         drive.step(0.0)
     t = steps * paper.TS
-    assert_allclose(drive.v_right, target * (1 - math.exp(-t / ROBOT.motor_time_constant)),
-                    rtol=1e-12)
+    assert_allclose(
+        drive.v_right, target * (1 - math.exp(-t / ROBOT.motor_time_constant)), rtol=1e-12
+    )
 
 
 def _transient_pose(substeps: int) -> Pose:
@@ -130,12 +135,15 @@ def test_latency_delays_the_centroid_by_whole_frames():
         assert late.centroid_px == history[max(len(history) - 3, 0)]
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"dead_zone": 1.5}, "dead_zone must be a number in"),
-    ({"dead_zone": -0.1}, "dead_zone must be a number in"),
-    ({"motor_time_constant": 0.0}, "motor_time_constant must be a positive"),
-    ({"latency_frames": 1.0}, "latency_frames must be an integer"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"dead_zone": 1.5}, "dead_zone must be a number in"),
+        ({"dead_zone": -0.1}, "dead_zone must be a number in"),
+        ({"motor_time_constant": 0.0}, "motor_time_constant must be a positive"),
+        ({"latency_frames": 1.0}, "latency_frames must be an integer"),
+    ],
+)
 def test_bad_robot_parameters(kwargs, match):
     with pytest.raises(ValueError, match=match):
         RobotParameters(**kwargs)

@@ -15,8 +15,9 @@ from baselines import LeadCompensator
 
 
 def test_episode_metrics_against_hand_computation():
-    m = scoring.episode_metrics([3.0, -4.0], [0.1, -0.1], completion=0.5, completed=False,
-                                lap_time_s=None)
+    m = scoring.episode_metrics(
+        [3.0, -4.0], [0.1, -0.1], completion=0.5, completed=False, lap_time_s=None
+    )
     assert_allclose(m["rms_error_px"], math.sqrt(12.5))
     assert m["max_error_px"] == 4.0
     assert_allclose(m["rms_dv"], 0.1)
@@ -67,10 +68,14 @@ class _Broken:
 
 
 def test_broken_policy_error_names_the_episode():
-    with pytest.raises(PolicyError, match=r"policy 'bad' on track 'oval', seed 4, step 0: "
-                                          r"act\(\) returned shape \(2,\)"):
-        evaluate(_Broken(), tracks=["oval"], seeds=[4], name="bad",
-                 env_kwargs={"plant": "identified"})
+    with pytest.raises(
+        PolicyError,
+        match=r"policy 'bad' on track 'oval', seed 4, step 0: "
+        r"act\(\) returned shape \(2,\)",
+    ):
+        evaluate(
+            _Broken(), tracks=["oval"], seeds=[4], name="bad", env_kwargs={"plant": "identified"}
+        )
 
 
 def test_evaluation_is_deterministic_and_seeds_matter_with_noise():
@@ -82,16 +87,39 @@ def test_evaluation_is_deterministic_and_seeds_matter_with_noise():
 
 
 def test_cli_evaluate_writes_csv_and_json(tmp_path, capsys):
-    assert main(["evaluate", "--policy", "lead", "--plant", "identified", "--track", "oval",
-                 "--episodes", "2", "--out", str(tmp_path)]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--policy",
+                "lead",
+                "--plant",
+                "identified",
+                "--track",
+                "oval",
+                "--episodes",
+                "2",
+                "--out",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
     printed = capsys.readouterr().out
     assert "rms_error_px" in printed
     data = json.loads((tmp_path / "evaluate_lead.json").read_text())
+    assert data["episodes"][0]["policy"] == "lead"
     assert len(data["episodes"]) == 2 and data["mean"]["completed"] == 1.0
     lines = (tmp_path / "evaluate_lead.csv").read_text().splitlines()
     assert lines[0].split(",") == list(scoring.EPISODE_COLUMNS) and len(lines) == 3
 
 
 def test_cli_rejects_unknown_policy(tmp_path):
-    with pytest.raises(SystemExit, match="unknown policy 'pid9'"):
+    with pytest.raises(SystemExit, match="entry 'pid9': expected one of P, lead, PID, PPO"):
         main(["evaluate", "--policy", "pid9", "--out", str(tmp_path)])
+
+
+def test_cli_evaluate_takes_the_leaderboard_entries(tmp_path):
+    assert main(["evaluate", "--policy", "p", "--plant", "identified", "--out", str(tmp_path)]) == 0
+    data = json.loads((tmp_path / "evaluate_P.json").read_text())
+    assert data["episodes"][0]["end"] == "line_lost"  # Sec. V: P cannot complete the lap

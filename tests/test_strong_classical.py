@@ -48,8 +48,9 @@ def test_desired_poles_map_continuous_poles_by_exp():
     poles = desired_poles(2.5, 0.9, 2.5)
     s = np.log(np.asarray(poles)) / paper.TS
     assert_allclose(sorted(s.real), sorted([-2.25, -2.25, -6.25, -6.25]), atol=1e-9)
-    assert_allclose(sorted(np.abs(s.imag)),
-                    sorted([2.5 * math.sqrt(1 - 0.81)] * 2 + [0, 0]), atol=1e-9)
+    assert_allclose(
+        sorted(np.abs(s.imag)), sorted([2.5 * math.sqrt(1 - 0.81)] * 2 + [0, 0]), atol=1e-9
+    )
 
 
 def test_integrator_pole_and_margins():
@@ -93,11 +94,14 @@ def test_output_is_clipped_and_does_not_wind_up():
     assert min(recoveries[0]) < 0.0
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"omega": -1.0}, "omega > 0"),
-    ({"zeta": 1.0}, "0 < zeta < 1"),
-    ({"alpha": 0.0}, "alpha > 0"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"omega": -1.0}, "omega > 0"),
+        ({"zeta": 1.0}, "0 < zeta < 1"),
+        ({"alpha": 0.0}, "alpha > 0"),
+    ],
+)
 def test_bad_design_parameters_are_rejected(kwargs, match):
     with pytest.raises(ValueError, match=match):
         PIDController(**kwargs)

@@ -70,10 +70,13 @@ def test_generator_is_seeded_and_bounded():
         assert np.max(np.abs(track.centre.curvature)) <= 0.5 + 1e-9
 
 
-@pytest.mark.parametrize("bad, match", [
-    ("spaghetti", "unknown track 'spaghetti'"),
-    ("generated-x", "generated-<seed>"),
-])
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        ("spaghetti", "unknown track 'spaghetti'"),
+        ("generated-x", "generated-<seed>"),
+    ],
+)
 def test_unknown_track_names(bad, match):
     with pytest.raises(ValueError, match=match):
         make_track(bad)

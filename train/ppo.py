@@ -45,8 +45,9 @@ _CHECKPOINT = re.compile(r"^ckpt_(\d+)_steps\.zip$")
 
 
 # ----------------------------------------------------------------------------- config
-def load_config(path: str | Path = DEFAULT_CONFIG,
-                overrides: list[str] | None = None) -> dict[str, Any]:
+def load_config(
+    path: str | Path = DEFAULT_CONFIG, overrides: list[str] | None = None
+) -> dict[str, Any]:
     """A JSON config with ``key.sub=value`` overrides (values parsed as JSON, else str)."""
     config = json.loads(Path(path).read_text(encoding="utf-8"))
     for item in overrides or []:
@@ -70,8 +71,10 @@ def apply_override(config: dict[str, Any], item: str) -> None:
             raise KeyError(f"override {item!r}: no section {part!r} in the config")
         node = node[part]
     if parts[-1] not in node:
-        raise KeyError(f"override {item!r}: no key {parts[-1]!r} in section "
-                       f"{'.'.join(parts[:-1]) or 'top level'}; known: {', '.join(node)}")
+        raise KeyError(
+            f"override {item!r}: no key {parts[-1]!r} in section "
+            f"{'.'.join(parts[:-1]) or 'top level'}; known: {', '.join(node)}"
+        )
     node[parts[-1]] = value
 
 
@@ -79,8 +82,7 @@ def train_tracks(config: dict[str, Any]) -> list[str]:
     """The training tracks: the first ``env.train_tracks`` of the protocol's split."""
     n = int(config["env"]["train_tracks"])
     if not 1 <= n <= len(protocol.TRAIN_TRACKS):
-        raise ValueError(f"env.train_tracks must be in [1, {len(protocol.TRAIN_TRACKS)}], "
-                         f"got {n}")
+        raise ValueError(f"env.train_tracks must be in [1, {len(protocol.TRAIN_TRACKS)}], got {n}")
     return list(protocol.TRAIN_TRACKS[:n])
 
 
@@ -93,13 +95,16 @@ def env_kwargs(config: dict[str, Any]) -> dict[str, Any]:
 
 def training_record(config: dict[str, Any]) -> dict[str, Any]:
     """What a saved model records about its training."""
-    return {"plant": env_kwargs(config)["plant"], "seed": int(config["seed"]),
-            "env_id": protocol.ENV_ID, "protocol_version": protocol.PROTOCOL_VERSION}
+    return {
+        "plant": env_kwargs(config)["plant"],
+        "seed": int(config["seed"]),
+        "env_id": protocol.ENV_ID,
+        "protocol_version": protocol.PROTOCOL_VERSION,
+    }
 
 
 # ----------------------------------------------------------------------------- build
-def make_vec_env(config: dict[str, Any], seed: int, run_dir: Path | None,
-                 start_steps: int = 0):
+def make_vec_env(config: dict[str, Any], seed: int, run_dir: Path | None, start_steps: int = 0):
     """``n_envs`` training envs in a DummyVecEnv with a VecMonitor (episodes go to
     ``monitor.csv``, or to ``resume_<steps>.monitor.csv`` for a run resumed at
     ``start_steps``).
@@ -130,13 +135,23 @@ def make_model(config: dict[str, Any], venv, seed: int, tb_dir: str | None):
     from stable_baselines3 import PPO
 
     policy = config["policy"]
-    policy_kwargs = {"net_arch": dict(pi=list(policy["net_arch"]), vf=list(policy["net_arch"])),
-                     "log_std_init": float(policy["log_std_init"])}
+    policy_kwargs = {
+        "net_arch": dict(pi=list(policy["net_arch"]), vf=list(policy["net_arch"])),
+        "log_std_init": float(policy["log_std_init"]),
+    }
     ppo = dict(config["ppo"])
     if ppo.pop("lr_schedule", "constant") == "linear":
         ppo["learning_rate"] = _linear(float(ppo["learning_rate"]))
-    return PPO("MlpPolicy", venv, seed=seed, device="cpu", verbose=0,
-               tensorboard_log=tb_dir, policy_kwargs=policy_kwargs, **ppo)
+    return PPO(
+        "MlpPolicy",
+        venv,
+        seed=seed,
+        device="cpu",
+        verbose=0,
+        tensorboard_log=tb_dir,
+        policy_kwargs=policy_kwargs,
+        **ppo,
+    )
 
 
 def _linear(initial: float):
@@ -187,8 +202,10 @@ def _callbacks(config: dict[str, Any], run_dir: Path, features: FeatureConfig):
             # A resumed run keeps the best validation score logged before the checkpoint.
             if (run_dir / "eval.csv").exists() and (run_dir / "best_model.zip").exists():
                 with (run_dir / "eval.csv").open(encoding="utf-8") as fh:
-                    scores = [(float(r["completed"]), -float(r["rms_error_px"]))
-                              for r in csv.DictReader(fh)]
+                    scores = [
+                        (float(r["completed"]), -float(r["rms_error_px"]))
+                        for r in csv.DictReader(fh)
+                    ]
                 self.best = max(scores) if scores else None
             self.next_eval = (t // eval_every + 1) * eval_every
             self.next_ckpt = (t // ckpt_every + 1) * ckpt_every
@@ -200,8 +217,9 @@ def _callbacks(config: dict[str, Any], run_dir: Path, features: FeatureConfig):
                 self.evaluate(t)
             if t >= self.next_ckpt:
                 self.next_ckpt += ckpt_every
-                save_model(self.model, run_dir / "checkpoints" / f"ckpt_{t}_steps.zip",
-                           features, training)
+                save_model(
+                    self.model, run_dir / "checkpoints" / f"ckpt_{t}_steps.zip", features, training
+                )
             return True
 
         def evaluate(self, t: int) -> dict[str, float]:
@@ -209,8 +227,9 @@ def _callbacks(config: dict[str, Any], run_dir: Path, features: FeatureConfig):
             for key, value in row.items():
                 self.logger.record(f"eval/{key}", value)
             self.logger.dump(t)
-            append_csv(run_dir / "eval.csv", {"timesteps": t,
-                                              "wall_s": time.time() - self.t0, **row})
+            append_csv(
+                run_dir / "eval.csv", {"timesteps": t, "wall_s": time.time() - self.t0, **row}
+            )
             score = (row["completed"], -row["rms_error_px"])
             if self.best is None or score > self.best:
                 self.best = score
@@ -224,8 +243,9 @@ def validation_scores(model, features: FeatureConfig, tracks, seeds, kwargs) -> 
     """Mean completion, RMS error and RMS dV of the deterministic policy."""
     from amr_gym.evaluation import evaluate
 
-    rows = evaluate(PPOPolicy(model, features), tracks=tracks, seeds=seeds,
-                    env_kwargs=kwargs, name="PPO")
+    rows = evaluate(
+        PPOPolicy(model, features), tracks=tracks, seeds=seeds, env_kwargs=kwargs, name="PPO"
+    )
     return {
         "completed": float(np.mean([r["completed"] for r in rows])),
         "rms_error_px": float(np.mean([r["rms_error_px"] for r in rows])),
@@ -234,8 +254,9 @@ def validation_scores(model, features: FeatureConfig, tracks, seeds, kwargs) -> 
     }
 
 
-def save_model(model, path: Path, features: FeatureConfig,
-               training: dict[str, Any] | None = None) -> Path:
+def save_model(
+    model, path: Path, features: FeatureConfig, training: dict[str, Any] | None = None
+) -> Path:
     """Save with the feature config inside the zip (read back by :class:`PPOPolicy`) and,
     if given, what it was trained on (attribute ``amr_training``: plant, seed).
     """
@@ -258,8 +279,9 @@ def append_csv(path: Path, row: dict[str, Any]) -> None:
 
 
 # ----------------------------------------------------------------------------- train
-def train(config: dict[str, Any], run_dir: str | Path, *, resume: bool = False,
-          progress_bar: bool = True) -> dict[str, Any]:
+def train(
+    config: dict[str, Any], run_dir: str | Path, *, resume: bool = False, progress_bar: bool = True
+) -> dict[str, Any]:
     """Train one seed; returns the summary written to ``summary.json``."""
     import torch
 
@@ -278,8 +300,12 @@ def train(config: dict[str, Any], run_dir: str | Path, *, resume: bool = False,
     if found is not None:
         _truncate_evals(run_dir / "eval.csv", found[1])
     else:  # a fresh start clears the records of an earlier run in the same directory
-        stale = [run_dir / "eval.csv", run_dir / "best_model.zip",
-                 *run_dir.glob("resume_*.monitor.csv"), *run_dir.glob("checkpoints/ckpt_*.zip")]
+        stale = [
+            run_dir / "eval.csv",
+            run_dir / "best_model.zip",
+            *run_dir.glob("resume_*.monitor.csv"),
+            *run_dir.glob("checkpoints/ckpt_*.zip"),
+        ]
         for path in stale:
             path.unlink(missing_ok=True)
     venv = make_vec_env(config, seed, run_dir, found[1] if found is not None else 0)
@@ -299,16 +325,26 @@ def train(config: dict[str, Any], run_dir: str | Path, *, resume: bool = False,
     remaining = max(total - model.num_timesteps, 0)
     start = time.time()
     if remaining:
-        model.learn(remaining, callback=callback, progress_bar=progress_bar,
-                    reset_num_timesteps=found is None, tb_log_name="PPO")
+        model.learn(
+            remaining,
+            callback=callback,
+            progress_bar=progress_bar,
+            reset_num_timesteps=found is None,
+            tb_log_name="PPO",
+        )
     wall = time.time() - start + previous_wall
     save_model(model, run_dir / "model.zip", features, training)
     final = callback.evaluate(model.num_timesteps) if remaining else {}
     summary = {
-        "seed": seed, "plant": config["env"]["plant"], "timesteps": int(model.num_timesteps),
-        "wall_clock_s": wall, "steps_per_s": model.num_timesteps / wall if wall else math.nan,
-        "torch_threads": torch.get_num_threads(), "n_envs": int(config["n_envs"]),
-        "final_validation": final, "resumed": found is not None,
+        "seed": seed,
+        "plant": config["env"]["plant"],
+        "timesteps": int(model.num_timesteps),
+        "wall_clock_s": wall,
+        "steps_per_s": model.num_timesteps / wall if wall else math.nan,
+        "torch_threads": torch.get_num_threads(),
+        "n_envs": int(config["n_envs"]),
+        "final_validation": final,
+        "resumed": found is not None,
     }
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     plot_curve(run_dir)
@@ -331,8 +367,8 @@ def _truncate_evals(path: Path, steps: int) -> None:
 def _monitor_segments(run_dir: Path) -> list[tuple[int, np.ndarray]]:
     """(first step, episodes as rows of r, l, t) of every monitor file of a run."""
     files = [(0, run_dir / "monitor.csv")] + sorted(
-        (int(p.name.split("_")[1].split(".")[0]), p)
-        for p in run_dir.glob("resume_*.monitor.csv"))
+        (int(p.name.split("_")[1].split(".")[0]), p) for p in run_dir.glob("resume_*.monitor.csv")
+    )
     out = []
     for start, path in files:
         if path.exists():
@@ -372,8 +408,7 @@ def plot_curve(run_dir: Path) -> Path | None:
         r, t = np.concatenate(returns), np.concatenate(steps)
         ax1.plot(t, r, ".", ms=2, alpha=0.4, label="episode return")
         k = min(50, len(r))
-        ax1.plot(t[k - 1:], np.convolve(r, np.ones(k) / k, mode="valid"),
-                 label=f"mean of {k}")
+        ax1.plot(t[k - 1 :], np.convolve(r, np.ones(k) / k, mode="valid"), label=f"mean of {k}")
     ax1.set_ylabel("training return")
     ax1.legend(loc="lower right")
     evals = run_dir / "eval.csv"
@@ -383,8 +418,9 @@ def plot_curve(run_dir: Path) -> Path | None:
         t = [float(r["timesteps"]) for r in rows]
         ax2.plot(t, [float(r["rms_error_px"]) for r in rows], "o-", label="RMS error, px")
         ax2b = ax2.twinx()
-        ax2b.plot(t, [float(r["completed"]) for r in rows], "s--", color="C2",
-                  label="laps completed")
+        ax2b.plot(
+            t, [float(r["completed"]) for r in rows], "s--", color="C2", label="laps completed"
+        )
         ax2b.set_ylim(-0.05, 1.05)
         ax2b.set_ylabel("laps completed (dashed)")
         ax2.set_yscale("log")
@@ -401,20 +437,28 @@ def plot_curve(run_dir: Path) -> Path | None:
 
 def main(argv: list[str] | None = None) -> int:
     """Command line of ``python -m train.ppo``."""
-    parser = argparse.ArgumentParser(prog="python -m train.ppo", description=__doc__.split(
-        "\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m train.ppo", description=__doc__.split("\n")[0])
     parser.add_argument("--config", default=str(DEFAULT_CONFIG), help="JSON config file")
-    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                        help="override a config entry, e.g. ppo.learning_rate=1e-4")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config entry, e.g. ppo.learning_rate=1e-4",
+    )
     parser.add_argument("--seed", type=int, help="training seed (overrides the config)")
     parser.add_argument("--total-timesteps", type=int, help="budget (overrides the config)")
     parser.add_argument("--out", required=True, help="run directory")
-    parser.add_argument("--resume", action="store_true",
-                        help="continue from the newest checkpoint in --out")
+    parser.add_argument(
+        "--resume", action="store_true", help="continue from the newest checkpoint in --out"
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
-    config_path = Path(args.out) / "config.json" if args.resume and \
-        (Path(args.out) / "config.json").exists() else Path(args.config)
+    config_path = (
+        Path(args.out) / "config.json"
+        if args.resume and (Path(args.out) / "config.json").exists()
+        else Path(args.config)
+    )
     config = load_config(config_path, args.set)
     if args.seed is not None:
         config["seed"] = args.seed

@@ -35,8 +35,17 @@ from train.ppo import DEFAULT_CONFIG
 
 RESULTS = Path(__file__).resolve().parent.parent / "results" / "ppo"
 
-SEED_COLUMNS = ("seed", "completed", "rms_error_px", "rms_dv", "effort_vs_lead",
-                "max_error_px", "timesteps", "wall_clock_s", "plant")
+SEED_COLUMNS = (
+    "seed",
+    "completed",
+    "rms_error_px",
+    "rms_dv",
+    "effort_vs_lead",
+    "max_error_px",
+    "timesteps",
+    "wall_clock_s",
+    "plant",
+)
 
 
 def train_seeds(seeds, runs: Path, config: str, jobs: int, overrides: list[str]) -> float:
@@ -49,8 +58,19 @@ def train_seeds(seeds, runs: Path, config: str, jobs: int, overrides: list[str])
             seed = pending.pop(0)
             out = runs / f"seed{seed}"
             out.mkdir(parents=True, exist_ok=True)
-            cmd = [sys.executable, "-m", "train.ppo", "--config", config, "--seed",
-                   str(seed), "--out", str(out), "--no-progress", "--resume"]
+            cmd = [
+                sys.executable,
+                "-m",
+                "train.ppo",
+                "--config",
+                config,
+                "--seed",
+                str(seed),
+                "--out",
+                str(out),
+                "--no-progress",
+                "--resume",
+            ]
             for item in overrides:
                 cmd += ["--set", item]
             log = (out / "train.log").open("a")
@@ -63,8 +83,9 @@ def train_seeds(seeds, runs: Path, config: str, jobs: int, overrides: list[str])
                 status = "done" if proc.returncode == 0 else f"FAILED ({proc.returncode})"
                 print(f"seed {seed}: {status} after {time.time() - start:.0f} s", flush=True)
                 if proc.returncode != 0:
-                    raise SystemExit(f"training seed {seed} failed: see "
-                                     f"{runs / f'seed{seed}' / 'train.log'}")
+                    raise SystemExit(
+                        f"training seed {seed} failed: see {runs / f'seed{seed}' / 'train.log'}"
+                    )
     return time.time() - start
 
 
@@ -78,24 +99,41 @@ def score_seeds(seeds, runs: Path) -> list[dict]:
     protocol = default_protocol()
     lead_rows = run_entry(Entry("lead", LeadCompensator(), "built-in"), protocol)
     lead_dv = float(np.mean([r["rms_dv"] for r in lead_rows]))
-    out = [{"seed": "lead", **_means(lead_rows), "effort_vs_lead": 1.0, "timesteps": "",
-            "wall_clock_s": "", "plant": protocol.plant}]
+    out = [
+        {
+            "seed": "lead",
+            **_means(lead_rows),
+            "effort_vs_lead": 1.0,
+            "timesteps": "",
+            "wall_clock_s": "",
+            "plant": protocol.plant,
+        }
+    ]
     for seed in seeds:
         run = runs / f"seed{seed}"
         policy = PPOPolicy(run / "best_model.zip", name=f"PPO-seed{seed}")
         rows = run_entry(Entry(policy.name, policy, str(run)), protocol)
         summary = json.loads((run / "summary.json").read_text())
         means = _means(rows)
-        out.append({"seed": seed, **means, "effort_vs_lead": means["rms_dv"] / lead_dv,
-                    "timesteps": summary["timesteps"],
-                    "wall_clock_s": summary["wall_clock_s"], "plant": protocol.plant})
+        out.append(
+            {
+                "seed": seed,
+                **means,
+                "effort_vs_lead": means["rms_dv"] / lead_dv,
+                "timesteps": summary["timesteps"],
+                "wall_clock_s": summary["wall_clock_s"],
+                "plant": protocol.plant,
+            }
+        )
         print(f"seed {seed}: {means}", flush=True)
     return out
 
 
 def _means(rows) -> dict:
-    return {k: float(np.mean([r[k] for r in rows]))
-            for k in ("completed", "rms_error_px", "rms_dv", "max_error_px")}
+    return {
+        k: float(np.mean([r[k] for r in rows]))
+        for k in ("completed", "rms_error_px", "rms_dv", "max_error_px")
+    }
 
 
 def seeds_markdown(rows: list[dict], total_wall_s: float | None, jobs: int) -> str:
@@ -113,21 +151,28 @@ def seeds_markdown(rows: list[dict], total_wall_s: float | None, jobs: int) -> s
         "| quantity | lead | PPO, mean over seeds [95 % CI] | per seed |",
         "|---|---|---|---|",
     ]
-    for key, label, fmt in (("completed", "laps completed, %", ".0f"),
-                            ("rms_error_px", "RMS error, px", ".2f"),
-                            ("rms_dv", "RMS dV, V", ".3f"),
-                            ("effort_vs_lead", "effort / lead", ".2f")):
+    for key, label, fmt in (
+        ("completed", "laps completed, %", ".0f"),
+        ("rms_error_px", "RMS error, px", ".2f"),
+        ("rms_dv", "RMS dV, V", ".3f"),
+        ("effort_vs_lead", "effort / lead", ".2f"),
+    ):
         scale = 100.0 if key == "completed" else 1.0
         mean, lo, hi = bootstrap_ci([r[key] * scale for r in ppo])
         per = ", ".join(f"{r[key] * scale:{fmt}}" for r in ppo)
-        lines.append(f"| {label} | {lead[key] * scale:{fmt}} | {mean:{fmt}} "
-                     f"[{lo:{fmt}}, {hi:{fmt}}] | {per} |")
+        lines.append(
+            f"| {label} | {lead[key] * scale:{fmt}} | {mean:{fmt}} "
+            f"[{lo:{fmt}}, {hi:{fmt}}] | {per} |"
+        )
     walls = [float(r["wall_clock_s"]) for r in ppo]
     steps = [int(r["timesteps"]) for r in ppo]
-    lines += ["", f"Training: {steps[0]} environment steps per seed, "
-              f"{np.mean(walls):.0f} s wall-clock per seed on average "
-              f"(up to {jobs} seeds at a time, one torch thread each, on this 2-core machine)"
-              + (f"; {total_wall_s:.0f} s for all seeds." if total_wall_s else ".")]
+    lines += [
+        "",
+        f"Training: {steps[0]} environment steps per seed, "
+        f"{np.mean(walls):.0f} s wall-clock per seed on average "
+        f"(up to {jobs} seeds at a time, one torch thread each, on this 2-core machine)"
+        + (f"; {total_wall_s:.0f} s for all seeds." if total_wall_s else "."),
+    ]
     return "\n".join(lines) + "\n"
 
 
@@ -145,37 +190,39 @@ def readme(seed: int, seeds_md: str, dest: Path = RESULTS) -> str:
     config = json.loads((dest / "config.json").read_text())
     summary = json.loads((dest / "summary.json").read_text())
     f, sh, ppo = config["features"], config["shaping"], config["ppo"]
-    return "\n".join([
-        "# Shipped PPO model",
-        "",
-        f"`model.zip`: stable-baselines3 PPO, training seed {seed}, the checkpoint with the "
-        "best validation score (laps completed, then RMS error, on the validation tracks "
-        "of `amr_gym.protocol`; the test tracks are never used for selection). Load it with "
-        "`baselines.PPOPolicy('results/ppo/model.zip')` or `baselines.ppo.shipped_policy()`.",
-        "",
-        f"- Plant: `{summary['plant']}` (trained and evaluated on it).",
-        f"- Budget: {summary['timesteps']} environment steps, {config['n_envs']} envs in a "
-        f"DummyVecEnv, {summary['wall_clock_s']:.0f} s wall-clock on this 2-core machine "
-        f"({summary['steps_per_s']:.0f} steps/s, {summary['torch_threads']} torch thread, "
-        "sharing the machine with a second training and other work).",
-        f"- Training tracks: the first {config['env']['train_tracks']} of the protocol's "
-        f"training split, one lap, at most {config['env']['max_episode_steps']} steps, "
-        f"noise {config['env']['conditions']}.",
-        f"- Observation: last {f['history']} centroids (normalised) and last {f['history']} "
-        f"actions, leaky error integral with decay {f['integral_decay']} "
-        "(`baselines.ppo.PolicyFeatures`); action in [-1, 1] = dV / "
-        f"{f['action_limit_v']} V.",
-        f"- Reward: the env's, plus shaping {sh} (`train.wrappers`).",
-        f"- PPO: {ppo}; policy {config['policy']}.",
-        "- Files: `config.json` (the resolved training config), `curve.png` (training "
-        "return and validation RMS error), `eval.csv` (validation during training), "
-        "`summary.json` (wall-clock), `seeds.csv` / `seeds.md` (all training seeds on the "
-        "test protocol).",
-        "",
-        "Reproduce: `python -m train.seeds --seeds 0 1 2 3 4 --jobs 2 --runs runs/ppo`.",
-        "",
-        seeds_md,
-    ])
+    return "\n".join(
+        [
+            "# Shipped PPO model",
+            "",
+            f"`model.zip`: stable-baselines3 PPO, training seed {seed}, the checkpoint with the "
+            "best validation score (laps completed, then RMS error, on the validation tracks "
+            "of `amr_gym.protocol`; the test tracks are never used for selection). Load it with "
+            "`baselines.PPOPolicy('results/ppo/model.zip')` or `baselines.ppo.shipped_policy()`.",
+            "",
+            f"- Plant: `{summary['plant']}` (trained and evaluated on it).",
+            f"- Budget: {summary['timesteps']} environment steps, {config['n_envs']} envs in a "
+            f"DummyVecEnv, {summary['wall_clock_s']:.0f} s wall-clock on this 2-core machine "
+            f"({summary['steps_per_s']:.0f} steps/s, {summary['torch_threads']} torch thread, "
+            "sharing the machine with a second training and other work).",
+            f"- Training tracks: the first {config['env']['train_tracks']} of the protocol's "
+            f"training split, one lap, at most {config['env']['max_episode_steps']} steps, "
+            f"noise {config['env']['conditions']}.",
+            f"- Observation: last {f['history']} centroids (normalised) and last {f['history']} "
+            f"actions, leaky error integral with decay {f['integral_decay']} "
+            "(`baselines.ppo.PolicyFeatures`); action in [-1, 1] = dV / "
+            f"{f['action_limit_v']} V.",
+            f"- Reward: the env's, plus shaping {sh} (`train.wrappers`).",
+            f"- PPO: {ppo}; policy {config['policy']}.",
+            "- Files: `config.json` (the resolved training config), `curve.png` (training "
+            "return and validation RMS error), `eval.csv` (validation during training), "
+            "`summary.json` (wall-clock), `seeds.csv` / `seeds.md` (all training seeds on the "
+            "test protocol).",
+            "",
+            "Reproduce: `python -m train.seeds --seeds 0 1 2 3 4 --jobs 2 --runs runs/ppo`.",
+            "",
+            seeds_md,
+        ]
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -198,8 +245,10 @@ def main(argv: list[str] | None = None) -> int:
     if total is None and (RESULTS / "seeds_wall.json").exists():
         total = json.loads((RESULTS / "seeds_wall.json").read_text())["total_wall_clock_s"]
     elif total is not None:
-        scoring.write_atomic(RESULTS / "seeds_wall.json", scoring.to_json(
-            {"total_wall_clock_s": total, "jobs": args.jobs, "seeds": args.seeds}))
+        scoring.write_atomic(
+            RESULTS / "seeds_wall.json",
+            scoring.to_json({"total_wall_clock_s": total, "jobs": args.jobs, "seeds": args.seeds}),
+        )
     md = seeds_markdown(rows, total, args.jobs)
     scoring.write_atomic(RESULTS / "seeds.md", md)
     shipped = args.ship if args.ship is not None else args.seeds[0]

@@ -85,9 +85,14 @@ class PolicyObservation(gym.Wrapper):
         smoothness_weight: weight of the squared action change.
     """
 
-    def __init__(self, env: gym.Env, features: FeatureConfig | None = None,
-                 error_weight: float = 0.0, effort_weight: float = 0.0,
-                 smoothness_weight: float = 0.0) -> None:
+    def __init__(
+        self,
+        env: gym.Env,
+        features: FeatureConfig | None = None,
+        error_weight: float = 0.0,
+        effort_weight: float = 0.0,
+        smoothness_weight: float = 0.0,
+    ) -> None:
         super().__init__(env)
         self.features = PolicyFeatures(features)
         size = self.features.config.size
@@ -111,20 +116,24 @@ class PolicyObservation(gym.Wrapper):
         """Scale the action to volts, step, and observe."""
         dv = self.features.record(action)
         a = dv / self.features.config.action_limit_v
-        obs, reward, terminated, truncated, info = self.env.step(
-            np.array([dv], dtype=np.float32))
-        shaping = (-self.error_weight * abs(info["tracking_error_px"]) / _HALF_WIDTH
-                   - self.effort_weight * a * a
-                   - self.smoothness_weight * (a - self._last_action) ** 2)
+        obs, reward, terminated, truncated, info = self.env.step(np.array([dv], dtype=np.float32))
+        shaping = (
+            -self.error_weight * abs(info["tracking_error_px"]) / _HALF_WIDTH
+            - self.effort_weight * a * a
+            - self.smoothness_weight * (a - self._last_action) ** 2
+        )
         self._last_action = a
         info["shaping"] = shaping
-        return (self.features.observe(obs), float(reward + shaping), terminated, truncated,
-                info)
+        return (self.features.observe(obs), float(reward + shaping), terminated, truncated, info)
 
 
-def make_training_env(tracks: Sequence[str], env_kwargs: dict[str, Any],
-                      features: FeatureConfig, max_episode_steps: int,
-                      shaping: dict[str, float] | None = None) -> gym.Env:
+def make_training_env(
+    tracks: Sequence[str],
+    env_kwargs: dict[str, Any],
+    features: FeatureConfig,
+    max_episode_steps: int,
+    shaping: dict[str, float] | None = None,
+) -> gym.Env:
     """Track sampling, the time limit and the policy's view; ``shaping`` holds the
     weights of :class:`PolicyObservation`.
     """

@@ -13,16 +13,25 @@ import sys
 from pathlib import Path
 
 NAME = "calibrate"
-HELP = ("Fit the kinematic plant to the identified G_ol and write results/calibration.md "
-        "with Bode, lap and step figures.")
+HELP = (
+    "Fit the kinematic plant to the identified G_ol and write results/calibration.md "
+    "with Bode, lap and step figures."
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of the calibration report."""
-    parser.add_argument("--out", type=Path, default=Path("results"),
-                        help="directory of calibration.md (default: results)")
-    parser.add_argument("--no-closed-loop", action="store_true",
-                        help="skip the lap and step simulations (fit and Bode only)")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("results"),
+        help="directory of calibration.md (default: results)",
+    )
+    parser.add_argument(
+        "--no-closed-loop",
+        action="store_true",
+        help="skip the lap and step simulations (fit and Bode only)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -36,8 +45,7 @@ def run(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``python -m amr_gym.commands.calibrate``."""
-    parser = argparse.ArgumentParser(prog="python -m amr_gym.commands.calibrate",
-                                     description=HELP)
+    parser = argparse.ArgumentParser(prog="python -m amr_gym.commands.calibrate", description=HELP)
     add_arguments(parser)
     return run(parser.parse_args(argv))
 

@@ -18,8 +18,10 @@ from amr_gym.experiments import (
 )
 
 NAME = "paper-check"
-HELP = ("Reproduce the paper's results (P settling time, P vs lead on the competition "
-        "track, the reference step of Fig. 12) and write results/paper_checks.md with PNGs.")
+HELP = (
+    "Reproduce the paper's results (P settling time, P vs lead on the competition "
+    "track, the reference step of Fig. 12) and write results/paper_checks.md with PNGs."
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -67,8 +69,12 @@ def run(args: argparse.Namespace) -> int:
     for n, (t, y, _, _) in steps.items():
         ax.plot(t, y, label=n, lw=1)
     ax.plot(t, steps["lead"][2], "k--", lw=0.8, label="reference")
-    ax.set(xlabel="time [s]", ylabel="centroid [px]", xlim=(0, 25),
-           title=f"reference step of {STEP_PX:g} px on the straight track (cf. Fig. 12)")
+    ax.set(
+        xlabel="time [s]",
+        ylabel="centroid [px]",
+        xlim=(0, 25),
+        title=f"reference step of {STEP_PX:g} px on the straight track (cf. Fig. 12)",
+    )
     ax.legend()
     fig.tight_layout()
     fig.savefig(out / f"paper_step{suffix}.png")
@@ -93,8 +99,10 @@ def run(args: argparse.Namespace) -> int:
     ]
     for n, ep in laps.items():
         r = ep.row
-        lines.append(f"| {n} | {r['end']} | {r['completion']:.3f} | {r['rms_error_px']:.1f} | "
-                     f"{r['max_error_px']:.1f} | {r['rms_dv']:.4f} |")
+        lines.append(
+            f"| {n} | {r['end']} | {r['completion']:.3f} | {r['rms_error_px']:.1f} | "
+            f"{r['max_error_px']:.1f} | {r['rms_dv']:.4f} |"
+        )
     lines += [
         "",
         f"![competition](paper_competition{suffix}.png)",
@@ -107,9 +115,11 @@ def run(args: argparse.Namespace) -> int:
         "|---|---|---|---|---|---|---|",
     ]
     for n, (_, _, _, m) in steps.items():
-        lines.append(f"| {n} | {m.overshoot_pct:.1f} | {m.settling_time_s:.2f} | "
-                     f"{m.rise_time_s:.2f} | {m.oscillations} | {m.steady_error_px:.2f} | "
-                     f"{m.final_value_px:.2f} |")
+        lines.append(
+            f"| {n} | {m.overshoot_pct:.1f} | {m.settling_time_s:.2f} | "
+            f"{m.rise_time_s:.2f} | {m.oscillations} | {m.steady_error_px:.2f} | "
+            f"{m.final_value_px:.2f} |"
+        )
     lines += [
         "",
         f"Both controllers have the same DC gain ({paper.K_P} V/px), so on a linear plant their "

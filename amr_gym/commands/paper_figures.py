@@ -5,8 +5,10 @@ from __future__ import annotations
 import argparse
 
 NAME = "paper-figures"
-HELP = ("Regenerate the paper's Figs. 3-7, 11 and 12 and results/paper/README.md, the "
-        "table of every number of the paper against ours.")
+HELP = (
+    "Regenerate the paper's Figs. 3-7, 11 and 12 and results/paper/README.md, the "
+    "table of every number of the paper against ours."
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
