@@ -214,3 +214,46 @@ def test_substeps_change_little():
         return run_episode(LeadCompensator(), env, seed=0).centroid_px
 
     assert_allclose(centroids(5), centroids(20), atol=0.05)
+
+
+_ROLLOUT = """
+import hashlib, sys
+import gymnasium as gym
+import numpy as np
+import amr_gym
+from baselines import LeadCompensator
+env = gym.make("AMRTrack-v0", track=sys.argv[1], measurement_noise_px=2.0,
+               start_offset_px=20.0)
+ctrl = LeadCompensator()
+digest = hashlib.sha256()
+for seed in (3, 4):
+    obs, _ = env.reset(seed=seed)
+    ctrl.reset()
+    for _ in range(300):
+        obs, reward, terminated, truncated, info = env.step(ctrl.act(obs))
+        digest.update(obs.tobytes() + np.float64(reward).tobytes())
+        if terminated or truncated:
+            break
+print(digest.hexdigest())
+"""
+
+
+@pytest.mark.parametrize("track", ["competition", "generated-3"])
+def test_same_seed_same_trajectory_in_any_process(track):
+    """Two fresh interpreters (different hash seeds) give bit-identical rollouts."""
+    import os
+    import subprocess
+    import sys
+
+    digests = set()
+    for hash_seed in ("1", "2"):
+        env = {**os.environ, "PYTHONHASHSEED": hash_seed}
+        out = subprocess.run(
+            [sys.executable, "-c", _ROLLOUT, track],
+            env=env,
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        digests.add(out.stdout.strip())
+    assert len(digests) == 1 and len(next(iter(digests))) == 64
