@@ -4,7 +4,6 @@ lead on the competition track (Sec. V) and the reference step of Fig. 12.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import control
@@ -12,6 +11,7 @@ import gymnasium as gym
 import numpy as np
 
 from amr_gym import paper
+from amr_gym.design import paper_plant
 from amr_gym.evaluation import Episode, run_episode
 
 #: Reference step of the Fig. 12 experiment, pixels, and when it happens, seconds.
@@ -24,22 +24,9 @@ STEP_RECORD_S = 60.0
 STEADY_WINDOW_S = (15.0, 20.0)
 
 
-def open_loop_tf() -> control.TransferFunction:
-    """The paper's G_ol(s), from dV (volts) to centroid (pixels)."""
-    return control.tf(list(paper.G_OL_NUM), list(paper.G_OL_DEN))
-
-
 def p_loop_poles(K: float = paper.K_P) -> np.ndarray:
-    """Closed-loop poles of ``K G_ol(s)`` under unit negative feedback."""
-    return control.feedback(K * open_loop_tf(), 1).poles()
-
-
-def settling_time_from_poles(poles: np.ndarray, band: float = 0.05) -> float:
-    """Settling time to ``band`` of the dominant (slowest) pole: ``-ln(band) / sigma``."""
-    sigma = float(np.min(-np.real(poles)))
-    if sigma <= 0:
-        return math.inf
-    return -math.log(band) / sigma
+    """Closed-loop poles of ``K G_ol(s)`` under unit negative feedback (Fig. 5)."""
+    return control.feedback(K * paper_plant(), 1).poles()
 
 
 @dataclass(frozen=True)

@@ -5,12 +5,11 @@ import pytest
 from numpy.testing import assert_allclose
 
 from amr_gym import paper
+from amr_gym.design import paper_plant, settling_time
 from amr_gym.experiments import (
     competition_lap,
-    open_loop_tf,
     p_loop_poles,
     reference_step,
-    settling_time_from_poles,
 )
 from amr_gym.plant import IdentifiedPlant, RobotParameters, identified_state_space
 from baselines import LeadCompensator, PController
@@ -18,7 +17,7 @@ from baselines import LeadCompensator, PController
 
 def test_p_loop_settles_in_about_15_s():
     """Sec. IV: 'the fastest achievable settling time is 15 seconds' (95 %)."""
-    ts = settling_time_from_poles(p_loop_poles())
+    ts = settling_time(p_loop_poles())
     assert_allclose(ts, paper.P_SETTLING_TIME_S, rtol=0.05)
 
 
@@ -26,10 +25,10 @@ def test_settling_time_agrees_with_a_simulated_step():
     """Independent check of the pole formula: python-control's step_info."""
     import control
 
-    loop = control.feedback(paper.K_P * open_loop_tf(), 1)
+    loop = control.feedback(paper.K_P * paper_plant(), 1)
     t = np.linspace(0, 60, 60001)
     info = control.step_info(loop, T=t, SettlingTimeThreshold=0.05)
-    assert_allclose(info["SettlingTime"], settling_time_from_poles(p_loop_poles()), rtol=0.1)
+    assert_allclose(info["SettlingTime"], settling_time(p_loop_poles()), rtol=0.1)
 
 
 def test_zoh_plant_matches_python_control():
@@ -38,7 +37,7 @@ def test_zoh_plant_matches_python_control():
 
     a, b, c = identified_state_space()
     ss = control.ss(a, b[:, None], c[None, :], 0, paper.TS)
-    expected = control.c2d(open_loop_tf(), paper.TS, "zoh")
+    expected = control.c2d(paper_plant(), paper.TS, "zoh")
     w = np.logspace(-1, 1.5, 20)
     assert_allclose(
         ss.frequency_response(w).complex.ravel(),

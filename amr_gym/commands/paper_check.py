@@ -8,13 +8,13 @@ from pathlib import Path
 import numpy as np
 
 from amr_gym import paper, scoring
+from amr_gym.design import settling_time
 from amr_gym.experiments import (
     STEADY_WINDOW_S,
     STEP_PX,
     competition_lap,
     p_loop_poles,
     reference_step,
-    settling_time_from_poles,
 )
 
 NAME = "paper-check"
@@ -43,7 +43,7 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     suffix = "" if args.plant == "identified" else f"_{args.plant}"
     poles = p_loop_poles()
-    ts_poles = settling_time_from_poles(poles)
+    ts_poles = settling_time(poles)
     controllers = {"P": PController(), "lead": LeadCompensator()}
 
     laps = {n: competition_lap(c, plant=args.plant, name=n) for n, c in controllers.items()}
