@@ -248,6 +248,10 @@ class AMRTrackEnv(gym.Env):
         return obs, float(sum(terms.values())), terminated, False, info
 
     def _validate_action(self, action) -> float:
+        if type(action) is np.ndarray and action.shape == (1,):  # the common case, fast
+            dv = float(action[0])
+            if math.isfinite(dv):
+                return min(max(dv, -DV_MAX), DV_MAX)
         arr = np.asarray(action, dtype=np.float64)
         if arr.shape not in ((1,), ()):
             raise ValueError(f"action must have shape (1,) (dV in volts), got shape {arr.shape}")

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 #: Segments examined on each side of the predicted one by a local projection.
-_LOCAL_HALF_WINDOW = 3
+_LOCAL_HALF_WINDOW = 2
 #: Upper bound on window shifts of one local projection (hill-climbing steps).
 _MAX_WINDOW_SHIFTS = 64
 
@@ -124,11 +124,12 @@ class Polyline:
         )
         self._heading_list = self.heading.tolist()
         self._curvature_list = self.curvature.tolist()
+        self._n_seg, self._n_vert = len(self._segs), len(self._s_list)
 
     @property
     def n_segments(self) -> int:
         """Number of segments (N for a closed curve, N - 1 for an open one)."""
-        return len(self.seg_len)
+        return self._n_seg
 
     def _estimate_heading(self) -> np.ndarray:
         if self.closed:
@@ -163,7 +164,8 @@ class Polyline:
 
     def _segment_at(self, s: float) -> int:
         i = bisect.bisect_right(self._s_list, s) - 1
-        return min(max(i, 0), self.n_segments - 1)
+        last = self._n_seg - 1
+        return 0 if i < 0 else (last if i > last else i)
 
     def sample(self, s: float) -> tuple[float, float, float, float]:
         """Point, heading and curvature at arc length ``s``: (x, y, heading, curvature)."""
@@ -172,7 +174,7 @@ class Polyline:
         x0, y0, dx, dy, length = self._segs[i]
         u = s - self._s_list[i]
         t = u / length
-        j = i + 1 if i + 1 < len(self._s_list) else 0
+        j = i + 1 if i + 1 < self._n_vert else 0
         h0 = self._heading_list[i]
         heading = wrap_angle(h0 + t * wrap_angle(self._heading_list[j] - h0))
         curvature = (1.0 - t) * self._curvature_list[i] + t * self._curvature_list[j]
@@ -210,7 +212,7 @@ class Polyline:
         x0, y0, h0, _ = self.sample(near_s)
         guess = near_s + (px - x0) * math.cos(h0) + (py - y0) * math.sin(h0)
         centre = self._segment_at(self.wrap_s(guess))
-        n, closed = self.n_segments, self.closed
+        n, closed = self._n_seg, self.closed
         for _ in range(_MAX_WINDOW_SHIFTS):
             best = (math.inf, 0.0, centre)
             lo_edge = hi_edge = None
@@ -251,9 +253,11 @@ class Polyline:
         else:
             seg, along = self._local_search(px, py, near_s)
         s = self._s_list[seg] + along
-        x0, y0, dx, dy, _ = self._segs[seg]
+        x0, y0, dx, dy, length = self._segs[seg]
         fx, fy = x0 + along * dx, y0 + along * dy
-        _, _, heading, _ = self.sample(s)
+        h0 = self._heading_list[seg]
+        h1 = self._heading_list[seg + 1 if seg + 1 < self._n_vert else 0]
+        heading = wrap_angle(h0 + along / length * wrap_angle(h1 - h0))  # as in sample()
         lateral = -(px - fx) * math.sin(heading) + (py - fy) * math.cos(heading)
         return LocalCoordinates(
             s=self.wrap_s(s),

@@ -195,6 +195,7 @@ class LapCounter:
 
     def reset(self) -> None:
         """Start at the track's start line, at time 0."""
+        self._lap_length = self.track.lap_length
         self.s = self.track.start_s
         self.progress = 0.0
         self.lap_times: list[float] = []
@@ -208,7 +209,7 @@ class LapCounter:
         self.s = s
         self.progress += ds
         while len(self.lap_times) < self.laps and self.progress >= (
-            (len(self.lap_times) + 1) * self.track.lap_length - 1e-9
+            (len(self.lap_times) + 1) * self._lap_length - 1e-9
         ):
             self.lap_times.append(time - self._lap_start_time)
             self._lap_start_time = time
@@ -229,10 +230,10 @@ class LapCounter:
         """Fraction of the current lap driven, in [0, 1] (1 once all laps are done)."""
         if self.done:
             return 1.0
-        frac = self.progress / self.track.lap_length - self.laps_completed
+        frac = self.progress / self._lap_length - self.laps_completed
         return float(min(max(frac, 0.0), 1.0))
 
     @property
     def total_progress(self) -> float:
         """Fraction of all ``laps`` driven, in [0, 1]."""
-        return float(min(max(self.progress / (self.laps * self.track.lap_length), 0.0), 1.0))
+        return float(min(max(self.progress / (self.laps * self._lap_length), 0.0), 1.0))
