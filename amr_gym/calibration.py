@@ -17,15 +17,36 @@ gain ``K = turn_gain c_e v``, the look-ahead time ``a = L / v`` and ``tau``.
 Fit. ``K``, ``a``, ``tau`` are fitted to the paper's ``G_ol(jw)`` by least squares of the
 dB and degree errors on 60 log-spaced frequencies over ``FIT_BAND`` (errors in the
 band around the lead loop's crossover weigh ``CROSSOVER_WEIGHT`` times more), for each
-latency of 0, 1 and 2 frames; the best latency is kept. A double integrator cannot have
-G_ol's unstable pole (+0.777 rad/s): below about 1 rad/s the magnitudes part (the
-identified model is least certain there too: closed-loop identification).
+latency of 0, 1 and 2 frames. A double integrator cannot have G_ol's unstable pole
+(+0.777 rad/s): below about 1 rad/s the magnitudes part (the identified model is least
+certain there too: closed-loop identification).
 
-Physical parameters from the fit (camera height and mount, wheel base and nominal speed
-fixed at their physical estimates): the camera's tilt and focal length are solved so that
-``c_e = 1 / metres_per_pixel`` (both plants share one pixel scale) and
-``c_psi / c_e = a v``; then ``motor_gain = K b / (2 c_e v)`` and
-``dead_zone = V_nominal - v / motor_gain``; ``tau`` is the motor lag.
+Which latency. The fit cannot tell a frame of latency from motor lag (both are phase lag
+over the band): without latency it is a little closer (cost in the report) but explains
+G_ol's phase by a 0.73 s motor lag, and its look-ahead time (1.2 s) puts the seen floor
+farther ahead than a webcam looking down from a laptop's lid can. The latency is
+therefore fixed from the hardware, not fitted: ``RobotParameters.latency_frames`` (a USB
+webcam under Windows XP and Simulink: the frame is exposed and transferred during one
+period and processed during the next, about 100 ms), and the fit for that latency is
+used.
+
+Physical parameters from the fit. Fixed at their physical estimates: the wheel base, the
+motors' dead-zone, the latency, and the camera's height, mount and focal length (a laptop
+webcam's field of view). Solved: the nominal speed ``v`` and the camera's tilt, so that
+``c_psi / c_e = a v`` (the look-ahead) and ``turn_gain c_e v = K`` (the gain), where
+``turn_gain = 2 v / ((V_nominal - dead_zone) b)`` (wheel speed proportional to the
+voltage above the dead-zone); then ``metres_per_pixel = 1 / c_e`` (both plants share one
+pixel scale) and ``tau`` is the motor lag.
+
+Why the gain is matched this way. A curve of curvature ``kappa`` asks for the turn rate
+``v kappa``, i.e. ``dV = kappa b (V_nominal - dead_zone) / 2`` (independent of ``v``;
+:meth:`RobotParameters.curvature_voltage`, also the identified plant's curvature
+disturbance), and under P or lead (DC gain ``K_P``) a steady centroid error of
+``dV / K_P``: that is what makes P lose the tight loop of ``competition`` (Sec. V). Fixing
+instead the speed and the pixel scale and solving the dead-zone (an earlier calibration)
+matched G_ol as well but put ``V_nominal`` a quarter volt above the dead-zone: a robot
+that turned six times more per volt, held every curve with a sixth of that ``dV``, and on
+which P completed the lap.
 
 :func:`write_report` regenerates ``results/calibration.md`` and its figures; the
 defaults of :class:`~amr_gym.plant.RobotParameters` and
@@ -61,8 +82,8 @@ LATENCIES: tuple[int, ...] = (0, 1, 2)
 _FD_STEP = 1e-3
 #: Band of the stated fit: worst errors allowed within a factor 2 of the lead crossover,
 #: for the defaults (checked by the tests).
-STATED_MAX_DB = 1.5
-STATED_MAX_DEG = 3.0
+STATED_MAX_DB = 2.0
+STATED_MAX_DEG = 5.0
 
 
 def identified_tf() -> control.TransferFunction:
@@ -220,33 +241,43 @@ def fit_structure(latency_frames: int) -> StructuralFit:
     return StructuralFit(latency_frames, k, a, tau, fit_quality(model(sol.x), w), float(sol.cost))
 
 
-def solve_camera(
-    lookahead: float, metres_per_pixel: float, base: CameraParameters | None = None
-) -> CameraParameters:
-    """Tilt and focal length for which ``c_psi / c_e = lookahead`` (metres) and
-    ``c_e = 1 / metres_per_pixel``; the other camera fields as in ``base``.
+def solve_speed_and_tilt(
+    fit: StructuralFit, robot: RobotParameters, camera: CameraParameters
+) -> tuple[float, CameraParameters]:
+    """The nominal speed and camera tilt for which the robot's linearisation has the
+    gain and look-ahead time of ``fit`` (module doc); the other fields as given.
     """
-    base = base or CameraParameters()
+    b, margin = robot.wheel_base, paper.V_NOMINAL - robot.dead_zone
+    lo_tilt = 0.5 * camera.vfov + 0.01
 
     def residual(p: np.ndarray) -> np.ndarray:
-        cam = replace(base, tilt=float(p[0]), focal_px=float(p[1]))
-        c_e, c_psi = camera_sensitivities(cam)
-        return np.array([c_psi / c_e / lookahead - 1.0, c_e * metres_per_pixel - 1.0])
+        v, tilt = float(p[0]), float(p[1])
+        c_e, c_psi = camera_sensitivities(replace(camera, tilt=tilt))
+        turn_gain = 2.0 * v / (margin * b)
+        return np.array(
+            [c_psi / c_e / (fit.lookahead_time * v) - 1.0, turn_gain * c_e * v / fit.gain - 1.0]
+        )
 
-    lo_tilt = 0.5 * base.vfov + 0.05
     sol = least_squares(
         residual,
-        [max(base.tilt, lo_tilt + 0.01), base.focal_px],
-        bounds=([lo_tilt, 150.0], [1.5, 900.0]),
+        [1.0, lo_tilt + 0.2],
+        bounds=([0.05, lo_tilt], [5.0, 0.5 * math.pi - 0.01]),
         xtol=1e-12,
         ftol=1e-12,
     )
-    return replace(base, tilt=float(sol.x[0]), focal_px=float(sol.x[1]))
+    worst = float(np.max(np.abs(residual(sol.x))))
+    if worst > 1e-6:
+        raise ValueError(
+            f"no nominal speed and tilt give the fit's look-ahead time "
+            f"{fit.lookahead_time:.3f} s and gain {fit.gain:.0f} with this camera "
+            f"(relative residual {worst:.2g}): change the fixed parameters"
+        )
+    return float(sol.x[0]), replace(camera, tilt=float(sol.x[1]))
 
 
 @dataclass(frozen=True)
 class Calibration:
-    """Result of :func:`calibrate`: the fits per latency, the chosen one, and the
+    """Result of :func:`calibrate`: the fits per latency, the one used, and the
     physical parameters it implies.
     """
 
@@ -260,25 +291,24 @@ def calibrate(
     robot: RobotParameters | None = None, camera: CameraParameters | None = None
 ) -> Calibration:
     """Fit the linearisation to ``G_ol`` and derive the physical parameters (keeping the
-    wheel base, nominal speed, pixel scale, camera height and mount of the inputs).
+    wheel base, dead-zone and latency of ``robot`` and the height, mount and focal length
+    of ``camera``; see the module doc).
     """
     robot = robot or RobotParameters()
-    fits = tuple(fit_structure(n) for n in LATENCIES)
-    best = min(fits, key=lambda f: f.cost)
-    v = robot.nominal_speed
-    cam = solve_camera(best.lookahead_time * v, robot.metres_per_pixel, camera)
-    c_e, _ = camera_sensitivities(cam)
-    motor_gain = best.gain * robot.wheel_base / (2.0 * c_e * v)
-    dead_zone = paper.V_NOMINAL - v / motor_gain
-    if not 0.0 <= dead_zone < paper.V_NOMINAL:
+    camera = camera or CameraParameters()
+    if robot.latency_frames not in LATENCIES:
         raise ValueError(
-            f"the fit implies a dead-zone of {dead_zone:.3f} V, outside "
-            f"[0, {paper.V_NOMINAL}) V: change the fixed parameters"
+            f"latency_frames must be one of {LATENCIES} for the calibration, "
+            f"got {robot.latency_frames!r}"
         )
+    fits = tuple(fit_structure(n) for n in LATENCIES)
+    chosen = fits[LATENCIES.index(robot.latency_frames)]
+    v, cam = solve_speed_and_tilt(chosen, robot, camera)
+    c_e, _ = camera_sensitivities(cam)
     new_robot = replace(
-        robot, dead_zone=dead_zone, motor_time_constant=best.tau, latency_frames=best.latency_frames
+        robot, nominal_speed=v, metres_per_pixel=1.0 / c_e, motor_time_constant=chosen.tau
     )
-    return Calibration(fits, best, new_robot, cam)
+    return Calibration(fits, chosen, new_robot, cam)
 
 
 def discrete_plant(

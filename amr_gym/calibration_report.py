@@ -18,19 +18,19 @@ from amr_gym.camera import CameraParameters
 from amr_gym.plant import RobotParameters
 
 _REASONS = {
-    "wheel_base": "laptop (about 0.33 m wide) between two screwdriver drives (estimate)",
-    "nominal_speed": "walking pace or slower at V_nominal (estimate; shared with the "
-    "identified plant)",
-    "metres_per_pixel": "shared pixel scale of both plants; the camera is solved to it",
-    "dead_zone": "static friction of a screwdriver gear motor under a laptop: calibrated "
-    "(the paper's gain needs a steep speed-per-volt slope above it)",
-    "motor_time_constant": "armature plus about 3 kg of robot and laptop, near the "
-    "dead-zone: calibrated",
-    "latency_frames": "USB webcam frames: calibrated (the fit is best without delay)",
-    "height": "webcam at the top of the laptop's lid",
-    "mount_x": "lid hinge just ahead of the wheel axle",
-    "tilt": "lid tilted forward so the webcam sees the floor ahead: solved",
-    "focal_px": "webcam field of view at 320 x 240 (a narrow one): solved",
+    "wheel_base": "a laptop (about 0.35 m wide) with a screwdriver drive and wheel on each "
+    "side (estimate, fixed)",
+    "nominal_speed": "solved: the speed at which camera and motors give G_ol's gain and "
+    "look-ahead; a competition robot's pace (shared with the identified plant)",
+    "metres_per_pixel": "solved: 1 / c_e of the camera; shared pixel scale of both plants",
+    "dead_zone": "static friction of a screwdriver gear motor (estimate, fixed)",
+    "motor_time_constant": "solved: the fitted lag of a small geared motor",
+    "latency_frames": "USB webcam and Simulink on Windows XP: about 100 ms (fixed from the "
+    "hardware: the fit cannot tell latency from lag)",
+    "height": "webcam on top of the laptop's lid (estimate, fixed)",
+    "mount_x": "lens just ahead of the wheel axle (estimate, fixed)",
+    "tilt": "solved: the webcam looks down at the floor just ahead",
+    "focal_px": "a 50 degree webcam at 320 x 240 (estimate, fixed)",
     "width_px": "the paper's 320 columns (Fig. 11)",
     "height_px": "a 4:3 webcam mode",
     "min_line_pixels": "fewer line pixels than this count as line lost",
@@ -145,26 +145,6 @@ def _closed_loop_section(out: Path) -> list[str]:
     return lines
 
 
-def _lap_rows(env_kwargs: dict) -> list[str]:
-    import gymnasium as gym
-
-    from amr_gym.evaluation import run_episode
-    from baselines.classical import LeadCompensator, PController
-
-    rows = []
-    for controller in (PController(), LeadCompensator()):
-        env = gym.make("AMRTrack-v0", track="competition", **env_kwargs)
-        ep = run_episode(controller, env, seed=0, name=controller.name)
-        err = ep.centroid_px - paper.REFERENCE_PX
-        r = ep.row
-        rows.append(
-            f"| {controller.name} | {r['end']} | {r['completion']:.3f} | "
-            f"{r['rms_error_px']:.1f} | {np.max(np.abs(err)):.1f} | "
-            f"{np.sqrt(np.mean(ep.dv**2)):.4f} |"
-        )
-    return rows
-
-
 def loop_margins() -> dict[str, dict[str, tuple[float, float, float]]]:
     """Discrete (ZOH at Ts) loops of P and lead on both plants: (phase margin deg, gain
     margin dB, largest closed-loop pole modulus).
@@ -207,47 +187,91 @@ def _inner_loop_curvature() -> float:
 
 
 def _inner_loop_dv() -> float:
-    """dV that holds the calibrated robot on that loop at the nominal speed, volts."""
-    robot = RobotParameters()
-    return robot.nominal_speed * _inner_loop_curvature() / robot.turn_gain
+    """dV that holds the calibrated robot on that loop (volts)."""
+    return RobotParameters().curvature_voltage(_inner_loop_curvature())
+
+
+#: Changes of one physical parameter at a time (not recalibrated) for the sensitivity
+#: table: label, RobotParameters changes, env keyword changes.
+_SENSITIVITY = (
+    ("defaults", {}, {}),
+    ("dead_zone - 0.05 V", {"dead_zone": -0.05}, {}),
+    ("dead_zone + 0.05 V", {"dead_zone": +0.05}, {}),
+    ("wheel_base - 0.02 m", {"wheel_base": -0.02}, {}),
+    ("wheel_base + 0.02 m", {"wheel_base": +0.02}, {}),
+    ("nominal_speed x 0.9", {"nominal_speed": 0.9}, {}),
+    ("nominal_speed x 1.1", {"nominal_speed": 1.1}, {}),
+    ("motor_time_constant x 1.5", {"motor_time_constant": 1.5}, {}),
+    ("latency_frames - 1", {"latency_frames": -1}, {}),
+    ('centroid_method="raster"', {}, {"centroid_method": "raster"}),
+    ('centroid_method="threshold"', {}, {"centroid_method": "threshold"}),
+    ("physics_substeps=5", {}, {"physics_substeps": 5}),
+)
+
+
+def _perturbed(changes: dict) -> RobotParameters:
+    from dataclasses import replace
+
+    base = RobotParameters()
+    new = {}
+    for name, delta in changes.items():
+        value = getattr(base, name)
+        if name in ("nominal_speed", "motor_time_constant"):
+            new[name] = value * delta
+        else:
+            new[name] = value + delta
+    return replace(base, **new)
+
+
+def _sensitivity_rows() -> list[str]:
+    import gymnasium as gym
+
+    from amr_gym.evaluation import run_episode
+    from baselines.classical import LeadCompensator, PController
+
+    rows = []
+    for label, robot_changes, env_changes in _SENSITIVITY:
+        cells = []
+        for controller in (PController(), LeadCompensator()):
+            env = gym.make(
+                "AMRTrack-v0",
+                track="competition",
+                robot=_perturbed(robot_changes),
+                **env_changes,
+            )
+            r = run_episode(controller, env, seed=0, name=controller.name).row
+            cells.append(f"{r['end']} at {r['completion']:.2f}, max {r['max_error_px']:.0f} px")
+        rows.append(f"| {label} | {cells[0]} | {cells[1]} |")
+    return rows
 
 
 def _paper_conditions() -> list[str]:
-    """The lap under the naive image processing and one more frame of latency."""
-    robot = RobotParameters(latency_frames=RobotParameters().latency_frames + 1)
+    """Why P loses the line and the lead does not, and how robust that is."""
     margins = loop_margins()
+    kappa = _inner_loop_curvature()
     lines = [
-        "Loop margins, discrete (zero-order hold at Ts, the env's loop):",
+        "Loop margins, discrete (zero-order hold at Ts, latency included: the env's loop):",
         "",
         *_margins_table(margins),
         "",
-        "On the calibrated plant with the idealised segmentation (the default), **P "
-        "completes the lap**: the paper's Sec. V result does *not* follow from the "
-        "identified dynamics alone. Both loops have about the identified plant's margins "
-        f"(P {margins['kinematic']['P'][0]:.1f} deg against "
-        f"{margins['identified']['P'][0]:.1f} deg: lightly damped), but nothing on this "
-        "track excites P enough. A curve asks for the turn rate `v kappa`; the calibrated "
-        f"robot turns {RobotParameters().turn_gain:.1f} rad/s per volt, so the inner loop "
-        f"needs dV = {_inner_loop_dv():.3f} V, which both controllers (same DC gain "
-        f"{paper.K_P} V/px) hold with a steady error of dV / K = "
-        f"{_inner_loop_dv() / paper.K_P:.0f} px (the plateaus of the figure), and the "
-        "entry into a curve is a step of that size, which leaves P ringing well inside "
-        "the image. On the identified plant P fails because its curvature disturbance "
-        "(`kappa b V_nominal / 2`, "
-        f"{RobotParameters().curvature_voltage(_inner_loop_curvature()):.3f} V on the "
-        "inner loop, i.e. "
-        f"{RobotParameters().curvature_voltage(_inner_loop_curvature()) / paper.K_P:.0f} px "
-        "at P's gain) is about six times what the calibrated physics implies.",
+        "Why P loses the line. The tight loop of `competition` (the reference line's "
+        f"radius {1 / kappa:.2f} m) asks for the turn rate `v kappa`, i.e. "
+        f"dV = kappa b (V_nominal - dead_zone) / 2 = {_inner_loop_dv():.3f} V "
+        "(`RobotParameters.curvature_voltage`, the identified plant's curvature "
+        "disturbance too). Both controllers have the DC gain "
+        f"{paper.K_P} V/px, so both settle on the loop with a centroid error of dV / K = "
+        f"{_inner_loop_dv() / paper.K_P:.0f} px (the plateau of the figure). Entering the "
+        "loop is a step of that size: the lead overshoots it a little and completes the "
+        "lap; P, with its small margin "
+        f'({margins["kinematic"]["P"][0]:.1f} deg; the paper: "the stability margin '
+        'associated with the proportional controller was very small"), overshoots it '
+        "past the edge of the image and loses the line.",
         "",
-        "The paper's result appears under the paper's own image processing, thresholding "
-        'the whole image (`centroid_method="threshold"`: the zebra crossing and the lines '
-        "crossing at the figure-8's centre pull the centroid) with one frame of webcam "
-        "latency more than calibrated (`latency_frames="
-        f"{robot.latency_frames}`: the P loop's margin is then gone):",
+        "How robust that is: one parameter changed at a time (not recalibrated), one lap each:",
         "",
-        "| controller | end | completion | RMS error [px] | max error [px] | RMS dV [V] |",
-        "|---|---|---|---|---|---|",
-        *_lap_rows({"centroid_method": "threshold", "robot": robot}),
+        "| change | P | lead |",
+        "|---|---|---|",
+        *_sensitivity_rows(),
         "",
     ]
     return lines
@@ -311,7 +335,7 @@ def write(out: Path, *, closed_loop: bool = True) -> Path:
         f"{math.degrees(camera.hfov):.1f} x {math.degrees(camera.vfov):.1f} deg; motor gain "
         f"{robot.motor_gain:.3f} m/s/V, turn gain {robot.turn_gain:.2f} rad/s/V.",
         "",
-        "| parameter | default | solved by the fit | physical reason |",
+        "| parameter | default | calibration | physical reason |",
         "|---|---|---|---|",
     ]
     for obj, new in ((robot, solved.robot), (camera, solved.camera)):
@@ -324,13 +348,10 @@ def write(out: Path, *, closed_loop: bool = True) -> Path:
             )
     lines += [
         "",
-        "A consequence worth knowing: the identified plant's curvature disturbance, "
-        f"`dV = kappa b V_nominal / 2`, assumes wheel speeds proportional to voltage "
-        f"(turn gain {2 * robot.nominal_speed / paper.V_NOMINAL / robot.wheel_base:.2f} "
-        f"rad/s/V); the calibrated robot turns {robot.turn_gain:.2f} rad/s per volt, so it "
-        "needs about "
-        f"{robot.turn_gain / (2 * robot.nominal_speed / paper.V_NOMINAL / robot.wheel_base):.1f}"
-        " times less dV to hold a curve.",
+        "The calibration (`amr_gym/calibration.py`, module doc) fixes the latency from "
+        "the hardware: the fit without latency is a little closer (cost above) but "
+        "explains G_ol's phase by a 0.73 s motor lag and a look-ahead time no webcam "
+        "looking down from a laptop reaches.",
         "",
     ]
     if closed_loop:

@@ -70,6 +70,8 @@ FLOOR_GRAY, PAINT_GRAY, THRESHOLD_GRAY = 40, 220, 128
 #: (OpenCV fills polygons at whole-pixel precision; at 2x the drawn image's edges are
 #: within half a camera pixel, and the threshold keeps a pixel when paint covers half).
 RASTER_SUPERSAMPLE = 2
+#: Pixels drawn beyond the image on each side by the raster path (see ``_raster``).
+_RASTER_PAD = 2
 #: Index, in the footprint's half-planes, of its near edge (the image's bottom row).
 _BOTTOM_EDGE = 2
 #: Centroid methods of :meth:`TrackCamera.measure`.
@@ -78,23 +80,21 @@ METHODS: tuple[str, ...] = ("fast", "raster", "threshold")
 
 @dataclass(frozen=True)
 class CameraParameters:
-    """A laptop webcam (the paper's robot carries a laptop, Sec. II) looking at the floor.
+    """The robot's webcam (Sec. I: "low cost web cameras") looking down at the floor.
 
     The defaults are the calibrated ones (:mod:`amr_gym.calibration`): with them the
-    linearised robot matches the paper's ``G_ol(jw)`` and one pixel of centroid near the
-    image centre is ``RobotParameters().metres_per_pixel`` of lateral offset.
+    linearised robot matches the paper's ``G_ol(jw)`` and one pixel of centroid is
+    ``RobotParameters().metres_per_pixel`` of lateral offset.
 
     Args:
-        height: height of the lens above the floor, metres: the webcam at the top of the
-            laptop's lid, the laptop strapped on the chassis.
-        mount_x: position of the lens ahead of the wheel axle, metres (the lid's hinge sits
-            just ahead of the axle).
-        tilt: angle of the optical axis below the horizontal, radians (the lid is tilted
-            forward so that the webcam sees the floor just ahead of the robot).
-        focal_px: focal length in pixels at 320 x 240. Calibrated: 473 px is a horizontal
-            field of view of 37 degrees (a narrow laptop webcam; a typical 50-60 degree one
-            would see a wider strip of floor, i.e. fewer pixels per metre than the shared
-            pixel scale).
+        height: height of the lens above the floor, metres (a webcam clipped to the top
+            of the laptop's lid, the laptop strapped on the chassis).
+        mount_x: position of the lens ahead of the wheel axle, metres.
+        tilt: angle of the optical axis below the horizontal, radians. Solved by the
+            calibration: 62.7 degrees, the floor from 0.1 m to 0.47 m ahead of the axle
+            (a line follower looks at the floor just in front of it).
+        focal_px: focal length in pixels at 320 x 240: 343 px is a horizontal field of
+            view of 50 degrees, a common webcam's (estimate).
         width_px: image width, pixels (the paper's 320, Fig. 11).
         height_px: image height, pixels (a 4:3 webcam mode).
         min_line_pixels: line area below which the line counts as out of view, pixels
@@ -103,8 +103,8 @@ class CameraParameters:
 
     height: float = 0.40
     mount_x: float = 0.05
-    tilt: float = 0.71736
-    focal_px: float = 473.45
+    tilt: float = 1.09389
+    focal_px: float = 343.12
     width_px: int = paper.IMAGE_WIDTH_PX
     height_px: int = 240
     min_line_pixels: float = 20.0
@@ -445,29 +445,33 @@ class TrackCamera:
         """Cut below the image's bottom row (on the floor: the footprint's near edge, in
         front of the camera), project, draw, threshold, ``cv2.moments``.
 
-        OpenCV clips the other three sides. Only the image region that can hold paint is
-        drawn (the rest is floor): the bounding box, within the image, of the projection.
+        Only the region that can hold paint is drawn (the rest is floor): the projection's
+        bounding box, with :data:`_RASTER_PAD` pixels beyond the image on each side, so
+        that where OpenCV clips a polygon (it clamps spans at the canvas' border) lies
+        outside the image; the canvas is then cropped to the image.
         """
         corners, planes, hom = self.view(pose)
         poly = clip_half_plane(self._line_window(pose, s, corners), *planes[_BOTTOM_EDGE])
         if len(poly) < 3:
             return 0.0, math.nan, math.nan
         uv = _apply(hom, poly)
-        w, h = self.params.width_px, self.params.height_px
-        x0 = min(max(int(math.floor(uv[:, 0].min())) - 1, 0), w)
-        x1 = min(max(int(math.ceil(uv[:, 0].max())) + 1, 0), w)
-        y0 = min(max(int(math.floor(uv[:, 1].min())) - 1, 0), h)
-        y1 = min(max(int(math.ceil(uv[:, 1].max())) + 1, 0), h)
-        if x1 <= x0 or y1 <= y0:
+        w, h, pad = self.params.width_px, self.params.height_px, _RASTER_PAD
+        x0 = min(max(int(math.floor(uv[:, 0].min())) - 1, -pad), w)
+        x1 = min(max(int(math.ceil(uv[:, 0].max())) + 1, 0), w + pad)
+        y0 = min(max(int(math.floor(uv[:, 1].min())) - 1, -pad), h)
+        y1 = min(max(int(math.ceil(uv[:, 1].max())) + 1, 0), h + pad)
+        if x1 <= max(x0, 0) or y1 <= max(y0, 0):
             return 0.0, math.nan, math.nan
         k = RASTER_SUPERSAMPLE
         gray = np.full(((y1 - y0) * k, (x1 - x0) * k), FLOOR_GRAY, np.uint8)
         _fill(gray, (uv - (x0, y0)) * k, PAINT_GRAY, erase_outline=True)
         if k > 1:
             gray = cv2.resize(gray, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA)
+        cx0, cy0 = max(x0, 0), max(y0, 0)  # the image's part of the canvas
+        gray = gray[cy0 - y0 : min(y1, h) - y0, cx0 - x0 : min(x1, w) - x0]
         _, binary = cv2.threshold(gray, THRESHOLD_GRAY, 1, cv2.THRESH_BINARY)
         area, cu, cv = _binary_moments(binary)
-        return area, cu + x0, cv + y0
+        return area, cu + cx0, cv + cy0
 
     def _lost_centroid(self, pose: Pose, s: float) -> float:
         ahead = self.track.reference.pose_at(s + self.params.axis_distance)

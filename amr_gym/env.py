@@ -100,9 +100,9 @@ class AMRTrackEnv(gym.Env):
     Termination: the lap count is reached (success) or the line leaves the image (failure):
     identified, the centroid leaves ``[0, 320]``; kinematic, fewer than
     ``CameraParameters.min_line_pixels`` of the line are in the frame. Truncation: only by
-    the time limit of the registration, ``max_episode_steps=6000`` (300 s, three nominal
-    laps of the ``competition`` track; pass ``max_episode_steps`` to ``gym.make`` for more
-    laps).
+    the time limit of the registration, ``max_episode_steps=6000`` (300 s, nine nominal
+    laps of the ``competition`` track; pass ``max_episode_steps`` to ``gym.make`` for
+    more).
 
     ## Arguments
     | argument               | default         | meaning                                      |
@@ -120,11 +120,15 @@ class AMRTrackEnv(gym.Env):
     | ``physics_substeps``   | ``10``          | integrator sub-steps per 0.05 s (kinematic)  |
 
     ## Version History
-    - v0: the calibrated kinematic plant (differential drive, motors with dead-zone, lag
-      and saturation, pinhole camera, centroid by polygon moments) is the default; the
-      paper's identified plant stays as ``plant="identified"``, unchanged. Observations:
-      the centroid, or the camera image (``obs_mode="image"``). Built-in and generated
-      tracks. (Before the kinematic plant existed, v0 meant the identified plant alone.)
+    - v0 (amr-gym 0.1): the calibrated kinematic plant is the default: differential
+      drive (wheel base 0.44 m, 1.15 m/s at ``V_nominal``), motors with a 0.1 V dead-zone,
+      35 ms lag and saturation, a 50-degree webcam with two frames (100 ms) of latency,
+      centroid by polygon moments; the paper's identified plant stays as
+      ``plant="identified"``, with the curvature disturbance
+      ``kappa b (V_nominal - dead_zone) / 2`` of the same robot. Observations: the
+      centroid, or the camera image (``obs_mode="image"``). Built-in and generated tracks.
+      (Before release, v0 meant the identified plant alone, then a kinematic calibration
+      at 0.4 m/s on which P completed the lap; neither was published.)
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": round(1 / paper.TS)}

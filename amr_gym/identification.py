@@ -14,6 +14,12 @@ The pipeline, step by step, as the paper describes it:
 4. :func:`zoh_inverse`: the continuous ``G_ol(s)`` whose zero-order-hold sampling is
    ``HG_ol(z)`` (the inverse of ``control.c2d(..., "zoh")``, by a matrix logarithm).
 
+A camera latency of ``n`` frames (the kinematic plant's ``latency_frames``) makes the
+loop ``K z^-n H(z)``: :func:`identify` with ``delay=n`` fits the closed loop with ``n``
+more poles and ``n`` more samples of input delay, and splits ``HG_ol = z^-n H(z)``
+(:func:`split_delay`); ``G_ol(s)`` is then the delay-free ``H``'s continuous equivalent,
+with ``exp(-s n Ts)`` beside it (``Identification.delay_s``).
+
 Why statsmodels' ``SARIMAX`` with a twist: with ``exog`` it estimates a *regression with
 ARMA errors*, ``y = X beta + u``, ``phi(L) u = theta(L) e``, which is not ARMAX (its input
 transfer function would be forced to share the noise's poles). An ARMAX model is
@@ -76,14 +82,14 @@ def prbs(n: int, *, dwell: int, amplitude: float, rng: np.random.Generator) -> n
 
 def identification_track():
     """An open road of straights and soft curves (radius 20 m), like the paper's test
-    portions "linear and soft-curved" (Sec. III-A): 20 m straight, 12 m of left curve,
-    15 m straight, 12 m of right curve, 15 m straight (74 m, 185 s at nominal speed).
+    portions "linear and soft-curved" (Sec. III-A): 60 m straight, 36 m of left curve,
+    45 m straight, 36 m of right curve, 45 m straight (222 m, 193 s at nominal speed).
     """
     from amr_gym.geometry import Polyline, Pose, integrate_segments
     from amr_gym.track import SAMPLE_SPACING_M, Track
 
     radius = 20.0
-    pieces = [(20.0, 0.0), (12.0, 1 / radius), (15.0, 0.0), (12.0, -1 / radius), (15.0, 0.0)]
+    pieces = [(60.0, 0.0), (36.0, 1 / radius), (45.0, 0.0), (36.0, -1 / radius), (45.0, 0.0)]
     xy, heading, kappa = integrate_segments(
         pieces, start=Pose(0.0, 0.0, 0.0), spacing=SAMPLE_SPACING_M
     )
@@ -379,12 +385,41 @@ def paper_derivation(num_cl: Sequence[float] = paper.G_CL_NUM) -> dict[str, ct.T
     return {"G_cl": g_cl, "HG_ol": hg, "G_ol": zoh_inverse(hg)}
 
 
+def split_delay(
+    armax: ArmaxModel, gain: float, delay: int, na: int
+) -> tuple[ct.TransferFunction, float]:
+    """The delay-free open loop ``H(z)`` of a closed loop ``K z^-delay H / (1 + K z^-delay
+    H)`` fitted as ``armax`` (``na + delay`` poles, input delay ``nk = nk_H + delay``).
+
+    With ``H = q^-nk_H B_H / D_H``: ``A = D_H + K q^-nk B_H`` and ``B = K B_H``, so
+    ``A - q^-nk B = D_H``, whose coefficients beyond ``q^-na`` are zero for the true loop;
+    the fit's are dropped (their size is returned, relative to the largest kept one: a
+    check that the delay was right).
+    """
+    if delay < 0 or armax.nk <= delay:
+        raise ValueError(f"need 0 <= delay < nk = {armax.nk}, got delay={delay!r}")
+    n = max(len(armax.a), armax.nk + len(armax.b))
+    diff = np.zeros(n)
+    diff[: len(armax.a)] = armax.a
+    diff[armax.nk : armax.nk + len(armax.b)] -= armax.b
+    kept, dropped = diff[: na + 1], diff[na + 1 :]
+    residual = float(np.max(np.abs(dropped)) / np.max(np.abs(kept))) if dropped.size else 0.0
+    free = ArmaxModel(kept, armax.b / gain, np.ones(1), armax.nk - delay, armax.ts, armax.sigma2)
+    return free.transfer_function(), residual
+
+
 # --------------------------------------------------------------------------- pipeline
 
 
 @dataclass(frozen=True)
 class Identification:
-    """Everything the pipeline produced from one experiment."""
+    """Everything the pipeline produced from one experiment.
+
+    ``hg_ol`` is the whole sampled open loop (latency included, as ``z^-n``); ``g_ol`` the
+    continuous model of its delay-free part, and ``delay_s`` the latency beside it:
+    ``G_ol(s) exp(-s delay_s)``. ``delay_residual``: see :func:`split_delay` (0 without
+    latency).
+    """
 
     data: ExperimentData = field(repr=False)
     armax: ArmaxModel
@@ -392,6 +427,8 @@ class Identification:
     hg_ol: ct.TransferFunction
     g_ol: ct.TransferFunction
     fit_percent: float
+    delay_s: float = 0.0
+    delay_residual: float = 0.0
 
     def closed_loop_simulation(self) -> np.ndarray:
         """The identified ``G_cl`` driven by the experiment's reference (Fig. 4)."""
@@ -405,9 +442,15 @@ def identify(
     nb: int = 2,
     nc: int = 3,
     nk: int = 1,
+    delay: int = 0,
     difference: bool = True,
 ) -> Identification:
     """Steps 2-4 on one experiment: ARMAX ``G_cl``, then ``HG_ol``, then ``G_ol(s)``.
+
+    ``na``, ``nb``, ``nk`` describe the delay-free open loop; ``delay`` is the camera's
+    latency in samples (known from the hardware: the kinematic plant's
+    ``latency_frames``), fitted as ``delay`` more closed-loop poles and samples of input
+    delay (module doc).
 
     ``difference`` prefilters reference and centroid by ``L(q) = 1 - q^-1`` before the
     fit. The model from reference to centroid is unchanged by a common prefilter, while
@@ -421,22 +464,25 @@ def identify(
             f"the experiment on {data.track!r} lost the line: refit on a "
             "completed run (smaller excitation or gain)"
         )
+    if isinstance(delay, bool) or not isinstance(delay, int) or delay < 0:
+        raise ValueError(f"delay must be an integer >= 0 (samples), got {delay!r}")
     y, r = (np.diff(data.y), np.diff(data.r)) if difference else (data.y, data.r)
-    armax = fit_armax(y, r, na=na, nb=nb, nc=nc, nk=nk, ts=data.ts)
+    armax = fit_armax(y, r, na=na + delay, nb=nb, nc=nc + delay, nk=nk + delay, ts=data.ts)
     g_cl = armax.transfer_function()
     hg = open_loop_from_closed_loop(g_cl, data.gain)
-    g_ol = zoh_inverse(hg)
+    free, residual = split_delay(armax, data.gain, delay, na) if delay else (hg, 0.0)
+    g_ol = zoh_inverse(free)
     fit = fit_percent(data.y, simulate(g_cl, data.r))
-    return Identification(data, armax, g_cl, hg, g_ol, fit)
+    return Identification(data, armax, g_cl, hg, g_ol, fit, delay * data.ts, residual)
 
 
 def frequency_mismatch(
-    g: ct.TransferFunction, g_ref: ct.TransferFunction, omega: np.ndarray
+    g: ct.TransferFunction, g_ref: ct.TransferFunction, omega: np.ndarray, delay: float = 0.0
 ) -> tuple[np.ndarray, np.ndarray]:
     """Magnitude ratio (dB) and phase difference (degrees, wrapped to (-180, 180]) of
-    ``g`` with respect to ``g_ref`` at the frequencies ``omega`` (rad/s).
+    ``g exp(-s delay)`` with respect to ``g_ref`` at the frequencies ``omega`` (rad/s).
     """
-    ratio = _response(g, omega) / _response(g_ref, omega)
+    ratio = _response(g, omega) * np.exp(-1j * omega * delay) / _response(g_ref, omega)
     return 20.0 * np.log10(np.abs(ratio)), np.degrees(np.angle(ratio))
 
 

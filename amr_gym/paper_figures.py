@@ -32,27 +32,53 @@ CROSSOVER_BAND = np.linspace(1.0, 8.0, 50)
 # --------------------------------------------------------------------------- numbers
 
 
+#: The paper's ARMAX structure of the delay-free open loop (Sec. III-B).
+PAPER_STRUCTURE = {"na": 2, "nb": 2, "delay": 0}
+
+
+def model_structure(plant: str) -> dict:
+    """ARMAX orders of the delay-free open loop and the latency, per plant: the paper's
+    on the identified plant; on the kinematic plant one pole more (its motors' lag, 35 ms,
+    is a pole inside the band once sampled) and the webcam's latency
+    (``RobotParameters.latency_frames``, known from the hardware).
+    """
+    if plant == "kinematic":
+        from amr_gym.plant import RobotParameters
+
+        return {"na": 3, "nb": 3, "delay": RobotParameters().latency_frames}
+    return dict(PAPER_STRUCTURE)
+
+
 def identification_numbers(plant: str, seed: int = 0) -> dict:
     """Run the pipeline on ``plant`` (straight and soft-curve tracks); returns numbers and
     the soft-curve :class:`~amr_gym.identification.Identification` (for Figs. 3, 4).
     """
     out, results = {}, {}
     reference = design.paper_plant()
+    structure = model_structure(plant)
     for label, track in (("straight", "straight"), ("curves", None)):
         data = identification.run_experiment(plant=plant, track=track, seed=seed)
         if not data.completed:
             out[label] = {"completed": False, "samples": int(data.r.size)}
             continue
-        res = identification.identify(data)
+        try:
+            res = identification.identify(data, **structure)
+        except ValueError as exc:
+            out[label] = {"completed": True, "samples": int(data.r.size), "error": str(exc)}
+            continue
         results[label] = res
         paper_cl = ct.feedback(paper.K_P * design.sampled_plant(), 1)
         paper_fit = identification.fit_percent(data.y, identification.simulate(paper_cl, data.r))
-        mag, ph = identification.frequency_mismatch(res.g_ol, reference, CROSSOVER_BAND)
+        mag, ph = identification.frequency_mismatch(
+            res.g_ol, reference, CROSSOVER_BAND, res.delay_s
+        )
         lead_loop = design.paper_lead_z() * res.hg_ol
         m = design.margins(lead_loop)
         out[label] = {
             "completed": True,
             "samples": int(data.r.size),
+            "structure": structure,
+            "delay_residual": res.delay_residual,
             "a": res.armax.a.tolist(),
             "b": res.armax.b.tolist(),
             "c": res.armax.c.tolist(),
@@ -363,8 +389,15 @@ def _identified_g_cl_rows(n: dict) -> list[str]:
     """
     plant = n.get("figure_plant")
     r = n.get("identification", {}).get(plant, {}).get("curves", {})
-    if not r.get("completed"):
+    if not r.get("completed") or "a" not in r:
         return []
+    if r.get("structure", PAPER_STRUCTURE) != PAPER_STRUCTURE:
+        st = r["structure"]
+        return [
+            f"| G_cl(z) coefficients (III-B) | 2 poles | {len(r['a']) - 1} poles | - | "
+            f"not comparable: the `{plant}` plant's loop has {st['delay']} frames of "
+            f"latency and {st['na']} open-loop poles; see the identification table |"
+        ]
     why = (
         f"ARMAX on the `{plant}` plant (soft curves); ours has nb = 2 (ZOH zero), the "
         "paper one numerator term"
@@ -582,6 +615,9 @@ def report_markdown(n: dict, figures: list[str]) -> str:
             if not r.get("completed"):
                 ident.append(f"| {plant} | {track} | lost the line | | | | | | |")
                 continue
+            if "error" in r:
+                ident.append(f"| {plant} | {track} | fit failed: {r['error']} | | | | | | |")
+                continue
             ident.append(
                 f"| {plant} | {track} | {_poly(r['a'])} / {_poly(r['b'])} | "
                 f"{r['fit_percent']:.1f} | {r['paper_model_fit_percent']:.1f} | "
@@ -614,8 +650,12 @@ def report_markdown(n: dict, figures: list[str]) -> str:
         "P loop, K = 0.0015, reference = 160 + random binary (+-5 px, switching every "
         "0.5 s), logged at Ts; ARMAX(na=2, nb=2, nc=3, nk=1) by prediction error "
         "(statsmodels SARIMAX, see `amr_gym.identification`) on data prefiltered by "
-        "1 - q^-1. Fit is the NRMSE fit (MATLAB's `compare`) of the simulated closed loop "
-        "to the measured centroid, for the identified model and for the paper's G_ol "
+        "1 - q^-1; on the kinematic plant the delay-free open loop has na = 3, nb = 3 "
+        "(the motors' lag) and the loop 2 frames of webcam latency, fitted as "
+        "ARMAX(na=5, nb=3, nc=5, nk=3), split as z^-2 H(z) "
+        "(`identification.split_delay`), G_ol(s) is H's continuous equivalent and its "
+        "frequency error includes exp(-0.1 s). Fit is the NRMSE fit (MATLAB's `compare`) "
+        "of the simulated closed loop to the measured centroid, for the identified model and for the paper's G_ol "
         "closed with K under ZOH (Fig. 4); on the soft-curve track the curvature "
         "disturbance, which no r -> y model sees, caps the fit near 60 %; "
         "the frequency error is that of the identified G_ol(s) against the paper's over "
@@ -631,7 +671,9 @@ def report_markdown(n: dict, figures: list[str]) -> str:
         "settling, Sec. IV; lead for tau = 0.5 s, zeta = 0.7 by `design.design_lead`). "
         "Paper: 15 s and 0.0015 (5 s + 10) / (s + 10); our procedure on the paper's own "
         f"G_ol: {pl['fastest_settling_s']:.1f} s and 0.0015 ({ld['b1']:.3f} s + "
-        f"{ld['b0']:.3f}) / (s + {ld['pole']:.3f}).",
+        f"{ld['b0']:.3f}) / (s + {ld['pole']:.3f}). On the kinematic plant the procedure "
+        "sees only the delay-free part H (the paper's has no latency), so its P settling "
+        "time is far too optimistic: the 100 ms latency it ignores is what limits P there.",
         "",
         "| plant | track | fastest P settling [s] | lead G_c(s) |",
         "|---|---|---|---|",

@@ -6,13 +6,14 @@ Deviation variables: the plant's output ``y`` is the centroid minus the referenc
 gain), so ``dV = K (reference - centroid)`` is negative feedback.
 
 Curvature as a disturbance. To follow a line of curvature kappa at speed v the robot must
-turn at ``omega = v kappa``. With wheel speeds ``v_r,l = k_m V_r,l`` (``k_m`` the motor
-gain, m/s per volt), ``V_r,l = V_nominal +- dV`` and wheel base ``b``:
-``omega = (v_r - v_l) / b = 2 k_m dV / b`` and ``v = k_m V_nominal``. Equating,
-``dV_kappa = kappa b V_nominal / 2``: the differential voltage that holds the robot on the
-curve, independent of ``k_m``. The identified model was fitted on straight and softly
-curved track (Sec. III-A), so the plant sees ``dV - dV_kappa``: on a straight, ``dV`` as
-is; on a curve, the part of ``dV`` that the curve does not absorb.
+turn at ``omega = v kappa``. With wheel speeds ``v_r,l = k_m (V_r,l - V_dz)`` (``k_m`` the
+motor gain, m/s per volt above the dead-zone ``V_dz``), ``V_r,l = V_nominal +- dV`` and
+wheel base ``b``: ``omega = (v_r - v_l) / b = 2 k_m dV / b`` and
+``v = k_m (V_nominal - V_dz)``. Equating, ``dV_kappa = kappa b (V_nominal - V_dz) / 2``:
+the differential voltage that holds the robot on the curve, independent of ``k_m``. The
+identified model was fitted on straight and softly curved track (Sec. III-A), so the
+plant sees ``dV - dV_kappa``: on a straight, ``dV`` as is; on a curve, the part of ``dV``
+that the curve does not absorb.
 
 This module imports no gymnasium.
 """
@@ -33,39 +34,41 @@ class RobotParameters:
     """Physical parameters of the paper's robot (Rasteirinho, Sec. II).
 
     Args:
-        wheel_base: distance between the wheels, metres. The robot carries a laptop
-            (about 0.33 m wide) between two cordless-screwdriver drives; 0.35 m is our
-            estimate from Fig. 1 (the paper does not state it).
-        nominal_speed: forward speed at ``V_nominal`` on both motors, m/s (estimate: the
-            paper's lap of Fig. 11 is driven at walking pace or slower).
+        wheel_base: distance between the wheels' contact points, metres. The robot carries
+            a 2007 laptop (about 0.35 m wide) with a cordless-screwdriver drive and wheel
+            on each side of it (Fig. 1): 0.44 m is our estimate (the paper does not
+            state it).
+        nominal_speed: forward speed at ``V_nominal`` on both motors, m/s. Calibrated
+            (:mod:`amr_gym.calibration`): the speed at which the camera's view and the
+            motors give the paper's ``G_ol``; 1.15 m/s, a competition robot's pace (the
+            robot was built for the Portuguese Robotics Open's autonomous-driving event).
         metres_per_pixel: lateral distance on the floor that moves the line's centroid by
-            one pixel at the image row the centroid is taken from (estimate: a webcam
-            looking ahead sees about 0.4 m of floor across its 320 columns). The kinematic
-            plant's camera is calibrated to the same scale.
+            one pixel (the camera's ``1 / c_e``; 0.415 m across the 320 columns).
+            Calibrated with the camera; the identified plant uses the same scale to place
+            the robot beside the line.
         dead_zone: motor voltage below which a wheel does not turn, volts: the static
-            (Coulomb) friction of a cordless-screwdriver gear motor carrying a laptop.
-            Calibrated (:mod:`amr_gym.calibration`): the paper's high-frequency gain of
-            ``G_ol`` needs a steep speed-per-volt slope, i.e. ``V_nominal`` only a few
-            tenths of a volt above the dead-zone (Sec. III-A: the identification ran the
-            motors "outside of their dead-zones").
-        motor_time_constant: first-order lag from a wheel's voltage to its speed, seconds
-            (armature and the robot's inertia, about 3 kg with the laptop). Calibrated:
-            0.73 s, slow for a bare motor, plausible for a geared drive under a laptop
-            running just above its dead-zone.
+            (Coulomb) friction of a cordless-screwdriver gear motor (estimate: a tenth of
+            a volt; Sec. III-A ran the motors "outside of their dead-zones", i.e.
+            ``V_nominal`` well above it).
+        motor_time_constant: first-order lag from a wheel's voltage to its speed, seconds.
+            Calibrated: 35 ms, a small geared motor (with the gear ratio, the robot's
+            inertia adds little).
         latency_frames: whole frames between taking an image and its centroid reaching
-            the controller (USB webcam and processing). Calibrated: the identified model
-            shows no delay beyond the lag, so 0.
+            the controller: 2 (100 ms), a USB webcam under Windows XP and Simulink (the
+            frame is exposed and transferred during one period, processed during the
+            next). Fixed from the hardware, not fitted: the fit cannot tell latency from
+            motor lag (see :mod:`amr_gym.calibration`).
 
     Only the kinematic plant (:mod:`amr_gym.robot`) uses the motor fields; the identified
     plant's dynamics are the paper's ``G_ol`` whatever they are.
     """
 
-    wheel_base: float = 0.35
-    nominal_speed: float = 0.4
-    metres_per_pixel: float = 0.4 / paper.IMAGE_WIDTH_PX
-    dead_zone: float = 1.2415
-    motor_time_constant: float = 0.7307
-    latency_frames: int = 0
+    wheel_base: float = 0.44
+    nominal_speed: float = 1.1528
+    metres_per_pixel: float = 0.41538 / paper.IMAGE_WIDTH_PX
+    dead_zone: float = 0.1
+    motor_time_constant: float = 0.03486
+    latency_frames: int = 2
 
     def __post_init__(self) -> None:
         for name in ("wheel_base", "nominal_speed", "metres_per_pixel", "motor_time_constant"):
@@ -97,12 +100,12 @@ class RobotParameters:
         return 2.0 * self.motor_gain / self.wheel_base
 
     def curvature_voltage(self, curvature: float) -> float:
-        """The identified plant's curvature disturbance: the dV that holds a robot whose
-        wheel speeds are proportional to their voltages on a line of this curvature
-        (1/m), volts. (The kinematic plant needs no such term: its curvature comes from
-        the geometry.)
+        """The dV that holds the robot on a line of this curvature (1/m), volts:
+        ``kappa b (V_nominal - dead_zone) / 2`` (module doc). The identified plant's
+        curvature disturbance; the kinematic plant needs no such term (its curvature comes
+        from the geometry) but holds a circle at exactly this dV.
         """
-        return 0.5 * curvature * self.wheel_base * paper.V_NOMINAL
+        return 0.5 * curvature * self.wheel_base * (paper.V_NOMINAL - self.dead_zone)
 
 
 def identified_state_space(ts: float = paper.TS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -64,8 +64,10 @@ def oval_track(straight: float = 4.0, radius: float = 1.5, lane_width: float = 0
     return Track("oval", centre, lane_width=lane_width, start_s=0.5)
 
 
-def straight_track(length: float = 40.0, lane_width: float = 0.75) -> Track:
-    """An open straight road, for step-response experiments (Fig. 12)."""
+def straight_track(length: float = 100.0, lane_width: float = 0.75) -> Track:
+    """An open straight road, for step-response experiments (Fig. 12): 100 m, a minute
+    and a half at the nominal speed.
+    """
     n = int(math.ceil(length / SAMPLE_SPACING_M)) + 1
     x = np.linspace(0.0, length, n)
     centre = Polyline(

@@ -55,6 +55,10 @@ FIT_SLACK = 5.0
 MAX_MAG_DB, MAX_PHASE_DEG = 1.0, 5.0
 
 ASSIGNMENTS = ("beat_lead", "reidentify_noise")
+#: Plant of the re-identification assignment: the identified one, whose true model is the
+#: paper's G_ol and has the paper's structure (the kinematic plant's loop adds 100 ms of
+#: webcam latency and a motor pole; ``grade(..., plant="kinematic")`` grades on it).
+REIDENTIFY_PLANT = "identified"
 
 
 @dataclass
@@ -206,10 +210,9 @@ def _reidentify_reference(plant: str):
 def grade_reidentify_noise(module: ModuleType, *, plant: str | None = None) -> Verdict:
     """Score ``module.identify(data)`` on hidden validation data (see the module doc)."""
     from amr_gym import identification as idn
-    from amr_gym.protocol import default_plant
 
     name = "reidentify_noise"
-    plant = plant or default_plant()
+    plant = plant or REIDENTIFY_PLANT
     if not hasattr(module, "identify"):
         return Verdict(name, False, "the file defines no identify(data)", error=True)
     train, valid, fit_ref = _reidentify_reference(plant)

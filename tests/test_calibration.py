@@ -6,6 +6,7 @@ python-control; the stated fit band of :mod:`amr_gym.calibration`.
 
 import control
 import numpy as np
+import pytest
 from numpy.testing import assert_allclose
 
 from amr_gym import calibration as cal
@@ -26,24 +27,47 @@ def test_default_fit_is_within_the_stated_band():
     q = cal.quality()
     assert q.crossover_db <= cal.STATED_MAX_DB
     assert q.crossover_deg <= cal.STATED_MAX_DEG
-    # Over the whole band the phase still matches; the magnitude parts below 1 rad/s
-    # (G_ol's unstable pole), by less than 9 dB.
-    assert q.band_deg <= 3.0
-    assert q.band_db <= 9.0
+    # Over the whole band: the magnitudes part below 1 rad/s (G_ol's unstable pole), by
+    # less than 10 dB, the phases by less than 15 degrees.
+    assert q.band_db <= 10.0
+    assert q.band_deg <= 15.0
 
 
 def test_calibration_reproduces_the_defaults():
     result = cal.calibrate()
     robot, camera = RobotParameters(), CameraParameters()
+    # The latency is the hardware's (fixed), and the fit used is the one for it.
     assert result.chosen.latency_frames == robot.latency_frames
-    assert_allclose(result.robot.dead_zone, robot.dead_zone, atol=2e-3)
-    assert_allclose(result.robot.motor_time_constant, robot.motor_time_constant, atol=2e-3)
-    assert_allclose(result.camera.tilt, camera.tilt, atol=1e-3)
-    assert_allclose(result.camera.focal_px, camera.focal_px, rtol=1e-3)
-    # The chosen fit is the best one, and its look-ahead is what the camera sees.
-    assert result.chosen.cost == min(f.cost for f in result.fits)
+    assert result.chosen in result.fits
+    assert_allclose(result.robot.nominal_speed, robot.nominal_speed, rtol=1e-4)
+    assert_allclose(result.robot.metres_per_pixel, robot.metres_per_pixel, rtol=1e-4)
+    assert_allclose(result.robot.motor_time_constant, robot.motor_time_constant, atol=1e-4)
+    assert_allclose(result.camera.tilt, camera.tilt, atol=1e-4)
+    # The solved robot has the fit's look-ahead and gain (module doc).
     c_e, c_psi = cal.camera_sensitivities(result.camera)
-    assert_allclose(c_psi / c_e, result.chosen.lookahead_time * robot.nominal_speed, rtol=1e-4)
+    v = result.robot.nominal_speed
+    assert_allclose(c_psi / c_e, result.chosen.lookahead_time * v, rtol=1e-6)
+    assert_allclose(result.robot.turn_gain * c_e * v, result.chosen.gain, rtol=1e-6)
+    assert_allclose(1.0 / c_e, result.robot.metres_per_pixel, rtol=1e-9)
+
+
+def test_the_kinematic_plant_asks_the_identified_plants_dv_on_a_curve():
+    """Steady state on a circle: turn rate v kappa = turn_gain dV, i.e. the identified
+    plant's curvature disturbance."""
+    robot = RobotParameters()
+    kappa = 0.571
+    assert_allclose(
+        robot.nominal_speed * kappa / robot.turn_gain, robot.curvature_voltage(kappa), rtol=1e-12
+    )
+
+
+def test_calibration_rejects_what_it_cannot_fit():
+    with pytest.raises(ValueError, match="latency_frames must be one of"):
+        cal.calibrate(RobotParameters(latency_frames=5))
+    # A fisheye's few pixels per metre would need a robot faster than 5 m/s.
+    fisheye = CameraParameters(focal_px=120.0, tilt=1.3)
+    with pytest.raises(ValueError, match="no nominal speed and tilt"):
+        cal.calibrate(camera=fisheye)
 
 
 def test_linearisation_structure_matches_its_physics():

@@ -68,8 +68,8 @@ def test_sign_convention():
     the centroid grows (positive dV turns left, so it raises the centroid)."""
     assert centroid(lateral=0.05).centroid_px > paper.REFERENCE_PX + 20
     assert centroid(lateral=-0.05).centroid_px < paper.REFERENCE_PX - 20
-    assert centroid(heading=0.1).centroid_px > paper.REFERENCE_PX + 20
-    assert centroid(heading=-0.1).centroid_px < paper.REFERENCE_PX - 20
+    assert centroid(heading=0.2).centroid_px > paper.REFERENCE_PX + 20
+    assert centroid(heading=-0.2).centroid_px < paper.REFERENCE_PX - 20
 
 
 def test_line_out_of_view_is_reported_outside_the_image():

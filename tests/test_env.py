@@ -108,10 +108,12 @@ def test_pickled_env_continues_identically():
 
 @pytest.mark.parametrize("track", [*BUILTIN_TRACKS, "generated-2"])
 def test_whole_episodes_stay_in_space_with_constant_info_keys(track):
-    from baselines import LeadCompensator
+    # The PID, which holds every built-in track (the lead loses generated-2's tightest
+    # curve on this plant).
+    from baselines import PIDController
 
     env = gym.make("AMRTrack-v0", plant=PLANT, track=track, measurement_noise_px=2.0)
-    ctrl = LeadCompensator()
+    ctrl = PIDController()
     obs, info = env.reset(seed=0)
     keys = set(info)
     steps = 0

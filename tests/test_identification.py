@@ -227,3 +227,50 @@ def test_identify_refuses_an_experiment_that_lost_the_line():
     assert not data.completed
     with pytest.raises(ValueError, match="lost the line"):
         idn.identify(data)
+
+
+# --------------------------------------------------------------------------- latency
+
+
+def test_split_delay_recovers_the_delay_free_loop_exactly():
+    # Synthetic loop K z^-2 H with H = ZOH(G) (python-control), G a damped plant (the P
+    # loop around the paper's G_ol with 2 frames of delay is unstable), its closed loop
+    # simulated noise-free: the fit with delay=2 gives H back.
+    g = ct.tf([5.446], [0.001, 0.004, 0.005])
+    h = ct.c2d(g, paper.TS, "zoh")
+    delayed = h * ct.tf([1.0], [1.0, 0.0, 0.0], paper.TS)
+    g_cl = ct.feedback(paper.K_P * delayed, 1)
+    rng = np.random.default_rng(3)
+    r = idn.prbs(3000, dwell=10, amplitude=5.0, rng=rng)
+    y = idn.simulate(g_cl, r)
+    data = idn.ExperimentData(
+        paper.REFERENCE_PX + r,
+        paper.REFERENCE_PX + y,
+        np.zeros_like(r),
+        "synthetic",
+        "-",
+        paper.K_P,
+    )
+    res = idn.identify(data, delay=2)
+    assert res.delay_s == pytest.approx(2 * paper.TS)
+    assert res.delay_residual < 1e-6
+    assert_allclose(np.sort_complex(res.g_ol.poles()), np.sort_complex(g.poles()), rtol=1e-4)
+    with pytest.raises(ValueError, match="delay must be an integer >= 0"):
+        idn.identify(data, delay=-1)
+
+
+def test_kinematic_plant_identifies_as_its_linearisation():
+    """The pipeline on the nonlinear simulator (motor pole, 2 frames of latency) against
+    the calibration's linearisation, computed from the camera's sensitivities: two
+    independent routes to the same frequency response."""
+    from amr_gym import calibration as cal
+    from amr_gym.plant import RobotParameters
+
+    data = idn.run_experiment(plant="kinematic", track="straight", seed=0)
+    res = idn.identify(data, na=3, nb=3, delay=RobotParameters().latency_frames)
+    assert res.fit_percent > 99.0
+    w = np.linspace(1.0, 8.0, 50)
+    linear = cal.response(cal.kinematic_tf(), w, cal.kinematic_delay())
+    ratio = np.asarray(res.g_ol(1j * w)).reshape(-1) * np.exp(-1j * w * res.delay_s) / linear
+    assert np.max(np.abs(20 * np.log10(np.abs(ratio)))) < 1.0
+    assert np.max(np.abs(np.degrees(np.angle(ratio)))) < 2.0

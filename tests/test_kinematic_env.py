@@ -14,7 +14,6 @@ import amr_gym  # noqa: F401
 from amr_gym import paper
 from amr_gym.env import AMRTrackEnv
 from amr_gym.evaluation import run_episode
-from amr_gym.plant import RobotParameters
 from amr_gym.tracks import BUILTIN_TRACKS
 from baselines.classical import LeadCompensator, PController
 
@@ -141,24 +140,47 @@ def test_same_seed_same_rollout_and_pickle_round_trip():
         assert_array_equal(a.step(act)[0], c.step(act)[0])
 
 
-def test_lead_completes_the_competition_lap():
-    env = gym.make("AMRTrack-v0", track="competition")
-    row = run_episode(LeadCompensator(), env, seed=0).row
-    assert row["end"] == "lap" and row["completed"]
-    assert row["rms_error_px"] < 15.0
+def _lap(controller, seed=0, **kwargs):
+    env = gym.make("AMRTrack-v0", track="competition", **kwargs)
+    return run_episode(controller, env, seed=seed).row
 
 
-def test_p_loses_the_line_and_lead_completes_under_the_papers_image_processing():
-    """Thresholding the whole image (the zebra and the crossing lines pull the centroid)
-    with one frame of webcam latency: P loses the line on ``competition``, the lead
-    compensator completes the lap (Sec. V). See results/calibration.md for the default
-    plant, on which P completes."""
-    robot = RobotParameters(latency_frames=1)
-    kwargs = {"centroid_method": "threshold", "robot": robot}
-    p = run_episode(PController(), gym.make("AMRTrack-v0", **kwargs), seed=0).row
-    lead = run_episode(LeadCompensator(), gym.make("AMRTrack-v0", **kwargs), seed=0).row
+def _loop_entries():
+    """Lap fractions where the reference line's curvature changes, from the track."""
+    from amr_gym.tracks import make_track
+
+    track = make_track("competition")
+    ref = track.reference
+    jumps = np.flatnonzero(np.abs(np.diff(ref.curvature)) > 0.1) + 1
+    return np.sort(((ref.s[jumps] - track.start_s) / ref.length) % 1.0), ref.curvature[jumps]
+
+
+@pytest.mark.parametrize("method", ["fast", "threshold"])
+def test_p_loses_the_line_on_the_tight_loop_and_lead_completes(method):
+    """Sec. V: P "was unable to complete a turn", the lead compensator completes it; on the
+    default plant, with the idealised segmentation and with the paper's whole-image
+    threshold."""
+    p = _lap(PController(), centroid_method=method)
+    lead = _lap(LeadCompensator(), centroid_method=method)
     assert p["end"] == "line_lost" and not p["completed"]
+    # P is lost on entering the tight loop (the line's radius 1.75 m), within a few metres.
+    fractions, kappas = _loop_entries()
+    tight = fractions[np.argmax(np.abs(kappas))]
+    assert tight < p["completion"] < tight + 0.1
     assert lead["end"] == "lap" and lead["completed"]
+    assert lead["max_error_px"] < 0.85 * paper.IMAGE_WIDTH_PX / 2
+
+
+@pytest.mark.slow
+def test_p_loses_and_lead_completes_under_the_test_protocol_conditions():
+    """The same with the protocol's camera noise and start offsets, on five seeds."""
+    from amr_gym import protocol
+
+    kwargs = dict(protocol.CONDITIONS)
+    for seed in protocol.EVAL_SEEDS:
+        assert _lap(PController(), seed, **kwargs)["end"] == "line_lost"
+        lead = _lap(LeadCompensator(), seed, **kwargs)
+        assert lead["completed"] and lead["max_error_px"] < 0.85 * paper.IMAGE_WIDTH_PX / 2
 
 
 def test_raster_path_drives_like_the_fast_path():

@@ -52,7 +52,7 @@ def test_curvature_voltage_holds_the_robot_on_a_curve():
     plant = IdentifiedPlant(robot)
     kappa = 0.4
     dv = robot.curvature_voltage(kappa)
-    assert_allclose(dv, kappa * robot.wheel_base * paper.V_NOMINAL / 2)
+    assert_allclose(dv, kappa * robot.wheel_base * (paper.V_NOMINAL - robot.dead_zone) / 2)
     for _ in range(100):
         y = plant.step(dv, kappa)
     assert y == 0.0

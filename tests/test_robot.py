@@ -83,6 +83,21 @@ def test_constant_unequal_speeds_trace_the_predicted_circle():
         assert_allclose(math.cos(drive.pose.theta), math.cos(omega * k * paper.TS), atol=1e-12)
 
 
+@pytest.mark.parametrize("kappa", [0.308, -0.571, 0.05])
+def test_curvature_voltage_drives_the_robot_on_that_curve(kappa):
+    """The identified plant's curvature disturbance is the dV on which the kinematic
+    robot (in its steady state) drives a circle of radius 1 / kappa."""
+    dv = ROBOT.curvature_voltage(kappa)
+    drive = DifferentialDrive(ROBOT)
+    v_r = wheel_speed_target(paper.V_NOMINAL + dv, ROBOT)
+    v_l = wheel_speed_target(paper.V_NOMINAL - dv, ROBOT)
+    drive.reset(Pose(0.0, 0.0, 0.0), v_right=v_r, v_left=v_l)
+    for _ in range(40):
+        drive.step(dv)
+    assert_allclose(drive.turn_rate / drive.speed, kappa, rtol=1e-12)
+    assert_allclose(drive.speed, ROBOT.nominal_speed, rtol=1e-12)
+
+
 def test_motor_lag_is_first_order():
     drive = DifferentialDrive(ROBOT, substeps=3)
     drive.reset(Pose(0, 0, 0), v_right=0.0, v_left=0.0)
@@ -123,7 +138,7 @@ def test_advance_arc_is_exact_for_tiny_turn_rates():
 def test_latency_delays_the_centroid_by_whole_frames():
     track = make_track("straight")
     late = KinematicRobot(track, dataclasses.replace(ROBOT, latency_frames=2))
-    now = KinematicRobot(track, ROBOT)
+    now = KinematicRobot(track, dataclasses.replace(ROBOT, latency_frames=0))
     late.reset(30.0)
     now.reset(30.0)
     history = [now.centroid_px]
