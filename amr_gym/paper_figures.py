@@ -647,20 +647,19 @@ def report_markdown(n: dict, figures: list[str]) -> str:
         "",
         "## Identification in the simulator",
         "",
-        "P loop, K = 0.0015, reference = 160 + random binary (+-5 px, switching every "
-        "0.5 s), logged at Ts; ARMAX(na=2, nb=2, nc=3, nk=1) by prediction error "
-        "(statsmodels SARIMAX, see `amr_gym.identification`) on data prefiltered by "
-        "1 - q^-1; on the kinematic plant the delay-free open loop has na = 3, nb = 3 "
-        "(the motors' lag) and the loop 2 frames of webcam latency, fitted as "
-        "ARMAX(na=5, nb=3, nc=5, nk=3), split as z^-2 H(z) "
-        "(`identification.split_delay`), G_ol(s) is H's continuous equivalent and its "
-        "frequency error includes exp(-0.1 s). Fit is the NRMSE fit (MATLAB's `compare`) "
-        "of the simulated closed loop to the measured centroid, for the identified model and for the paper's G_ol "
-        "closed with K under ZOH (Fig. 4); on the soft-curve track the curvature "
-        "disturbance, which no r -> y model sees, caps the fit near 60 %; "
-        "the frequency error is that of the identified G_ol(s) against the paper's over "
-        "1-8 rad/s (crossover band); the margins are those of the sampled paper lead loop "
-        "on the identified HG_ol (paper model: 41.0 deg / 18.2 dB).",
+        "P loop, K = 0.0015, reference = 160 + random binary (+-5 px, switching every 0.5 s), "
+        "logged at Ts; ARMAX(na=2, nb=2, nc=3, nk=1) by prediction error (statsmodels SARIMAX, "
+        "see `amr_gym.identification`) on data prefiltered by 1 - q^-1; on the kinematic plant "
+        "the delay-free open loop has na = 3, nb = 3 (the motors' lag) and the loop 2 frames of "
+        "webcam latency, fitted as ARMAX(na=5, nb=3, nc=5, nk=3), split as z^-2 H(z) "
+        "(`identification.split_delay`), G_ol(s) is H's continuous equivalent and its frequency "
+        "error includes exp(-0.1 s). Fit is the NRMSE fit (MATLAB's `compare`) of the simulated "
+        "closed loop to the measured centroid, for the identified model and for the paper's G_ol "
+        "closed with K under ZOH (Fig. 4); on the soft-curve track the curvature disturbance, "
+        "which no r -> y model sees, caps the fit near 60 %; the frequency error is that of the "
+        "identified G_ol(s) against the paper's over 1-8 rad/s (crossover band); the margins are "
+        "those of the sampled paper lead loop on the identified HG_ol (paper model: 41.0 deg / "
+        "18.2 dB).",
         "",
         "| plant | track | A / B of G_cl | fit [%] | paper G_ol fit [%] | G_ol(s) | "
         "G_ol poles | max error vs paper G_ol near crossover | lead PM / GM |",
