@@ -17,13 +17,16 @@ The floor-to-image map is a homography: straight edges of a painted polygon stay
 in the image. Hence the fast, exact path: the followed line near the robot is one polygon
 (its two edges resampled every :data:`LINE_SAMPLE_SPACING_M`, over the arc-length window
 the footprint can reach), clipped on the floor to the footprint (the image rectangle seen
-through the homography), projected, and its area moments taken with the shoelace formula.
-The raster path cuts the same polygon only below the image's bottom row (the floor just
-in front of the robot), draws it with OpenCV into a grayscale image (OpenCV clips to the
-image; drawn at :data:`RASTER_SUPERSAMPLE` times the resolution and averaged down),
-thresholds it and takes ``cv2.moments`` of the binary image, which is what the paper's
-Simulink block does (threshold, then centre of mass). The two agree within a pixel
-(tests); the fast one is the default.
+through the homography), projected, and its area moments taken with the shoelace formula;
+all of it in one compiled call per frame (:func:`amr_gym._kernels.line_centroid`; the
+tests check it against the numpy steps, :func:`clip_half_plane`, which the raster path and
+the image use too, and :func:`polygon_moments`). The raster path cuts the same polygon
+only below the image's bottom row (the floor just in front of the robot), draws it with
+OpenCV into a grayscale image (OpenCV clips to the image; drawn at
+:data:`RASTER_SUPERSAMPLE` times the resolution and averaged down), thresholds it and
+takes ``cv2.moments`` of the binary image, which is what the paper's Simulink block does
+(threshold, then centre of mass). The two agree within a pixel (tests); the fast one is
+the default.
 
 Segmentation (which bright pixels are "the line"). The paper's block thresholds the image
 and takes the centre of mass of what remains; it never says how the other markings are
@@ -49,7 +52,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from amr_gym import paper
+from amr_gym import _kernels, paper
 from amr_gym.geometry import Pose
 from amr_gym.track import Track
 
@@ -261,6 +264,10 @@ class TrackCamera:
     drawing the camera image looks only at the markings near the footprint). The work of a
     frame does not depend on how many points the track has.
 
+    The fast centroid repeats :meth:`view`, :meth:`arc_window` and :meth:`line_polygon`
+    inside its compiled kernel (:func:`amr_gym._kernels.line_centroid`): a change to one
+    of them belongs in both (``tests/test_kernels.py`` compares the two).
+
     Args:
         track: the track.
         params: the camera.
@@ -293,9 +300,25 @@ class TrackCamera:
         self._left = xy + half * normal
         self._right = xy - half * normal
         self._n = len(s)
-        self._frames = np.column_stack([xy, np.cos(heading), np.sin(heading)]).tolist()
+        frames = np.column_stack([xy, np.cos(heading), np.sin(heading)])
+        self._frames = frames.tolist()
         self._max_curvature = track.max_abs_curvature
         self._footprint_list = [tuple(map(float, p)) for p in self.footprint]
+        # The arguments of the compiled fast path (amr_gym._kernels.line_centroid) that
+        # do not change from frame to frame.
+        self._kernel_args = (
+            np.column_stack([self._left, self._right]),
+            frames,
+            self._closed,
+            float(self._s0),
+            float(self._ds),
+            np.ascontiguousarray(self.footprint, dtype=np.float64),
+            np.array(self._footprint_planes, dtype=np.float64),
+            np.ascontiguousarray(self.homography, dtype=np.float64),
+            float(self._max_curvature),
+            0.1 + self.track.line_width,
+            self.footprint_radius,
+        )
         self._markings = [m.polygon for m in track.markings()]
         self._grid: dict[tuple[int, int], list[int]] = {}
         for k, poly in enumerate(self._markings):
@@ -431,15 +454,14 @@ class TrackCamera:
 
     def _fast(self, pose: Pose, s: float, lateral: float) -> tuple[float, float, float]:
         """Clip to the footprint on the floor (the image rectangle seen through the
-        homography), project, polygon moments.
+        homography), project, polygon moments: :meth:`view`, :meth:`arc_window`,
+        :meth:`line_polygon`, :func:`clip_half_plane` on the four half-planes and
+        :func:`polygon_moments`, in one compiled call
+        (:func:`amr_gym._kernels.line_centroid`).
         """
-        corners, planes, hom = self.view(pose)
-        poly = self._line_window(pose, s, corners)
-        for a, b, c in planes:
-            poly = clip_half_plane(poly, a, b, c)
-            if len(poly) < 3:
-                return 0.0, math.nan, math.nan
-        return polygon_moments(_apply(hom, poly))
+        return _kernels.line_centroid(
+            *self._kernel_args, float(pose.x), float(pose.y), float(pose.theta), float(s)
+        )
 
     def _raster(self, pose: Pose, s: float, lateral: float) -> tuple[float, float, float]:
         """Cut below the image's bottom row (on the floor: the footprint's near edge, in

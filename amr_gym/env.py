@@ -31,6 +31,7 @@ FAILURE_REWARD = -10.0
 EFFORT_WEIGHT = 0.1
 
 _HALF_WIDTH = paper.IMAGE_WIDTH_PX / 2
+_IMAGE_WIDTH = float(paper.IMAGE_WIDTH_PX)
 
 
 class AMRTrackEnv(gym.Env):
@@ -203,6 +204,8 @@ class AMRTrackEnv(gym.Env):
                 track, self.robot, camera, paper.TS, physics_substeps, centroid_method
             )
         self.lap_counter = LapCounter(track, self.laps)
+        #: Arc length of one step at the nominal speed: the unit of the progress term.
+        self._nominal_step_length = self.robot.nominal_speed * paper.TS
         self._renderer = None
         self._reset_state()
 
@@ -224,32 +227,36 @@ class AMRTrackEnv(gym.Env):
         local = self.sim.local
         self._s = local.s
         terms = {"progress": 0.0, "tracking": 0.0, "effort": 0.0, "failure": 0.0}
-        obs, info = self._observe(local, dv=0.0, terms=terms)
+        obs, info = self._observe(
+            local, 0.0, terms, bool(self.sim.line_visible), self.sim.centroid_px
+        )
         return obs, info
 
     def step(self, action):
         """Apply ``dV = action[0]`` volts for one period of 0.05 s."""
         dv = self._validate_action(action)
-        self.sim.step(dv)
+        sim = self.sim
+        sim.step(dv)
         self.time += paper.TS
-        local = self.sim.local
+        local = sim.local
         self._s = local.s
         advance = self.lap_counter.update(local.s, self.time)
-        visible = self._line_visible()
-        error = self.sim.centroid_px - paper.REFERENCE_PX
-        terms = {
-            "progress": advance / (self.robot.nominal_speed * paper.TS),
-            "tracking": -min((error / _HALF_WIDTH) ** 2, 1.0),
-            "effort": -EFFORT_WEIGHT * (dv / DV_MAX) ** 2,
-            "failure": 0.0 if visible else FAILURE_REWARD,
-        }
-        obs, info = self._observe(local, dv, terms)
-        terminated = bool(self.lap_counter.done or not visible)
-        return obs, float(sum(terms.values())), terminated, False, info
+        visible = bool(sim.line_visible)
+        centroid = sim.centroid_px
+        error = centroid - paper.REFERENCE_PX
+        # The terms in plain floats; their sum, in this order, is the reward.
+        progress = advance / self._nominal_step_length
+        tracking = -min((error / _HALF_WIDTH) ** 2, 1.0)
+        effort = -EFFORT_WEIGHT * (dv / DV_MAX) ** 2
+        failure = 0.0 if visible else FAILURE_REWARD
+        terms = {"progress": progress, "tracking": tracking, "effort": effort, "failure": failure}
+        obs, info = self._observe(local, dv, terms, visible, centroid)
+        terminated = self.lap_counter.done or not visible
+        return obs, progress + tracking + effort + failure, terminated, False, info
 
     def _validate_action(self, action) -> float:
         if type(action) is np.ndarray and action.shape == (1,):  # the common case, fast
-            dv = float(action[0])
+            dv = float(action.item())
             if math.isfinite(dv):
                 return min(max(dv, -DV_MAX), DV_MAX)
         arr = np.asarray(action, dtype=np.float64)
@@ -260,15 +267,17 @@ class AMRTrackEnv(gym.Env):
             raise ValueError(f"action must be finite, got {dv!r}")
         return min(max(dv, -DV_MAX), DV_MAX)
 
-    def _line_visible(self) -> bool:
-        return bool(self.sim.line_visible)
-
-    def _observe(self, local, dv: float, terms: dict[str, float]):
-        true_centroid = self.sim.centroid_px
+    def _observe(
+        self, local, dv: float, terms: dict[str, float], visible: bool, true_centroid: float
+    ):
+        """The observation and the info dict of the state now: ``terms`` becomes
+        ``info["reward_terms"]``; ``visible`` and ``true_centroid`` are the plant's
+        ``line_visible`` and ``centroid_px``.
+        """
         measured = true_centroid
         if self.measurement_noise_px > 0.0:
             measured += float(self.np_random.normal(0.0, self.measurement_noise_px))
-        measured = min(max(measured, 0.0), float(paper.IMAGE_WIDTH_PX))
+        measured = min(max(measured, 0.0), _IMAGE_WIDTH)
         if self.render_mode is not None:  # history for the picture only
             pose = self.sim.pose
             self._trail.append((pose.x, pose.y))
@@ -277,19 +286,20 @@ class AMRTrackEnv(gym.Env):
             obs = self.sim.image(IMAGE_OBS_SIZE)[:, :, None]
         else:
             obs = np.array([measured], dtype=np.float32)
+        laps = self.lap_counter
         info = {
             "centroid_px": true_centroid,
             "tracking_error_px": true_centroid - paper.REFERENCE_PX,
             "lateral_error_m": local.lateral,
             "heading_error_rad": local.heading_error,
             "s_m": local.s,
-            "line_visible": self._line_visible(),
-            "lap_progress": self.lap_counter.lap_progress,
-            "total_progress": self.lap_counter.total_progress,
-            "laps_completed": self.lap_counter.laps_completed,
-            "lap_times": tuple(self.lap_counter.lap_times),
+            "line_visible": visible,
+            "lap_progress": laps.lap_progress,
+            "total_progress": laps.total_progress,
+            "laps_completed": len(laps.lap_times),
+            "lap_times": tuple(laps.lap_times),
             "dv": dv,
-            "reward_terms": dict(terms),
+            "reward_terms": terms,
         }
         return obs, info
 

@@ -1,15 +1,20 @@
 """Planar curves with arc-length parametrisation, and projection onto them.
 
+The per-step scalar paths (:meth:`Polyline.sample`, the local search of
+:meth:`Polyline.local_coordinates`) are compiled (:mod:`amr_gym._kernels`); they do the
+same floating-point operations as plain Python would, in the same order.
+
 This module imports no gymnasium: controllers, identification and tests use it directly.
 """
 
 from __future__ import annotations
 
-import bisect
 import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from amr_gym import _kernels
 
 #: Segments examined on each side of the predicted one by a local projection.
 _LOCAL_HALF_WINDOW = 2
@@ -22,7 +27,7 @@ def wrap_angle(angle: float) -> float:
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False)
 class Pose:
     """A planar pose: position in metres and heading in radians (CCW from +x)."""
 
@@ -30,8 +35,28 @@ class Pose:
     y: float
     theta: float
 
+    def __init__(self, x: float, y: float, theta: float) -> None:
+        # The generated __init__ of a frozen dataclass sets each field through
+        # object.__setattr__; filling the instance's dict does the same in half the time
+        # (the env makes a pose every step). Still frozen: assignment raises.
+        attrs = self.__dict__
+        attrs["x"], attrs["y"], attrs["theta"] = x, y, theta
 
-@dataclass(frozen=True)
+
+def pose_beside(
+    x: float, y: float, heading: float, lateral: float = 0.0, heading_error: float = 0.0
+) -> Pose:
+    """The pose ``lateral`` metres to the left of the point ``(x, y)`` of a curve whose
+    tangent there has ``heading``, turned by ``heading_error`` from it.
+    """
+    return Pose(
+        x - lateral * math.sin(heading),
+        y + lateral * math.cos(heading),
+        wrap_angle(heading + heading_error),
+    )
+
+
+@dataclass(frozen=True, init=False)
 class LocalCoordinates:
     """Where a pose lies relative to a curve.
 
@@ -47,6 +72,12 @@ class LocalCoordinates:
     lateral: float
     heading_error: float
     segment: int
+
+    def __init__(self, s: float, lateral: float, heading_error: float, segment: int) -> None:
+        # As Pose.__init__ (one per step, too).
+        attrs = self.__dict__
+        attrs["s"], attrs["lateral"] = s, lateral
+        attrs["heading_error"], attrs["segment"] = heading_error, segment
 
 
 class Polyline:
@@ -109,27 +140,17 @@ class Polyline:
             self.curvature,
         ):
             array.setflags(write=False)
-        # Plain-float copies for the per-step scalar paths (sample, local search): on a
-        # handful of segments, Python floats are several times faster than numpy calls.
-        self._s_list = self.s.tolist()
-        self._segs = list(
-            zip(
-                self.seg_start[:, 0].tolist(),
-                self.seg_start[:, 1].tolist(),
-                self.seg_dir[:, 0].tolist(),
-                self.seg_dir[:, 1].tolist(),
-                self.seg_len.tolist(),
-                strict=True,
-            )
-        )
-        self._heading_list = self.heading.tolist()
-        self._curvature_list = self.curvature.tolist()
-        self._n_seg, self._n_vert = len(self._segs), len(self._s_list)
+        # The tables of the compiled per-step paths (amr_gym._kernels): one row per vertex
+        # (arc length, heading, curvature) and one per segment (start, direction, length).
+        # Private, and left writable: a copy (deepcopy, pickle) of a read-only array is
+        # writable, and numba compiles once per kind of array.
+        self._vertex_table = np.column_stack([self.s, self.heading, self.curvature])
+        self._segment_table = np.column_stack([self.seg_start, self.seg_dir, self.seg_len])
 
     @property
     def n_segments(self) -> int:
         """Number of segments (N for a closed curve, N - 1 for an open one)."""
-        return self._n_seg
+        return len(self.seg_len)
 
     def _estimate_heading(self) -> np.ndarray:
         if self.closed:
@@ -162,77 +183,22 @@ class Polyline:
             d = (d + 0.5 * self.length) % self.length - 0.5 * self.length
         return float(d)
 
-    def _segment_at(self, s: float) -> int:
-        i = bisect.bisect_right(self._s_list, s) - 1
-        last = self._n_seg - 1
-        return 0 if i < 0 else (last if i > last else i)
-
     def sample(self, s: float) -> tuple[float, float, float, float]:
         """Point, heading and curvature at arc length ``s``: (x, y, heading, curvature)."""
-        s = self.wrap_s(s)
-        i = self._segment_at(s)
-        x0, y0, dx, dy, length = self._segs[i]
-        u = s - self._s_list[i]
-        t = u / length
-        j = i + 1 if i + 1 < self._n_vert else 0
-        h0 = self._heading_list[i]
-        heading = wrap_angle(h0 + t * wrap_angle(self._heading_list[j] - h0))
-        curvature = (1.0 - t) * self._curvature_list[i] + t * self._curvature_list[j]
-        return x0 + u * dx, y0 + u * dy, heading, curvature
+        return _kernels.polyline_sample(
+            self._vertex_table, self._segment_table, self.closed, self.length, float(s)
+        )
 
     def pose_at(self, s: float, lateral: float = 0.0, heading_error: float = 0.0) -> Pose:
         """The pose at arc length ``s``, ``lateral`` metres to the left, turned by
         ``heading_error``: the inverse of :meth:`local_coordinates`.
         """
         x, y, heading, _ = self.sample(s)
-        return Pose(
-            x - lateral * math.sin(heading),
-            y + lateral * math.cos(heading),
-            wrap_angle(heading + heading_error),
-        )
+        return pose_beside(x, y, heading, lateral, heading_error)
 
     def curvature_at(self, s: float) -> float:
         """Signed curvature at arc length ``s``, 1/m."""
         return self.sample(s)[3]
-
-    def _foot(self, i: int, px: float, py: float) -> tuple[float, float]:
-        """Squared distance from (px, py) to segment ``i`` and the foot's arc length along
-        it (metres from the segment's start).
-        """
-        x0, y0, dx, dy, length = self._segs[i]
-        u = (px - x0) * dx + (py - y0) * dy
-        u = 0.0 if u < 0.0 else (length if u > length else u)
-        ex, ey = px - x0 - u * dx, py - y0 - u * dy
-        return ex * ex + ey * ey, u
-
-    def _local_search(self, px: float, py: float, near_s: float) -> tuple[int, float]:
-        """Nearest segment to (px, py) around the tangent's guess from ``near_s``: the
-        best of a window of segments, the window moved while its best is at an edge.
-        """
-        x0, y0, h0, _ = self.sample(near_s)
-        guess = near_s + (px - x0) * math.cos(h0) + (py - y0) * math.sin(h0)
-        centre = self._segment_at(self.wrap_s(guess))
-        n, closed = self._n_seg, self.closed
-        for _ in range(_MAX_WINDOW_SHIFTS):
-            best = (math.inf, 0.0, centre)
-            lo_edge = hi_edge = None
-            for k in range(-_LOCAL_HALF_WINDOW, _LOCAL_HALF_WINDOW + 1):
-                i = centre + k
-                if closed:
-                    i %= n
-                elif not 0 <= i < n:
-                    continue
-                if lo_edge is None:
-                    lo_edge = i
-                hi_edge = i
-                d2, u = self._foot(i, px, py)
-                if d2 < best[0]:
-                    best = (d2, u, i)
-            seg = best[2]
-            if seg == centre or seg not in (lo_edge, hi_edge):
-                return seg, best[1]
-            centre = seg
-        return seg, best[1]
 
     def local_coordinates(self, pose: Pose, near_s: float | None = None) -> LocalCoordinates:
         """Project a pose onto the curve.
@@ -243,28 +209,37 @@ class Polyline:
         foot point cannot jump to another branch of the curve (the crossing of a
         figure-8, a hairpin). Without it, every segment is examined.
         """
-        px, py = pose.x, pose.y
+        px, py, theta = float(pose.x), float(pose.y), float(pose.theta)
         if near_s is None:
             rel = np.array([px, py]) - self.seg_start
             u = np.clip(np.einsum("ij,ij->i", rel, self.seg_dir), 0.0, self.seg_len)
             err = rel - u[:, None] * self.seg_dir
             seg = int(np.argmin(np.einsum("ij,ij->i", err, err)))
-            along = float(u[seg])
+            s, lateral, heading_error = _kernels.polyline_foot(
+                self._vertex_table,
+                self._segment_table,
+                self.closed,
+                self.length,
+                seg,
+                float(u[seg]),
+                px,
+                py,
+                theta,
+            )
         else:
-            seg, along = self._local_search(px, py, near_s)
-        s = self._s_list[seg] + along
-        x0, y0, dx, dy, length = self._segs[seg]
-        fx, fy = x0 + along * dx, y0 + along * dy
-        h0 = self._heading_list[seg]
-        h1 = self._heading_list[seg + 1 if seg + 1 < self._n_vert else 0]
-        heading = wrap_angle(h0 + along / length * wrap_angle(h1 - h0))  # as in sample()
-        lateral = -(px - fx) * math.sin(heading) + (py - fy) * math.cos(heading)
-        return LocalCoordinates(
-            s=self.wrap_s(s),
-            lateral=lateral,
-            heading_error=wrap_angle(pose.theta - heading),
-            segment=seg,
-        )
+            s, lateral, heading_error, seg = _kernels.polyline_project(
+                self._vertex_table,
+                self._segment_table,
+                self.closed,
+                self.length,
+                px,
+                py,
+                theta,
+                float(near_s),
+                _LOCAL_HALF_WINDOW,
+                _MAX_WINDOW_SHIFTS,
+            )
+        return LocalCoordinates(s=s, lateral=lateral, heading_error=heading_error, segment=seg)
 
     def offset(self, distance: float) -> Polyline:
         """The parallel curve ``distance`` metres to the left (negative: to the right).

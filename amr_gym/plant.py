@@ -26,6 +26,7 @@ import numpy as np
 from scipy.signal import cont2discrete
 
 from amr_gym import paper
+from amr_gym.geometry import pose_beside
 
 
 @dataclass(frozen=True)
@@ -190,6 +191,7 @@ class IdentifiedRobot:
         self._near_s = self.track.start_s
         self._local = None
         self._pose = None
+        self._sample_s, self._sample = math.nan, None
 
     @property
     def line_visible(self) -> bool:
@@ -213,14 +215,23 @@ class IdentifiedRobot:
     def pose(self):
         """The robot's pose on the floor (computed once per step)."""
         if self._pose is None:
+            x, y, heading, _ = self._line_sample()
             lateral = self.plant.output * self.robot.metres_per_pixel
-            self._pose = self.track.reference.pose_at(self.s, lateral, self._heading_error)
+            self._pose = pose_beside(x, y, heading, lateral, self._heading_error)
         return self._pose
+
+    def _line_sample(self) -> tuple[float, float, float, float]:
+        """The reference line at ``s`` (:meth:`Polyline.sample`), sampled once for the
+        pose of one step and the curvature of the next.
+        """
+        if self._sample_s != self.s:
+            self._sample_s, self._sample = self.s, self.track.reference.sample(self.s)
+        return self._sample
 
     def step(self, dv: float) -> None:
         """Apply ``dv`` volts for one control period."""
         before = self.plant.output
-        after = self.plant.step(dv, self.track.curvature_at(self.s))
+        after = self.plant.step(dv, self._line_sample()[3])
         advance = self.robot.nominal_speed * self.ts
         self.s = self.track.reference.wrap_s(self.s + advance)
         slope = (after - before) * self.robot.metres_per_pixel / advance

@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 from collections import deque
 
-from amr_gym import paper
+from amr_gym import _kernels, paper
 from amr_gym.camera import METHODS, CameraParameters, LineMeasurement, TrackCamera
 from amr_gym.geometry import Pose, wrap_angle
 from amr_gym.plant import RobotParameters
@@ -86,6 +86,7 @@ class DifferentialDrive:
         #: Per sub-step: fraction of the gap to the target closed, and mean fraction.
         self._decay = math.exp(-self.dt / tau)
         self._mean_gap = tau / self.dt * (1.0 - self._decay)
+        self._wheel_base = float(self.robot.wheel_base)
         self.reset(Pose(0.0, 0.0, 0.0))
 
     def reset(self, pose: Pose, v_right: float | None = None, v_left: float | None = None) -> None:
@@ -106,30 +107,26 @@ class DifferentialDrive:
         return (self.v_right - self.v_left) / self.robot.wheel_base
 
     def step_voltages(self, v_right: float, v_left: float) -> None:
-        """Hold the motor voltages for one control period."""
+        """Hold the motor voltages for one control period (the sub-step loop, compiled, is
+        :func:`amr_gym._kernels.drive_substeps`).
+        """
         target_r = wheel_speed_target(v_right, self.robot)
         target_l = wheel_speed_target(v_left, self.robot)
-        b, dt, decay, mean_gap = self.robot.wheel_base, self.dt, self._decay, self._mean_gap
-        vr, vl = self.v_right, self.v_left
-        x, y, theta = self.pose.x, self.pose.y, self.pose.theta
-        sin, cos = math.sin, math.cos
-        for _ in range(self.substeps):  # advance_arc, inlined (the hot loop)
-            mean_r = target_r + (vr - target_r) * mean_gap
-            mean_l = target_l + (vl - target_l) * mean_gap
-            v, turn = 0.5 * (mean_r + mean_l) * dt, (mean_r - mean_l) / b * dt
-            if abs(turn) < 1e-9:
-                mid = theta + 0.5 * turn
-                x, y = x + v * cos(mid), y + v * sin(mid)
-            else:
-                r = v / turn
-                x, y = (
-                    x + r * (sin(theta + turn) - sin(theta)),
-                    y - r * (cos(theta + turn) - cos(theta)),
-                )
-            theta += turn
-            vr = target_r + (vr - target_r) * decay
-            vl = target_l + (vl - target_l) * decay
-        self.v_right, self.v_left = vr, vl
+        pose = self.pose
+        x, y, theta, self.v_right, self.v_left = _kernels.drive_substeps(
+            float(pose.x),
+            float(pose.y),
+            float(pose.theta),
+            float(self.v_right),
+            float(self.v_left),
+            target_r,
+            target_l,
+            self._wheel_base,
+            self.dt,
+            self._decay,
+            self._mean_gap,
+            self.substeps,
+        )
         self.pose = Pose(x, y, wrap_angle(theta))
 
     def step(self, dv: float) -> None:

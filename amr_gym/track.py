@@ -223,17 +223,18 @@ class LapCounter:
     @property
     def done(self) -> bool:
         """True once ``laps`` laps are completed."""
-        return self.laps_completed >= self.laps
+        return len(self.lap_times) >= self.laps
 
     @property
     def lap_progress(self) -> float:
         """Fraction of the current lap driven, in [0, 1] (1 once all laps are done)."""
-        if self.done:
+        completed = len(self.lap_times)
+        if completed >= self.laps:
             return 1.0
-        frac = self.progress / self._lap_length - self.laps_completed
-        return float(min(max(frac, 0.0), 1.0))
+        frac = self.progress / self._lap_length - completed
+        return min(max(frac, 0.0), 1.0)
 
     @property
     def total_progress(self) -> float:
         """Fraction of all ``laps`` driven, in [0, 1]."""
-        return float(min(max(self.progress / (self.laps * self._lap_length), 0.0), 1.0))
+        return min(max(self.progress / (self.laps * self._lap_length), 0.0), 1.0)

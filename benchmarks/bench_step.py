@@ -6,8 +6,10 @@ Run: ``python benchmarks/bench_step.py [--steps N] [--out results/benchmarks.md]
 Every env is made with ``gym.make`` (so each has the same wrappers: order enforcing,
 passive checker, time limit). CartPole is stepped with a constant action; AMRTrack with the
 paper's lead compensator acting on the observation (the line stays in view, as in
-training; the controller's own cost, about 3 us, is included). An episode end resets.
-Each figure is the best of ``--repeats`` timed runs (the least disturbed by the OS).
+training; the controller's own cost, about 1 us, is included). An episode end resets.
+Each figure is the best of ``--repeats`` timed runs (the least disturbed by the OS), after
+a warm-up step (the first call of a compiled kernel compiles it, or loads it from numba's
+cache: not part of a step's cost).
 The track-size rows drive the same oval resampled with 100 and 100,000 centre-line
 points: the step time must not grow with the number of points.
 """
@@ -89,16 +91,23 @@ def breakdown(kinematic_rate: float, calls: int = 3000) -> dict[str, float]:
             fn()
         return (time.perf_counter() - t0) / calls * 1e6
 
-    parts = {
-        "Track.local_coordinates (geometry.py)": per_call(
+    fast_step = {
+        "Track.local_coordinates (geometry.py, compiled search)": per_call(
             lambda: track.local_coordinates(pose, near_s=local.s)
         ),
-        "camera fast path": per_call(lambda: cam.measure(pose, local.s, local.lateral)),
+        "camera fast path (compiled)": per_call(lambda: cam.measure(pose, local.s, local.lateral)),
+        f"{sim.drive.substeps} physics sub-steps (compiled)": per_call(lambda: sim.drive.step(0.0)),
+    }
+    parts = {
+        **fast_step,
         "camera raster path": per_call(lambda: cam.measure(pose, local.s, local.lateral, "raster")),
         "camera image (80 x 60)": per_call(lambda: cam.image(pose, (80, 60))),
-        f"{sim.drive.substeps} physics sub-steps": per_call(lambda: sim.drive.step(0.0)),
     }
-    parts["whole env.step, fast path (from the table)"] = 1e6 / kinematic_rate
+    whole = 1e6 / kinematic_rate
+    parts["the rest: action check, reward, lap counter, info, wrappers, controller"] = whole - sum(
+        fast_step.values()
+    )
+    parts["whole env.step, fast path (from the table)"] = whole
     return parts
 
 
@@ -135,6 +144,8 @@ def main(argv: list[str] | None = None) -> int:
         )
     results = {}
     for name, env, policy in cases:
+        obs, info = env.reset(seed=0)
+        env.step(policy(obs, info))  # warm-up
         results[name] = steps_per_second(env, policy, args.steps, args.repeats)
         print(f"{name:40s} {results[name]:10.0f} steps/s", flush=True)
     cart = results["CartPole-v1"]

@@ -6,6 +6,7 @@ import sys
 import pytest
 
 PLAIN = [
+    "_kernels",
     "geometry",
     "track",
     "tracks",

@@ -1,12 +1,14 @@
 """Track geometry, local coordinates and lap accounting."""
 
+import dataclasses
 import math
+import pickle
 
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from amr_gym.geometry import Polyline, Pose
+from amr_gym.geometry import LocalCoordinates, Polyline, Pose
 from amr_gym.track import LapCounter, Track
 from amr_gym.tracks import BUILTIN_TRACKS, generate_track, make_track, oval_track
 
@@ -166,3 +168,19 @@ def test_offset_beyond_radius_is_refused():
         circle.offset(1.5)
     with pytest.raises(ValueError, match="lane_width must be a positive finite number"):
         Track("bad", circle, lane_width=-1.0)
+
+
+@pytest.mark.parametrize(
+    "cls, values", [(Pose, (1.0, -2.0, 0.5)), (LocalCoordinates, (3.0, 0.1, -0.2, 7))]
+)
+def test_hand_written_inits_keep_frozen_dataclasses(cls, values):
+    """Pose and LocalCoordinates fill their fields directly (a per-step fast path): every
+    field, nothing else, and the dataclass behaviour is unchanged."""
+    obj = cls(*values)
+    names = [f.name for f in dataclasses.fields(cls)]
+    assert vars(obj) == dict(zip(names, values, strict=True))
+    assert obj == cls(**dict(zip(names, values, strict=True))) and hash(obj) == hash(cls(*values))
+    assert dataclasses.astuple(obj) == values and pickle.loads(pickle.dumps(obj)) == obj
+    assert dataclasses.replace(obj, **{names[0]: 9.0}) == cls(9.0, *values[1:])
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        setattr(obj, names[0], 0.0)
