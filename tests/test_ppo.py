@@ -104,6 +104,17 @@ def test_shaping_terms():
     assert info["dv"] == pytest.approx(0.5)
 
 
+def test_default_shaping_keeps_surviving_a_tight_curve_worth_more_than_giving_up():
+    """A step 100 px off at 0.3 V (a tight curve, held) must earn more than the 0 of an
+    ended episode, or PPO learns to lose the line there (train/wrappers.py)."""
+    config = train_ppo.load_config()
+    w, limit = config["shaping"], config["features"]["action_limit_v"]
+    error_px, dv = 100.0, 0.3
+    env_reward = 1.0 - (error_px / 160.0) ** 2 - 0.1 * (dv / paper.DV_MAX) ** 2
+    shaping = -w["error_weight"] * error_px / 160.0 - w["effort_weight"] * (dv / limit) ** 2
+    assert env_reward + shaping > 0.0
+
+
 def _tiny_config():
     config = train_ppo.load_config()
     config.update(total_timesteps=256, n_envs=2, eval_every=128, checkpoint_every=128)

@@ -13,6 +13,13 @@ Reward shaping (all weights 0 means the env's reward as is), added per step:
 
 The env's reward terms are untouched and stay in ``info["reward_terms"]``; the added
 total is ``info["shaping"]``.
+
+Keep a step of a lost-looking but surviving robot worth more than losing the line: on
+the tight curves of the training tracks even a good controller runs 30-60 px off for a
+couple of seconds (the curve asks for up to 0.25 V, held with an error), and if the
+shaped reward of such a step is negative, ending the episode (``-10`` once) is the better
+return and PPO learns to give up on every tight curve. The default config's weights
+(``train/configs/ppo.json``) keep a step at 100 px and 0.3 V positive.
 """
 
 from __future__ import annotations
