@@ -6,7 +6,7 @@ kinematic plant (regenerate with ``python -m amr_gym.commands.calibrate``).
 from __future__ import annotations
 
 import math
-from dataclasses import fields
+from dataclasses import fields, replace
 from pathlib import Path
 
 import control
@@ -191,36 +191,30 @@ def _inner_loop_dv() -> float:
     return RobotParameters().curvature_voltage(_inner_loop_curvature())
 
 
-#: Changes of one physical parameter at a time (not recalibrated) for the sensitivity
-#: table: label, RobotParameters changes, env keyword changes.
-_SENSITIVITY = (
-    ("defaults", {}, {}),
-    ("dead_zone - 0.05 V", {"dead_zone": -0.05}, {}),
-    ("dead_zone + 0.05 V", {"dead_zone": +0.05}, {}),
-    ("wheel_base - 0.02 m", {"wheel_base": -0.02}, {}),
-    ("wheel_base + 0.02 m", {"wheel_base": +0.02}, {}),
-    ("nominal_speed x 0.9", {"nominal_speed": 0.9}, {}),
-    ("nominal_speed x 1.1", {"nominal_speed": 1.1}, {}),
-    ("motor_time_constant x 1.5", {"motor_time_constant": 1.5}, {}),
-    ("latency_frames - 1", {"latency_frames": -1}, {}),
-    ('centroid_method="raster"', {}, {"centroid_method": "raster"}),
-    ('centroid_method="threshold"', {}, {"centroid_method": "threshold"}),
-    ("physics_substeps=5", {}, {"physics_substeps": 5}),
-)
-
-
-def _perturbed(changes: dict) -> RobotParameters:
-    from dataclasses import replace
-
-    base = RobotParameters()
-    new = {}
-    for name, delta in changes.items():
-        value = getattr(base, name)
-        if name in ("nominal_speed", "motor_time_constant"):
-            new[name] = value * delta
-        else:
-            new[name] = value + delta
-    return replace(base, **new)
+def _sensitivity_cases() -> list[tuple[str, RobotParameters, dict]]:
+    """One physical parameter changed at a time (not recalibrated): label, robot, env
+    keyword changes.
+    """
+    r = RobotParameters()
+    robots = [
+        ("defaults", {}),
+        ("dead_zone - 0.05 V", {"dead_zone": r.dead_zone - 0.05}),
+        ("dead_zone + 0.05 V", {"dead_zone": r.dead_zone + 0.05}),
+        ("wheel_base - 0.02 m", {"wheel_base": r.wheel_base - 0.02}),
+        ("wheel_base + 0.02 m", {"wheel_base": r.wheel_base + 0.02}),
+        ("nominal_speed x 0.9", {"nominal_speed": r.nominal_speed * 0.9}),
+        ("nominal_speed x 1.1", {"nominal_speed": r.nominal_speed * 1.1}),
+        ("motor_time_constant x 1.5", {"motor_time_constant": r.motor_time_constant * 1.5}),
+        ("latency_frames - 1", {"latency_frames": r.latency_frames - 1}),
+    ]
+    envs = [
+        ('centroid_method="raster"', {"centroid_method": "raster"}),
+        ('centroid_method="threshold"', {"centroid_method": "threshold"}),
+        ("physics_substeps=5", {"physics_substeps": 5}),
+    ]
+    return [(label, replace(r, **changes), {}) for label, changes in robots] + [
+        (label, r, changes) for label, changes in envs
+    ]
 
 
 def _sensitivity_rows() -> list[str]:
@@ -230,13 +224,13 @@ def _sensitivity_rows() -> list[str]:
     from baselines.classical import LeadCompensator, PController
 
     rows = []
-    for label, robot_changes, env_changes in _SENSITIVITY:
+    for label, robot, env_changes in _sensitivity_cases():
         cells = []
         for controller in (PController(), LeadCompensator()):
             env = gym.make(
                 "AMRTrack-v0",
                 track="competition",
-                robot=_perturbed(robot_changes),
+                robot=robot,
                 **env_changes,
             )
             r = run_episode(controller, env, seed=0, name=controller.name).row
