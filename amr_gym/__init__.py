@@ -3,21 +3,39 @@ Autonomous Mobile Robot" as a Gymnasium benchmark.
 
 Importing the package registers ``AMRTrack-v0``; ``gym.make("amr_gym:AMRTrack-v0")`` works
 without the import.
+
+The layers, from the bottom up (each may import only those below it; ``tests/test_layering.py``
+checks it):
+
+- :mod:`amr_gym.paper`: every number of the paper, and nothing else;
+- :mod:`amr_gym.world`: tracks, camera, renderer;
+- :mod:`amr_gym.plants`: the robot on a track, behind one interface, and its registry;
+- :mod:`amr_gym.envs`: the Gymnasium envs (registered here);
+- :mod:`amr_gym.baselines`: the controllers (P, lead, PID, PPO) behind one protocol;
+- :mod:`amr_gym.bench`: scoring, evaluation, protocol, leaderboard;
+- :mod:`amr_gym.workflow`: the paper's identification, design, calibration and reports;
+- :mod:`amr_gym.train`: training of learned entries;
+- :mod:`amr_gym.classroom`: assignments' autograder;
+- :mod:`amr_gym.cli`: the ``amr-gym`` command.
 """
 
 from __future__ import annotations
 
 from gymnasium.envs.registration import register, registry
 
+from amr_gym import _compat
+
 __version__ = "0.1.0"
 
-#: Steps of the registered time limit: 300 s, about three nominal laps of `competition`.
+#: Steps of the registered time limit: 300 s, nine nominal laps of `competition`.
 MAX_EPISODE_STEPS = 6000
+
+_compat.install()
 
 if "AMRTrack-v0" not in registry:
     register(
         id="AMRTrack-v0",
-        entry_point="amr_gym.env:AMRTrackEnv",
+        entry_point="amr_gym.envs.amr_track:AMRTrackEnv",
         max_episode_steps=MAX_EPISODE_STEPS,
     )
 

@@ -26,10 +26,10 @@ import gymnasium as gym
 import numpy as np
 
 import amr_gym  # noqa: F401  (registers AMRTrack-v0)
-from amr_gym.camera import sample_line
-from amr_gym.geometry import Polyline
-from amr_gym.track import Track
-from amr_gym.tracks import oval_track
+from amr_gym.world.camera import sample_line
+from amr_gym.world.geometry import Polyline
+from amr_gym.world.track import Track
+from amr_gym.world.tracks import oval_track
 
 #: Targets of the issue, as ratios to CartPole-v1 (or absolute steps/s for the raster).
 TARGETS = {"identified": 0.5, "kinematic fast": 0.2}
@@ -52,7 +52,7 @@ def steps_per_second(env: gym.Env, policy, steps: int, repeats: int) -> float:
 
 def lead_policy():
     """The paper's lead compensator on ``info["centroid_px"]`` (works for image obs)."""
-    from baselines.classical import LeadCompensator
+    from amr_gym.baselines.classical import LeadCompensator
 
     lead = LeadCompensator()
 

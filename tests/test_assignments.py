@@ -2,26 +2,21 @@
 
 from __future__ import annotations
 
-import importlib.util
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
-from amr_gym import protocol
+from amr_gym.bench import protocol
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def load_grader():
-    spec = importlib.util.spec_from_file_location(
-        "assignments_grade", ROOT / "assignments" / "grade.py"
-    )
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up there
-    spec.loader.exec_module(module)
-    return module
+    from amr_gym.classroom import grade
+
+    return grade
 
 
 @pytest.fixture(scope="module")
@@ -36,7 +31,7 @@ TINY = protocol.tiny_protocol("identified")
 LEAD_WITH_INTEGRATOR = '''
 import numpy as np
 from amr_gym import paper
-from baselines.classical import LeadCompensator
+from amr_gym.baselines.classical import LeadCompensator
 
 class LeadI(LeadCompensator):
     """The paper's lead plus integral action (Ki = 0.002 V/(px s))."""
@@ -75,7 +70,7 @@ def test_beat_lead_passes_a_better_controller(grader, tmp_path):
 
 def test_beat_lead_fails_the_p_controller(grader, tmp_path):
     text = (
-        "from baselines.classical import PController\ndef make_controller():\n"
+        "from amr_gym.baselines.classical import PController\ndef make_controller():\n"
         "    return PController()\n"
     )
     v = grader.grade(write(tmp_path, "beat_lead", text), protocol=TINY)
@@ -110,7 +105,7 @@ def test_reidentify_template_fails_with_noise(grader):
 
 def test_reidentify_passes_the_armax_pipeline(grader, tmp_path):
     text = (
-        "from amr_gym.identification import identify as pipeline\n"
+        "from amr_gym.workflow.identification import identify as pipeline\n"
         "def identify(data):\n    return pipeline(data).g_ol\n"
     )
     v = grader.grade(write(tmp_path, "reidentify_noise", text), plant="identified")
@@ -128,7 +123,7 @@ def test_reidentify_fails_a_wrong_model(grader, tmp_path):
 def test_grade_command_line_prints_a_verdict(tmp_path):
     path = write(tmp_path, "anything", "x = 1\n")
     run = subprocess.run(
-        [sys.executable, "-m", "assignments.grade", str(path), "--assignment", "beat_lead"],
+        [sys.executable, "-m", "amr_gym.classroom.grade", str(path), "--assignment", "beat_lead"],
         cwd=ROOT,
         capture_output=True,
         text=True,

@@ -6,7 +6,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from amr_gym import paper
-from baselines import Controller, LeadCompensator, PController, pole_zero_match
+from amr_gym.baselines import Controller, LeadCompensator, PController, pole_zero_match
 
 
 def test_pole_zero_matching_gives_the_papers_digits():

@@ -1,7 +1,7 @@
 """Calibration of the kinematic plant to the paper's G_ol.
 
 Reference values: the paper's G_ol(s) and lead compensator (Sec. III-B, IV), evaluated by
-python-control; the stated fit band of :mod:`amr_gym.calibration`.
+python-control; the stated fit band of :mod:`amr_gym.workflow.calibration`.
 """
 
 import control
@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from amr_gym import calibration as cal
-from amr_gym import experiments, paper
-from amr_gym.camera import CameraParameters
-from amr_gym.plant import RobotParameters
-from baselines.classical import LeadCompensator, PController
+from amr_gym import paper
+from amr_gym.baselines.classical import LeadCompensator, PController
+from amr_gym.plants.base import RobotParameters
+from amr_gym.workflow import calibration as cal
+from amr_gym.workflow import experiments
+from amr_gym.world.camera import CameraParameters
 
 
 def test_lead_crossover_is_where_the_loop_gain_is_one():
@@ -103,7 +104,9 @@ def test_step_responses_keep_the_papers_ordering():
 
 
 def test_report_writes_markdown_and_bode(tmp_path):
-    path = cal.write_report(tmp_path, closed_loop=False)
+    from amr_gym.workflow.calibration_report import write_report
+
+    path = write_report(tmp_path, closed_loop=False)
     text = path.read_text()
     assert "worst magnitude error" in text and "(chosen)" in text
     assert (tmp_path / "calibration" / "bode.png").stat().st_size > 10_000

@@ -12,15 +12,15 @@ import pytest
 from numpy.testing import assert_allclose
 
 from amr_gym import paper
-from amr_gym.camera import (
+from amr_gym.world.camera import (
     CameraParameters,
     TrackCamera,
     clip_half_plane,
     polygon_moments,
 )
-from amr_gym.geometry import Polyline
-from amr_gym.track import Track
-from amr_gym.tracks import BUILTIN_TRACKS, make_track, oval_track
+from amr_gym.world.geometry import Polyline
+from amr_gym.world.track import Track
+from amr_gym.world.tracks import BUILTIN_TRACKS, make_track, oval_track
 
 STRAIGHT = make_track("straight")
 CAM = TrackCamera(STRAIGHT)
@@ -140,7 +140,7 @@ def test_image_shows_the_line_where_the_centroid_is():
 
 def test_work_per_frame_does_not_depend_on_track_sampling():
     """Same oval sampled with 100 and 100,000 points: the same window of the line."""
-    from amr_gym.camera import sample_line
+    from amr_gym.world.camera import sample_line
 
     base = oval_track()
     polys = []
@@ -175,8 +175,8 @@ def test_unknown_method():
 
 
 def test_defaults_share_the_identified_pixel_scale():
-    from amr_gym.calibration import camera_sensitivities
-    from amr_gym.plant import RobotParameters
+    from amr_gym.plants.base import RobotParameters
+    from amr_gym.workflow.calibration import camera_sensitivities
 
     c_e, _ = camera_sensitivities()
     assert_allclose(c_e * RobotParameters().metres_per_pixel, 1.0, rtol=2e-3)

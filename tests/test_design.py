@@ -15,7 +15,8 @@ import pytest
 from numpy.testing import assert_allclose
 from scipy.optimize import brentq
 
-from amr_gym import design, paper
+from amr_gym import paper
+from amr_gym.workflow import design
 
 A2, A1, A0 = paper.G_OL_DEN
 (B0,) = paper.G_OL_NUM
@@ -184,7 +185,7 @@ def test_design_lead_rejects_an_impossible_zero():
 def test_reproduction_table_covers_every_number_of_the_paper():
     # results/paper/README.md is generated from these numbers; every constant of
     # amr_gym.paper must appear in its "paper" column (identification skipped here).
-    from amr_gym import paper_figures
+    from amr_gym.workflow import paper_figures
 
     numbers = paper_figures.compute_numbers([])
     text = paper_figures.report_markdown(numbers, [])

@@ -11,8 +11,8 @@ from numpy.testing import assert_allclose, assert_array_equal
 
 import amr_gym
 from amr_gym import paper
-from amr_gym.env import DV_MAX, AMRTrackEnv
-from amr_gym.tracks import BUILTIN_TRACKS
+from amr_gym.envs.amr_track import DV_MAX, AMRTrackEnv
+from amr_gym.world.tracks import BUILTIN_TRACKS
 
 PLANT = "identified"
 #: The one warning both checkers may give: the action is in volts, not in [-1, 1].
@@ -110,7 +110,7 @@ def test_pickled_env_continues_identically():
 def test_whole_episodes_stay_in_space_with_constant_info_keys(track):
     # The PID, which holds every built-in track (the lead loses generated-2's tightest
     # curve on this plant).
-    from baselines import PIDController
+    from amr_gym.baselines import PIDController
 
     env = gym.make("AMRTrack-v0", plant=PLANT, track=track, measurement_noise_px=2.0)
     ctrl = PIDController()
@@ -132,7 +132,7 @@ def test_whole_episodes_stay_in_space_with_constant_info_keys(track):
 
 
 def test_lap_completion_terminates_with_the_nominal_lap_time():
-    from baselines import LeadCompensator
+    from amr_gym.baselines import LeadCompensator
 
     env = gym.make("AMRTrack-v0", plant=PLANT, track="oval", laps=2)
     ctrl = LeadCompensator()
@@ -160,7 +160,7 @@ def test_losing_the_line_terminates_as_failure():
 
 
 def test_time_limit_truncates_not_terminates():
-    from baselines import LeadCompensator
+    from amr_gym.baselines import LeadCompensator
 
     env = gym.make("AMRTrack-v0", plant=PLANT, max_episode_steps=50)
     ctrl = LeadCompensator()

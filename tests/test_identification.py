@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from amr_gym import identification as idn
 from amr_gym import paper
+from amr_gym.workflow import identification as idn
 
 
 def paper_g_ol():
@@ -263,8 +263,8 @@ def test_kinematic_plant_identifies_as_its_linearisation():
     """The pipeline on the nonlinear simulator (motor pole, 2 frames of latency) against
     the calibration's linearisation, computed from the camera's sensitivities: two
     independent routes to the same frequency response."""
-    from amr_gym import calibration as cal
-    from amr_gym.plant import RobotParameters
+    from amr_gym.plants.base import RobotParameters
+    from amr_gym.workflow import calibration as cal
 
     data = idn.run_experiment(plant="kinematic", track="straight", seed=0)
     res = idn.identify(data, na=3, nb=3, delay=RobotParameters().latency_frames)

@@ -1,4 +1,4 @@
-"""The compiled kernels (amr_gym._kernels) against plain references.
+"""The compiled kernels (amr_gym.world._kernels) against plain references.
 
 The camera's fast centroid against the numpy functions it replaces (the frame's geometry,
 the line's window, ``clip_half_plane`` on the four half-planes, the homography,
@@ -15,12 +15,13 @@ import zlib
 import numpy as np
 import pytest
 
-from amr_gym import _kernels
-from amr_gym.camera import TrackCamera, _apply, clip_half_plane, polygon_moments
-from amr_gym.geometry import Pose, wrap_angle
-from amr_gym.plant import RobotParameters
-from amr_gym.robot import DifferentialDrive, wheel_speed_target
-from amr_gym.tracks import BUILTIN_TRACKS, make_track
+from amr_gym.plants import _kernels as _plant_kernels
+from amr_gym.plants.base import RobotParameters
+from amr_gym.plants.kinematic import DifferentialDrive, wheel_speed_target
+from amr_gym.world import _kernels
+from amr_gym.world.camera import TrackCamera, _apply, clip_half_plane, polygon_moments
+from amr_gym.world.geometry import Pose, wrap_angle
+from amr_gym.world.tracks import BUILTIN_TRACKS, make_track
 
 TRACKS = [*BUILTIN_TRACKS, "generated-3"]
 
@@ -97,7 +98,7 @@ def test_drive_substeps_are_the_python_loop_bit_for_bit(substeps):
             vr, volts[1] = vl, volts[0]
         args = (x, y, theta, vr, vl, *(wheel_speed_target(v, robot) for v in volts))
         consts = (robot.wheel_base, drive.dt, drive._decay, drive._mean_gap, substeps)
-        assert _kernels.drive_substeps(*args, *consts) == python_substeps(*args, *consts)
+        assert _plant_kernels.drive_substeps(*args, *consts) == python_substeps(*args, *consts)
 
 
 def python_sample(line, s):
@@ -194,7 +195,7 @@ def test_one_compiled_version_whatever_the_number_types():
         _kernels.polyline_sample,
         _kernels.polyline_project,
         _kernels.polyline_foot,
-        _kernels.drive_substeps,
+        _plant_kernels.drive_substeps,
         _kernels.line_centroid,
     ):
         assert len(kernel.signatures) <= 1, (kernel, kernel.signatures)

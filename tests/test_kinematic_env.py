@@ -12,10 +12,10 @@ from numpy.testing import assert_allclose, assert_array_equal
 
 import amr_gym  # noqa: F401
 from amr_gym import paper
-from amr_gym.env import AMRTrackEnv
-from amr_gym.evaluation import run_episode
-from amr_gym.tracks import BUILTIN_TRACKS
-from baselines.classical import LeadCompensator, PController
+from amr_gym.baselines.classical import LeadCompensator, PController
+from amr_gym.bench.evaluation import run_episode
+from amr_gym.envs.amr_track import AMRTrackEnv
+from amr_gym.world.tracks import BUILTIN_TRACKS
 
 ACTION_RANGE_WARNING = ".*symmetric and normalized"
 
@@ -147,7 +147,7 @@ def _lap(controller, seed=0, **kwargs):
 
 def _loop_entries():
     """Lap fractions where the reference line's curvature changes, from the track."""
-    from amr_gym.tracks import make_track
+    from amr_gym.world.tracks import make_track
 
     track = make_track("competition")
     ref = track.reference
@@ -174,7 +174,7 @@ def test_p_loses_the_line_on_the_tight_loop_and_lead_completes(method):
 @pytest.mark.slow
 def test_p_loses_and_lead_completes_under_the_test_protocol_conditions():
     """The same with the protocol's camera noise and start offsets, on five seeds."""
-    from amr_gym import protocol
+    from amr_gym.bench import protocol
 
     kwargs = dict(protocol.CONDITIONS)
     for seed in protocol.EVAL_SEEDS:
@@ -210,7 +210,7 @@ def test_render_shows_track_robot_and_camera_inset():
 
 def test_record_video_writes_a_file(tmp_path):
     pytest.importorskip("moviepy")
-    from amr_gym.commands.record_video import record
+    from amr_gym.cli.record_video import record
 
     path, info = record("lead", "oval", out=tmp_path / "videos", max_steps=30)
     assert path.exists() and path.stat().st_size > 1000
@@ -220,7 +220,10 @@ def test_record_video_writes_a_file(tmp_path):
     "kwargs, match",
     [
         ({"obs_mode": "rgb"}, "unknown obs_mode 'rgb'"),
-        ({"obs_mode": "image", "plant": "identified"}, "obs_mode='image' needs plant"),
+        (
+            {"obs_mode": "image", "plant": "identified"},
+            "obs_mode='image' needs a plant with a camera",
+        ),
         ({"centroid_method": "magic"}, "unknown centroid_method 'magic'"),
         ({"physics_substeps": 0}, "physics_substeps must be an integer >= 1"),
     ],
@@ -243,7 +246,7 @@ import hashlib, sys
 import gymnasium as gym
 import numpy as np
 import amr_gym
-from baselines import LeadCompensator
+from amr_gym.baselines import LeadCompensator
 env = gym.make("AMRTrack-v0", track=sys.argv[1], measurement_noise_px=2.0,
                start_offset_px=20.0)
 ctrl = LeadCompensator()

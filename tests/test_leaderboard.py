@@ -9,9 +9,8 @@ import numpy as np
 import pytest
 
 import amr_gym
-from amr_gym import leaderboard, scoring
-from amr_gym.cli import main
-from amr_gym.protocol import (
+from amr_gym.bench import leaderboard, scoring
+from amr_gym.bench.protocol import (
     ENV_ID,
     EVAL_SEEDS,
     PROTOCOL_VERSION,
@@ -24,6 +23,7 @@ from amr_gym.protocol import (
     split_of,
     tiny_protocol,
 )
+from amr_gym.cli import main
 
 RESULTS = Path(__file__).resolve().parent.parent / "results"
 

@@ -5,10 +5,10 @@ import textwrap
 import numpy as np
 import pytest
 
-from amr_gym.evaluation import evaluate
-from baselines import LeadCompensator, PController
-from baselines.loader import EntryError, FunctionPolicy, RawSB3Policy, load_entry
-from baselines.pid import PIDController
+from amr_gym.baselines import LeadCompensator, PController
+from amr_gym.baselines.loader import EntryError, FunctionPolicy, RawSB3Policy, load_entry
+from amr_gym.baselines.pid import PIDController
+from amr_gym.bench.evaluation import evaluate
 
 USER_FILE = textwrap.dedent("""
     import numpy as np
@@ -106,9 +106,9 @@ def test_sb3_zips(tmp_path):
     from stable_baselines3 import PPO
 
     import amr_gym  # noqa: F401
-    from baselines.ppo import PPOPolicy
-    from train.ppo import save_model
-    from train.wrappers import PolicyObservation
+    from amr_gym.baselines.ppo import PPOPolicy
+    from amr_gym.train.ppo import save_model
+    from amr_gym.train.wrappers import PolicyObservation
 
     # A raw-observation model (the env as is, actions in volts).
     raw = PPO("MlpPolicy", gym.make("AMRTrack-v0"), n_steps=64, batch_size=64, seed=0, device="cpu")
@@ -120,7 +120,7 @@ def test_sb3_zips(tmp_path):
     assert row["policy"] == "raw" and row["steps"] > 0
 
     # A model trained on the policy's features carries its config.
-    from baselines.ppo import FeatureConfig
+    from amr_gym.baselines.ppo import FeatureConfig
 
     features = FeatureConfig()
     env = PolicyObservation(gym.make("AMRTrack-v0"), features)

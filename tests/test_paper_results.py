@@ -5,14 +5,15 @@ import pytest
 from numpy.testing import assert_allclose
 
 from amr_gym import paper
-from amr_gym.design import paper_plant, settling_time
-from amr_gym.experiments import (
+from amr_gym.baselines import LeadCompensator, PController
+from amr_gym.plants.base import RobotParameters
+from amr_gym.plants.identified import IdentifiedPlant, identified_state_space
+from amr_gym.workflow.design import paper_plant, settling_time
+from amr_gym.workflow.experiments import (
     competition_lap,
     p_loop_poles,
     reference_step,
 )
-from amr_gym.plant import IdentifiedPlant, RobotParameters, identified_state_space
-from baselines import LeadCompensator, PController
 
 
 def test_p_loop_settles_in_about_15_s():

@@ -11,14 +11,14 @@ import pytest
 
 import amr_gym  # noqa: F401
 from amr_gym import paper
-from amr_gym.evaluation import evaluate
-from amr_gym.protocol import CONDITIONS, TRAIN_TRACKS, tiny_protocol
-from baselines.ppo import SHIPPED_MODEL, FeatureConfig, PolicyFeatures, PPOPolicy
+from amr_gym.baselines.ppo import SHIPPED_MODEL, FeatureConfig, PolicyFeatures, PPOPolicy
+from amr_gym.bench.evaluation import evaluate
+from amr_gym.bench.protocol import CONDITIONS, TRAIN_TRACKS, tiny_protocol
 
 pytest.importorskip("stable_baselines3")
 
-from train import ppo as train_ppo  # noqa: E402
-from train.wrappers import PolicyObservation, TrackSamplingEnv, make_training_env  # noqa: E402
+from amr_gym.train import ppo as train_ppo  # noqa: E402
+from amr_gym.train.wrappers import PolicyObservation, TrackSamplingEnv, make_training_env  # noqa: E402
 
 
 def test_features_fill_history_and_scale():
@@ -225,8 +225,8 @@ def test_default_config_learns_to_beat_lead(tmp_path, request):
     # The real learning check (a few minutes): the shipped config, half its budget.
     if "slow" not in (request.config.getoption("markexpr") or ""):
         pytest.skip("a few minutes of training: run with -m slow")
-    from amr_gym.protocol import VALIDATION_TRACKS
-    from baselines import LeadCompensator
+    from amr_gym.baselines import LeadCompensator
+    from amr_gym.bench.protocol import VALIDATION_TRACKS
 
     config = train_ppo.load_config()
     config["total_timesteps"] = 150_000

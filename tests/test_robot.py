@@ -13,10 +13,15 @@ import pytest
 from numpy.testing import assert_allclose
 
 from amr_gym import paper
-from amr_gym.geometry import Pose
-from amr_gym.plant import RobotParameters
-from amr_gym.robot import DifferentialDrive, KinematicRobot, advance_arc, wheel_speed_target
-from amr_gym.tracks import make_track
+from amr_gym.plants.base import RobotParameters
+from amr_gym.plants.kinematic import (
+    DifferentialDrive,
+    KinematicRobot,
+    advance_arc,
+    wheel_speed_target,
+)
+from amr_gym.world.geometry import Pose
+from amr_gym.world.tracks import make_track
 
 ROBOT = RobotParameters()
 

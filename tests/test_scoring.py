@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from amr_gym import scoring
+from amr_gym.baselines import LeadCompensator
+from amr_gym.bench import scoring
+from amr_gym.bench.evaluation import PolicyError, evaluate
 from amr_gym.cli import main
-from amr_gym.evaluation import PolicyError, evaluate
-from baselines import LeadCompensator
 
 
 def test_episode_metrics_against_hand_computation():

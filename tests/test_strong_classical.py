@@ -8,11 +8,8 @@ import pytest
 from numpy.testing import assert_allclose
 
 from amr_gym import paper
-from amr_gym.evaluation import evaluate
-from amr_gym.plant import IdentifiedPlant, RobotParameters
-from amr_gym.protocol import CONDITIONS
-from baselines import LeadCompensator
-from baselines.pid import (
+from amr_gym.baselines import LeadCompensator
+from amr_gym.baselines.pid import (
     PIDController,
     desired_poles,
     phase_margin,
@@ -20,6 +17,10 @@ from baselines.pid import (
     plant_polynomials,
     stable_gain_range,
 )
+from amr_gym.bench.evaluation import evaluate
+from amr_gym.bench.protocol import CONDITIONS
+from amr_gym.plants.base import RobotParameters
+from amr_gym.plants.identified import IdentifiedPlant
 
 
 def test_plant_polynomials_match_python_control_zoh():

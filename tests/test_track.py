@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from amr_gym.geometry import LocalCoordinates, Polyline, Pose
-from amr_gym.track import LapCounter, Track
-from amr_gym.tracks import BUILTIN_TRACKS, generate_track, make_track, oval_track
+from amr_gym.world.geometry import LocalCoordinates, Polyline, Pose
+from amr_gym.world.track import LapCounter, Track
+from amr_gym.world.tracks import BUILTIN_TRACKS, generate_track, make_track, oval_track
 
 ALL_TRACKS = [*BUILTIN_TRACKS, "generated-0", "generated-11"]
 

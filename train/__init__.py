@@ -1,6 +1,6 @@
-"""Training of learned policies for AMRTrack-v0 (needs the ``train`` extra:
-stable-baselines3, torch, tensorboard, rich).
-
-``python -m train.ppo --config train/configs/ppo.json`` trains one PPO seed;
-``python -m train.seeds`` trains and scores several seeds on the test split.
+"""The checkout's entry points to :mod:`amr_gym.train` (not installed by the wheel):
+``python -m train.ppo`` and ``python -m train.seeds`` run ``amr_gym.train.ppo`` and
+``amr_gym.train.seeds``.
 """
+
+import amr_gym  # noqa: F401  (installs the finder of the old module paths)

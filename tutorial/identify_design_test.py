@@ -30,9 +30,11 @@ import sys
 import control as ct
 import numpy as np
 
-from amr_gym import design, identification, paper, protocol, scoring
-from amr_gym.evaluation import evaluate
-from baselines.classical import LeadCompensator, PController, pole_zero_match
+from amr_gym import paper
+from amr_gym.baselines.classical import LeadCompensator, PController, pole_zero_match
+from amr_gym.bench import protocol, scoring
+from amr_gym.bench.evaluation import evaluate
+from amr_gym.workflow import design, identification
 
 
 def step1_experiment(plant: str) -> identification.ExperimentData:

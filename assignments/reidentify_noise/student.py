@@ -3,12 +3,12 @@
 The grader runs the paper's identification experiment (Sec. III: the P loop with
 K = 0.0015, a random binary reference around 160 px, straight track) with the
 benchmark's camera noise (1 px), hands you the log as ``data``
-(``amr_gym.identification.ExperimentData``: ``data.r`` reference and ``data.y`` measured
+(``amr_gym.workflow.identification.ExperimentData``: ``data.r`` reference and ``data.y`` measured
 centroid in deviation pixels, ``data.gain``, ``data.ts``), and calls ``identify(data)``.
 Return the open-loop ``G_ol(s)`` from dV (volts) to centroid (pixels):
 a python-control ``TransferFunction`` or ``(num, den)``. Grade it with::
 
-    python -m assignments.grade assignments/reidentify_noise/student.py
+    python -m amr_gym.classroom.grade assignments/reidentify_noise/student.py
 
 PASS: the P loop closed around your model predicts a fresh, noisy validation run about as
 well as the project's reference pipeline does (within 5 points of NRMSE fit) and, on the
@@ -18,7 +18,7 @@ between 1 and 8 rad/s.
 This starting point fits an ARX model by least squares, then derives the open loop as
 the paper does. Without noise it is exact; with noise it is biased (why? what does the
 closed loop do to measurement noise, and which model structure describes that?), and it
-FAILS. The steps you may reuse: ``amr_gym.identification.open_loop_from_closed_loop`` and
+FAILS. The steps you may reuse: ``amr_gym.workflow.identification.open_loop_from_closed_loop`` and
 ``zoh_inverse``.
 """
 
@@ -27,7 +27,7 @@ from __future__ import annotations
 import control as ct
 import numpy as np
 
-from amr_gym.identification import open_loop_from_closed_loop, zoh_inverse
+from amr_gym.workflow.identification import open_loop_from_closed_loop, zoh_inverse
 
 
 def identify(data):

@@ -1,0 +1,215 @@
+"""Load a leaderboard entry from a spec: a built-in name, ``path/to/file.py:callable``, or
+an SB3 model zip.
+
+Specs (optionally ``NAME=SPEC`` to choose the entry's name):
+
+- ``P``, ``lead``, ``PID``, ``PPO``: the built-in entries (``PPO`` is the shipped model).
+- ``path/to/file.py:obj``: ``obj`` is looked up in the file, then
+
+  - an object with ``act`` (and optionally ``reset``) is used as the controller;
+  - a class is instantiated without arguments;
+  - a callable with no required arguments is a factory, called once, that returns a
+    controller (or a function);
+  - a callable of one argument is a stateless policy ``obs -> action``.
+
+- ``path/to/model.zip``: a stable-baselines3 PPO model. If it carries the feature config
+  of ``amr_gym.train.ppo`` it is run as :class:`amr_gym.baselines.ppo.PPOPolicy`; otherwise it must
+  observe the raw ``(1,)`` centroid and act in the env's action space (or in
+  ``[-1, 1]``, then scaled to the env's ``+-3.5`` V).
+
+Errors are :class:`EntryError` naming the spec.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import inspect
+import re
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from amr_gym import paper
+
+_NAMED = re.compile(r"^([A-Za-z0-9_.+-]+)=(.+)$")
+
+
+class EntryError(ValueError):
+    """A leaderboard entry could not be loaded."""
+
+
+@dataclass
+class Entry:
+    """A named controller for the leaderboard, and where it came from."""
+
+    name: str
+    controller: Any
+    source: str
+
+
+class FunctionPolicy:
+    """A stateless ``obs -> action`` function behind the controller protocol."""
+
+    def __init__(self, fn, name: str) -> None:
+        self.fn = fn
+        self.name = name
+
+    def reset(self) -> None:
+        """Stateless: nothing to forget."""
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """The function's action."""
+        return self.fn(obs)
+
+
+class _ResetFree:
+    """Adds a no-op ``reset`` to a controller object that lacks one."""
+
+    def __init__(self, obj) -> None:
+        self.obj = obj
+
+    def reset(self) -> None:
+        """Nothing to forget."""
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """The wrapped object's action."""
+        return self.obj.act(obs)
+
+
+class RawSB3Policy:
+    """An SB3 model that observes the raw centroid; deterministic actions, rescaled from
+    ``[-1, 1]`` to volts when the model's action space is that box.
+    """
+
+    def __init__(self, model, name: str) -> None:
+        self.model = model
+        self.name = name
+        low = float(np.asarray(model.action_space.low).reshape(-1)[0])
+        high = float(np.asarray(model.action_space.high).reshape(-1)[0])
+        self.scale = paper.DV_MAX if (low, high) == (-1.0, 1.0) else 1.0
+
+    def reset(self) -> None:
+        """Stateless (an MLP on one frame)."""
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """dV for the observed centroid."""
+        obs = np.asarray(obs, dtype=np.float32).reshape(1)
+        action, _ = self.model.predict(obs, deterministic=True)
+        return (np.asarray(action, dtype=np.float32).reshape(1) * self.scale).astype(np.float32)
+
+
+def builtin_entries() -> dict[str, Any]:
+    """Factories of the built-in entries, by name."""
+    from amr_gym.baselines.classical import LeadCompensator, PController
+    from amr_gym.baselines.pid import PIDController
+
+    def ppo():
+        from amr_gym.baselines.ppo import shipped_policy
+
+        return shipped_policy()
+
+    return {"P": PController, "lead": LeadCompensator, "PID": PIDController, "PPO": ppo}
+
+
+def load_entry(spec: str) -> Entry:
+    """An :class:`Entry` from a spec (see the module docstring)."""
+    name = None
+    match = _NAMED.match(spec)
+    if match and not Path(spec).exists():
+        name, spec = match.group(1), match.group(2)
+    builtins = builtin_entries()
+    if spec in builtins:
+        try:
+            controller = builtins[spec]()
+        except Exception as exc:
+            raise EntryError(
+                f"entry {spec!r}: could not be built: {type(exc).__name__}: {exc}"
+            ) from exc
+        return Entry(name or spec, controller, "built-in")
+    if spec.endswith(".zip"):
+        return _load_zip(spec, name)
+    if ":" in spec:
+        return _load_callable(spec, name)
+    raise EntryError(
+        f"entry {spec!r}: expected one of {', '.join(builtins)}, "
+        "'path/to/file.py:callable' or 'path/to/model.zip'"
+    )
+
+
+def _load_zip(spec: str, name: str | None) -> Entry:
+    path = Path(spec)
+    label = name or path.stem
+    if not path.is_file():
+        raise EntryError(f"entry {label!r}: no model file {spec}")
+    from amr_gym.baselines.ppo import FEATURES_ATTRIBUTE, PPOPolicy, load_model
+
+    try:
+        model = load_model(path)
+    except Exception as exc:
+        raise EntryError(
+            f"entry {label!r}: {spec} is not a loadable SB3 PPO zip: {type(exc).__name__}: {exc}"
+        ) from exc
+    if getattr(model, FEATURES_ATTRIBUTE, None) is not None:
+        return Entry(label, PPOPolicy(model, name=label), spec)
+    if tuple(model.observation_space.shape) != (1,):
+        raise EntryError(
+            f"entry {label!r}: model observes shape "
+            f"{model.observation_space.shape} and carries no feature config; "
+            "expected the raw (1,) centroid"
+        )
+    return Entry(label, RawSB3Policy(model, label), spec)
+
+
+def _load_callable(spec: str, name: str | None) -> Entry:
+    file_part, _, attr = spec.rpartition(":")
+    path = Path(file_part)
+    label = name or f"{path.stem}:{attr}"
+    if not path.is_file():
+        raise EntryError(f"entry {label!r}: no file {file_part}")
+    if not attr.isidentifier():
+        raise EntryError(f"entry {label!r}: {attr!r} is not a Python name")
+    module_name = f"amr_gym_user_{abs(hash(str(path.resolve())))}"
+    try:
+        module_spec = importlib.util.spec_from_file_location(module_name, path)
+        module = importlib.util.module_from_spec(module_spec)
+        sys.modules[module_name] = module
+        module_spec.loader.exec_module(module)
+    except Exception as exc:
+        raise EntryError(
+            f"entry {label!r}: importing {file_part} raised {type(exc).__name__}: {exc}"
+        ) from exc
+    if not hasattr(module, attr):
+        raise EntryError(f"entry {label!r}: {file_part} has no attribute {attr!r}")
+    try:
+        controller = _as_controller(getattr(module, attr), label)
+    except EntryError:
+        raise
+    except Exception as exc:
+        raise EntryError(
+            f"entry {label!r}: building the controller raised {type(exc).__name__}: {exc}"
+        ) from exc
+    return Entry(label, controller, spec)
+
+
+def _as_controller(obj, label: str, depth: int = 0):
+    if hasattr(obj, "act") and not inspect.isclass(obj):
+        return obj if hasattr(obj, "reset") else _ResetFree(obj)
+    if inspect.isclass(obj):
+        return _as_controller(obj(), label, depth + 1)
+    if callable(obj):
+        required = [
+            p
+            for p in inspect.signature(obj).parameters.values()
+            if p.default is p.empty and p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)
+        ]
+        if len(required) == 1:
+            return FunctionPolicy(obj, label)
+        if not required and depth == 0:
+            return _as_controller(obj(), label, depth + 1)
+    raise EntryError(
+        f"entry {label!r}: {type(obj).__name__} object is neither a "
+        "controller (reset/act), a class, a factory nor a function of obs"
+    )

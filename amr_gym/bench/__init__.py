@@ -1,0 +1,11 @@
+"""The benchmark: scores, the evaluation loop, the protocol (tracks, seeds, conditions)
+and the leaderboard.
+
+- :mod:`~amr_gym.bench.scoring`: tracking error, lap completion, effort, bootstrap CIs;
+- :mod:`~amr_gym.bench.evaluation`: one loop for every entry;
+- :mod:`~amr_gym.bench.protocol`: the train / validation / test split;
+- :mod:`~amr_gym.bench.leaderboard`: every entry through the protocol, and its reports.
+
+May import: :mod:`amr_gym.paper`, :mod:`amr_gym.world`, :mod:`amr_gym.plants`,
+:mod:`amr_gym.envs`, :mod:`amr_gym.baselines`.
+"""

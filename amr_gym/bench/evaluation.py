@@ -1,0 +1,136 @@
+"""Run any controller on AMRTrack-v0 over tracks and seeds, and score it."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from amr_gym.bench import scoring
+
+
+class PolicyError(RuntimeError):
+    """A controller raised, or returned something that is not a valid action."""
+
+
+@dataclass
+class Episode:
+    """Trace and scores of one episode."""
+
+    row: dict[str, Any]
+    centroid_px: np.ndarray = field(repr=False)
+    dv: np.ndarray = field(repr=False)
+    xy: np.ndarray = field(repr=False)
+
+
+def _checked_action(controller, obs, where: str) -> np.ndarray:
+    try:
+        action = controller.act(obs)
+        arr = np.asarray(action, dtype=np.float64)
+    except Exception as exc:  # a user's policy may raise anything
+        raise PolicyError(f"{where}: act() raised {type(exc).__name__}: {exc}") from exc
+    if arr.shape not in ((1,), ()):
+        raise PolicyError(f"{where}: act() returned shape {arr.shape}, expected (1,)")
+    if not np.all(np.isfinite(arr)):
+        raise PolicyError(f"{where}: act() returned a non-finite action {arr.tolist()}")
+    return arr.reshape(1).astype(np.float32)
+
+
+def run_episode(
+    controller,
+    env: gym.Env,
+    seed: int | None = None,
+    *,
+    name: str = "policy",
+    on_step: Callable[[int, dict], None] | None = None,
+) -> Episode:
+    """One episode of ``controller`` (``reset()``/``act(obs)``) in ``env``.
+
+    Args:
+        controller: the policy.
+        env: an AMRTrack env (wrapped or not).
+        seed: seed of ``env.reset``.
+        name: the policy's name in error messages and rows.
+        on_step: called as ``on_step(k, info)`` after each step (experiments use it to
+            change a controller's reference).
+
+    Raises:
+        PolicyError: naming the policy, the track, the seed and the step.
+    """
+    base = env.unwrapped
+    where_base = f"policy {name!r} on track {base.track.name!r}, seed {seed}"
+    try:
+        controller.reset()
+    except Exception as exc:
+        raise PolicyError(f"{where_base}: reset() raised {type(exc).__name__}: {exc}") from exc
+    obs, info = env.reset(seed=seed)
+    centroids, dvs, errors, xy = [info["centroid_px"]], [], [], []
+    total, k, end = 0.0, 0, "time_limit"
+    while True:
+        action = _checked_action(controller, obs, f"{where_base}, step {k}")
+        obs, reward, terminated, truncated, info = env.step(action)
+        k += 1
+        total += reward
+        centroids.append(info["centroid_px"])
+        errors.append(info["tracking_error_px"])
+        dvs.append(info["dv"])
+        pose = base.sim.pose
+        xy.append((pose.x, pose.y))
+        if on_step is not None:
+            on_step(k, info)
+        if terminated or truncated:
+            if terminated:
+                end = "lap" if info["line_visible"] else "line_lost"
+            break
+    laps_done = info["laps_completed"] >= base.laps
+    row = {
+        "policy": name,
+        "track": base.track.name,
+        "plant": base.plant_name,
+        "seed": seed,
+        **scoring.episode_metrics(
+            errors,
+            dvs,
+            completion=info["total_progress"],
+            completed=laps_done,
+            lap_time_s=info["lap_times"][0] if info["lap_times"] else None,
+        ),
+        "steps": k,
+        "return": total,
+        "end": end,
+    }
+    return Episode(row, np.asarray(centroids), np.asarray(dvs), np.asarray(xy))
+
+
+def evaluate(
+    controller,
+    *,
+    tracks: Sequence[str] = ("competition",),
+    seeds: Sequence[int] = (0,),
+    name: str = "policy",
+    env_kwargs: dict[str, Any] | None = None,
+    progress: bool = False,
+) -> list[dict[str, Any]]:
+    """Score ``controller`` on every (track, seed) pair; one row per episode.
+
+    ``env_kwargs`` go to ``gym.make("AMRTrack-v0", track=..., **env_kwargs)``.
+    """
+    import amr_gym  # noqa: F401  (registers the env)
+
+    pairs = [(t, s) for t in tracks for s in seeds]
+    iterator = pairs
+    if progress:
+        from tqdm.auto import tqdm
+
+        iterator = tqdm(pairs, desc=f"evaluate {name}", unit="episode")
+    rows = []
+    for track, seed in iterator:
+        env = gym.make("AMRTrack-v0", track=track, **(env_kwargs or {}))
+        try:
+            rows.append(run_episode(controller, env, seed, name=name).row)
+        finally:
+            env.close()
+    return rows

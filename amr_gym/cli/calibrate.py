@@ -1,0 +1,54 @@
+"""``python -m amr_gym.cli.calibrate``: regenerate ``results/calibration.md`` and
+``results/calibration/*.png`` (the fit of the kinematic plant to the paper's ``G_ol``, its
+physical parameters, and P against lead on the kinematic plant).
+
+Also usable as an ``amr-gym`` subcommand module (``NAME``, ``HELP``, ``add_arguments``,
+``run``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+NAME = "calibrate"
+HELP = (
+    "Fit the kinematic plant to the identified G_ol and write results/calibration.md "
+    "with Bode, lap and step figures."
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of the calibration report."""
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("results"),
+        help="directory of calibration.md (default: results)",
+    )
+    parser.add_argument(
+        "--no-closed-loop",
+        action="store_true",
+        help="skip the lap and step simulations (fit and Bode only)",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    """Write the report and print its path."""
+    from amr_gym.workflow.calibration_report import write_report
+
+    path = write_report(args.out, closed_loop=not args.no_closed_loop)
+    print(f"wrote {path}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``python -m amr_gym.cli.calibrate``."""
+    parser = argparse.ArgumentParser(prog="python -m amr_gym.cli.calibrate", description=HELP)
+    add_arguments(parser)
+    return run(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

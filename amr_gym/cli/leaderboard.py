@@ -1,0 +1,65 @@
+"""``amr-gym leaderboard``: every entry through the evaluation protocol."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+NAME = "leaderboard"
+HELP = (
+    "Score P, lead, PID, PPO and any user policy (file.py:callable or an SB3 zip) on "
+    "the held-out tracks; write results/leaderboard.md, .csv and .png."
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``amr-gym leaderboard``."""
+    parser.add_argument(
+        "entries",
+        nargs="*",
+        metavar="ENTRY",
+        help="extra entries: path/to/file.py:callable, path/to/model.zip, or NAME=SPEC to name one",
+    )
+    parser.add_argument(
+        "--protocol",
+        default="default",
+        choices=("default", "tiny"),
+        help="default: 9 held-out tracks x 5 seeds; tiny: 2 x 1 (tests)",
+    )
+    parser.add_argument(
+        "--no-builtins",
+        action="store_true",
+        help="score only the given entries, not P, lead, PID and PPO",
+    )
+    parser.add_argument(
+        "--out", type=Path, default=Path("results"), help="output directory (default: results)"
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _ppo_seed_section() -> list[str]:
+    from amr_gym.baselines.ppo import SHIPPED_MODEL
+
+    path = SHIPPED_MODEL.parent / "seeds.md"
+    return [path.read_text(encoding="utf-8")] if path.exists() else []
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the leaderboard; exit status 1 if an entry failed (the others are written)."""
+    from amr_gym.bench.leaderboard import DEFAULT_ENTRIES, markdown
+    from amr_gym.bench.leaderboard import run as run_leaderboard
+    from amr_gym.bench.protocol import protocol_by_name
+
+    specs = ([] if args.no_builtins else list(DEFAULT_ENTRIES)) + list(args.entries)
+    if not specs:
+        raise SystemExit("no entries: give some, or drop --no-builtins")
+    protocol = protocol_by_name(args.protocol)
+    extra = _ppo_seed_section() if args.protocol == "default" else []
+    result = run_leaderboard(
+        specs, protocol, args.out, progress=not args.no_progress, extra_sections=extra
+    )
+    print(markdown(result))
+    print("wrote " + ", ".join(str(p) for p in result.files))
+    for failure in result.failures:
+        print(f"error: {failure.message}")
+    return 1 if result.failures else 0

@@ -1,0 +1,336 @@
+"""The Gymnasium environment ``AMRTrack-v0``."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from amr_gym import paper
+from amr_gym.plants import PLANTS as _PLANT_SPECS
+from amr_gym.plants import RobotParameters, make_plant, plant_spec
+from amr_gym.plants.kinematic import DEFAULT_SUBSTEPS
+from amr_gym.world.camera import METHODS, CameraParameters
+from amr_gym.world.track import LapCounter, Track
+from amr_gym.world.tracks import make_track
+
+#: Largest |dV| the env applies: both wheel voltages stay within +-V_max.
+DV_MAX = paper.DV_MAX
+
+#: The registered plants' names (:data:`amr_gym.plants.PLANTS`).
+PLANTS: tuple[str, ...] = tuple(_PLANT_SPECS)
+OBS_MODES: tuple[str, ...] = ("centroid", "image")
+#: (width, height) of the image observation: the 320 x 240 camera image drawn at a quarter
+#: of its size, enough for SB3's NatureCNN (which needs at least 36 x 36).
+IMAGE_OBS_SIZE: tuple[int, int] = (80, 60)
+
+#: Reward on the step the line is lost.
+FAILURE_REWARD = -10.0
+#: Weight of the squared, DV_MAX-normalised action in the reward.
+EFFORT_WEIGHT = 0.1
+
+_HALF_WIDTH = paper.IMAGE_WIDTH_PX / 2
+_IMAGE_WIDTH = float(paper.IMAGE_WIDTH_PX)
+
+
+class AMRTrackEnv(gym.Env):
+    r"""A camera-guided differential-drive robot following the outer limit line of a road.
+
+    ## Description
+    The robot of "Identification and Control of an Autonomous Mobile Robot" drives at a
+    nominal voltage ``V_nominal = 0.3 V_max`` on both motors; the controller adds ``dV`` to
+    the right motor and subtracts it from the left one, once every ``Ts = 0.05`` s, from the
+    horizontal pixel position of the followed line's centroid in a 320-pixel-wide image
+    (reference: 160).
+
+    With ``plant="kinematic"`` (the default) the robot is the nonlinear one of
+    :mod:`amr_gym.plants.kinematic`: unicycle kinematics driven by two motors with dead-zone,
+    saturation and lag, integrated with ``physics_substeps`` sub-steps per control step,
+    seen through the pinhole webcam of :mod:`amr_gym.world.camera`, whose image gives the
+    centroid (fast exact polygon path by default, ``centroid_method="raster"`` draws and
+    thresholds the image). Its parameters are calibrated so that its linearisation matches
+    the paper's ``G_ol(jw)`` (:mod:`amr_gym.workflow.calibration`). With ``plant="identified"`` the
+    response of the centroid to ``dV`` is the paper's identified ``G_ol(s)`` sampled by
+    zero-order hold, and the track's curvature enters as the differential voltage the curve
+    itself demands (see :mod:`amr_gym.plants.identified`).
+
+    ## Action Space
+    ``Box(-3.5, 3.5, (1,), float32)``: ``dV`` in volts. ``3.5 = V_max - V_nominal`` is the
+    largest ``|dV|`` for which both ``V_nominal + dV`` and ``V_nominal - dV`` stay within
+    ``[-V_max, V_max]``. Actions outside the box are clipped to it (the clipped value is
+    ``info["dv"]``); a NaN or infinite action, or one of another shape, raises
+    ``ValueError``.
+
+    >>> env = AMRTrackEnv()
+    >>> env.action_space
+    Box(-3.5, 3.5, (1,), float32)
+
+    ## Observation Space
+    ``obs_mode="centroid"`` (default): ``Box(0, 320, (1,), float32)``:
+
+    | index | meaning                              | unit  | min | max |
+    |-------|--------------------------------------|-------|-----|-----|
+    | 0     | horizontal centroid of the line      | pixel | 0   | 320 |
+
+    >>> env.observation_space
+    Box(0.0, 320.0, (1,), float32)
+
+    ``obs_mode="image"`` (kinematic plant only): the grayscale camera image as
+    ``Box(0, 255, (60, 80, 1), uint8)``, the 320 x 240 image drawn at 80 x 60 (white paint
+    on a dark floor, every marking in view); the centroid stays in ``info``.
+
+    >>> AMRTrackEnv(obs_mode="image").observation_space
+    Box(0, 255, (60, 80, 1), uint8)
+
+    ## Rewards
+    Four terms, returned in ``info["reward_terms"]``, which sum to the reward:
+    ``progress`` (arc length gained along the line over the nominal step length: about 1
+    per step at nominal speed, negative when going backwards), ``tracking``
+    (``-min((error / 160)^2, 1)``, error = centroid - 160 in pixels), ``effort``
+    (``-0.1 (dV / 3.5)^2``) and ``failure`` (``-10`` on the step the line is lost, else 0).
+
+    ## Starting State
+    On the reference line at the track's start, plant at rest (kinematic: heading along
+    the line, both wheels at the nominal speed): with the default arguments the first
+    observation is 160 (the start of ``competition`` is on a straight). ``start_offset_px >
+    0`` draws the initial centroid offset uniformly from ``[-start_offset_px,
+    start_offset_px]`` (kinematic: a lateral offset of that many ``metres_per_pixel``).
+
+    ## Episode End
+    Termination: the lap count is reached (success) or the line leaves the image (failure):
+    identified, the centroid leaves ``[0, 320]``; kinematic, fewer than
+    ``CameraParameters.min_line_pixels`` of the line are in the frame. Truncation: only by
+    the time limit of the registration, ``max_episode_steps=6000`` (300 s, nine nominal
+    laps of the ``competition`` track; pass ``max_episode_steps`` to ``gym.make`` for
+    more).
+
+    ## Arguments
+    | argument               | default         | meaning                                      |
+    |------------------------|-----------------|----------------------------------------------|
+    | ``plant``              | ``"kinematic"`` | the plant model (see ``PLANTS``)             |
+    | ``track``              | ``"competition"``| a track name (``make_track``) or a ``Track``|
+    | ``laps``               | ``1``           | laps that complete the episode               |
+    | ``start_offset_px``    | ``0.0``         | half-width of the uniform start offset, px   |
+    | ``measurement_noise_px``| ``0.0``        | std of Gaussian noise on the centroid, px    |
+    | ``robot``              | defaults        | :class:`RobotParameters`                     |
+    | ``render_mode``        | ``None``        | ``None`` or ``"rgb_array"``                  |
+    | ``obs_mode``           | ``"centroid"``  | ``"centroid"`` or ``"image"`` (kinematic)    |
+    | ``camera``             | defaults        | :class:`CameraParameters` (kinematic)        |
+    | ``centroid_method``    | ``"fast"``      | ``"fast"``, ``"raster"``, ``"threshold"``    |
+    | ``physics_substeps``   | ``10``          | integrator sub-steps per 0.05 s (kinematic)  |
+
+    ## Version History
+    - v0 (amr-gym 0.1): the calibrated kinematic plant is the default: differential
+      drive (wheel base 0.44 m, 1.15 m/s at ``V_nominal``), motors with a 0.1 V dead-zone,
+      35 ms lag and saturation, a 50-degree webcam with two frames (100 ms) of latency,
+      centroid by polygon moments; the paper's identified plant stays as
+      ``plant="identified"``, with the curvature disturbance
+      ``kappa b (V_nominal - dead_zone) / 2`` of the same robot. Observations: the
+      centroid, or the camera image (``obs_mode="image"``). Built-in and generated tracks.
+      (Before release, v0 meant the identified plant alone, then a kinematic calibration
+      at 0.4 m/s on which P completed the lap; neither was published.)
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": round(1 / paper.TS)}
+
+    def __init__(
+        self,
+        plant: str = "kinematic",
+        track: str | Track = "competition",
+        laps: int = 1,
+        start_offset_px: float = 0.0,
+        measurement_noise_px: float = 0.0,
+        robot: RobotParameters | None = None,
+        render_mode: str | None = None,
+        obs_mode: str = "centroid",
+        camera: CameraParameters | None = None,
+        centroid_method: str = "fast",
+        physics_substeps: int = DEFAULT_SUBSTEPS,
+    ) -> None:
+        spec = plant_spec(plant)
+        if obs_mode not in OBS_MODES:
+            raise ValueError(
+                f"unknown obs_mode {obs_mode!r}: expected one of {', '.join(OBS_MODES)}"
+            )
+        if obs_mode == "image" and not spec.camera:
+            raise ValueError(f"obs_mode='image' needs a plant with a camera, got plant={plant!r}")
+        if centroid_method not in METHODS:
+            raise ValueError(
+                f"unknown centroid_method {centroid_method!r}: expected one of {', '.join(METHODS)}"
+            )
+        if (
+            isinstance(physics_substeps, bool)
+            or not isinstance(physics_substeps, int)
+            or physics_substeps < 1
+        ):
+            raise ValueError(f"physics_substeps must be an integer >= 1, got {physics_substeps!r}")
+        if isinstance(track, str):
+            track = make_track(track)
+        elif not isinstance(track, Track):
+            raise TypeError(f"track must be a name or a Track, got {type(track).__name__}")
+        if isinstance(laps, bool) or not isinstance(laps, (int, np.integer)) or laps < 1:
+            raise ValueError(f"laps must be an integer >= 1, got {laps!r}")
+        _check_range("start_offset_px", start_offset_px, 0.0, _HALF_WIDTH, upper_open=True)
+        _check_range("measurement_noise_px", measurement_noise_px, 0.0, math.inf)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"unknown render_mode {render_mode!r}: expected None or "
+                f"{', '.join(self.metadata['render_modes'])}"
+            )
+        self.plant_name = plant
+        self.track = track
+        self.laps = int(laps)
+        self.start_offset_px = float(start_offset_px)
+        self.measurement_noise_px = float(measurement_noise_px)
+        self.robot = robot or RobotParameters()
+        self.render_mode = render_mode
+        self.obs_mode = obs_mode
+
+        self.action_space = spaces.Box(-DV_MAX, DV_MAX, shape=(1,), dtype=np.float32)
+        if obs_mode == "image":
+            width, height = IMAGE_OBS_SIZE
+            self.observation_space = spaces.Box(0, 255, shape=(height, width, 1), dtype=np.uint8)
+        else:
+            self.observation_space = spaces.Box(
+                0.0, float(paper.IMAGE_WIDTH_PX), shape=(1,), dtype=np.float32
+            )
+        # The plant behind its interface (amr_gym.plants.base.Plant): the env uses nothing
+        # else of it.
+        options = {}
+        if spec.camera:
+            options = dict(
+                camera=camera, substeps=physics_substeps, centroid_method=centroid_method
+            )
+        self._has_camera = spec.camera
+        self.sim = make_plant(plant, track, self.robot, paper.TS, **options)
+        self.lap_counter = LapCounter(track, self.laps)
+        #: Arc length of one step at the nominal speed: the unit of the progress term.
+        self._nominal_step_length = self.robot.nominal_speed * paper.TS
+        self._renderer = None
+        self._reset_state()
+
+    def _reset_state(self) -> None:
+        self.time = 0.0
+        self._s = self.track.start_s
+        self._trail: list[tuple[float, float]] = []
+        self._centroids: list[float] = []
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Start a new episode; see the class docstring for the starting state."""
+        super().reset(seed=seed)
+        offset = 0.0
+        if self.start_offset_px > 0.0:
+            offset = float(self.np_random.uniform(-self.start_offset_px, self.start_offset_px))
+        self.sim.reset(offset)
+        self.lap_counter.reset()
+        self._reset_state()
+        local = self.sim.local
+        self._s = local.s
+        terms = {"progress": 0.0, "tracking": 0.0, "effort": 0.0, "failure": 0.0}
+        obs, info = self._observe(
+            local, 0.0, terms, bool(self.sim.line_visible), self.sim.centroid_px
+        )
+        return obs, info
+
+    def step(self, action):
+        """Apply ``dV = action[0]`` volts for one period of 0.05 s."""
+        dv = self._validate_action(action)
+        sim = self.sim
+        sim.step(dv)
+        self.time += paper.TS
+        local = sim.local
+        self._s = local.s
+        advance = self.lap_counter.update(local.s, self.time)
+        visible = bool(sim.line_visible)
+        centroid = sim.centroid_px
+        error = centroid - paper.REFERENCE_PX
+        # The terms in plain floats; their sum, in this order, is the reward.
+        progress = advance / self._nominal_step_length
+        tracking = -min((error / _HALF_WIDTH) ** 2, 1.0)
+        effort = -EFFORT_WEIGHT * (dv / DV_MAX) ** 2
+        failure = 0.0 if visible else FAILURE_REWARD
+        terms = {"progress": progress, "tracking": tracking, "effort": effort, "failure": failure}
+        obs, info = self._observe(local, dv, terms, visible, centroid)
+        terminated = self.lap_counter.done or not visible
+        return obs, progress + tracking + effort + failure, terminated, False, info
+
+    def _validate_action(self, action) -> float:
+        if type(action) is np.ndarray and action.shape == (1,):  # the common case, fast
+            dv = float(action.item())
+            if math.isfinite(dv):
+                return min(max(dv, -DV_MAX), DV_MAX)
+        arr = np.asarray(action, dtype=np.float64)
+        if arr.shape not in ((1,), ()):
+            raise ValueError(f"action must have shape (1,) (dV in volts), got shape {arr.shape}")
+        dv = float(arr.reshape(()))
+        if not math.isfinite(dv):
+            raise ValueError(f"action must be finite, got {dv!r}")
+        return min(max(dv, -DV_MAX), DV_MAX)
+
+    def _observe(
+        self, local, dv: float, terms: dict[str, float], visible: bool, true_centroid: float
+    ):
+        """The observation and the info dict of the state now: ``terms`` becomes
+        ``info["reward_terms"]``; ``visible`` and ``true_centroid`` are the plant's
+        ``line_visible`` and ``centroid_px``.
+        """
+        measured = true_centroid
+        if self.measurement_noise_px > 0.0:
+            measured += float(self.np_random.normal(0.0, self.measurement_noise_px))
+        measured = min(max(measured, 0.0), _IMAGE_WIDTH)
+        if self.render_mode is not None:  # history for the picture only
+            pose = self.sim.pose
+            self._trail.append((pose.x, pose.y))
+            self._centroids.append(measured)
+        if self.obs_mode == "image":
+            obs = self.sim.image(IMAGE_OBS_SIZE)[:, :, None]
+        else:
+            obs = np.array([measured], dtype=np.float32)
+        laps = self.lap_counter
+        info = {
+            "centroid_px": true_centroid,
+            "tracking_error_px": true_centroid - paper.REFERENCE_PX,
+            "lateral_error_m": local.lateral,
+            "heading_error_rad": local.heading_error,
+            "s_m": local.s,
+            "line_visible": visible,
+            "lap_progress": laps.lap_progress,
+            "total_progress": laps.total_progress,
+            "laps_completed": len(laps.lap_times),
+            "lap_times": tuple(laps.lap_times),
+            "dv": dv,
+            "reward_terms": terms,
+        }
+        return obs, info
+
+    def render(self):
+        """An RGB top-down frame (``render_mode="rgb_array"``), else None."""
+        if self.render_mode != "rgb_array":
+            return None
+        if self._renderer is None:
+            from amr_gym.world.render import TopDownRenderer
+
+            self._renderer = TopDownRenderer(self.track)
+        if not self._has_camera:
+            return self._renderer.draw(self.sim.pose, self._trail, self._centroids)
+        sim = self.sim
+        return self._renderer.draw(
+            sim.pose,
+            self._trail,
+            self._centroids,
+            footprint=sim.camera.footprint_world(sim.pose),
+            camera_image=sim.image(),
+            camera_centroid=sim.measurement,
+        )
+
+
+def _check_range(name: str, value, lo: float, hi: float, upper_open: bool = False) -> None:
+    ok = isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool)
+    ok = ok and math.isfinite(float(value)) and lo <= float(value)
+    ok = ok and (float(value) < hi if upper_open else float(value) <= hi)
+    if not ok:
+        bracket = ")" if upper_open else "]"
+        raise ValueError(f"{name} must be a number in [{lo}, {hi}{bracket}, got {value!r}")

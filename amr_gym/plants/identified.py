@@ -1,0 +1,164 @@
+"""The identified plant: the paper's G_ol(s), sampled by zero-order hold, with the track's
+curvature entering as an input disturbance.
+
+Deviation variables: the plant's output ``y`` is the centroid minus the reference,
+``centroid = REFERENCE_PX + y``. A positive dV raises the centroid (the paper's positive
+gain), so ``dV = K (reference - centroid)`` is negative feedback.
+
+Curvature as a disturbance. To follow a line of curvature kappa at speed v the robot must
+turn at ``omega = v kappa``. With wheel speeds ``v_r,l = k_m (V_r,l - V_dz)`` (``k_m`` the
+motor gain, m/s per volt above the dead-zone ``V_dz``), ``V_r,l = V_nominal +- dV`` and
+wheel base ``b``: ``omega = (v_r - v_l) / b = 2 k_m dV / b`` and
+``v = k_m (V_nominal - V_dz)``. Equating, ``dV_kappa = kappa b (V_nominal - V_dz) / 2``:
+the differential voltage that holds the robot on the curve, independent of ``k_m``. The
+identified model was fitted on straight and softly curved track (Sec. III-A), so the
+plant sees ``dV - dV_kappa``: on a straight, ``dV`` as is; on a curve, the part of ``dV``
+that the curve does not absorb.
+
+This module imports no gymnasium.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.signal import cont2discrete
+
+from amr_gym import paper
+from amr_gym.plants.base import RobotParameters
+from amr_gym.world.geometry import pose_beside
+
+
+def identified_state_space(ts: float = paper.TS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """G_ol(s) as x = [y, dy/dt] sampled by ZOH at ``ts``: returns (A, B, C)."""
+    a2, a1, a0 = paper.G_OL_DEN
+    (b0,) = paper.G_OL_NUM
+    a_c = np.array([[0.0, 1.0], [-a0 / a2, -a1 / a2]])
+    b_c = np.array([[0.0], [b0 / a2]])
+    c_c = np.array([[1.0, 0.0]])
+    a_d, b_d, c_d, _, _ = cont2discrete((a_c, b_c, c_c, np.zeros((1, 1))), ts, method="zoh")
+    return a_d, b_d[:, 0], c_d[0]
+
+
+class IdentifiedPlant:
+    """The paper's linear model, stepped at the control rate.
+
+    Args:
+        robot: physical parameters (for the curvature disturbance).
+        ts: sampling time, seconds.
+    """
+
+    def __init__(self, robot: RobotParameters | None = None, ts: float = paper.TS) -> None:
+        self.robot = robot or RobotParameters()
+        self.ts = ts
+        self.a, self.b, self.c = identified_state_space(ts)
+        if not np.array_equal(self.c, [1.0, 0.0]):
+            raise AssertionError("the ZOH realisation must keep y as its first state")
+        # The step in plain floats: at 2 x 2, numpy's call overhead dominates.
+        (self._a11, self._a12), (self._a21, self._a22) = self.a.tolist()
+        self._b1, self._b2 = self.b.tolist()
+        self.reset()
+
+    def reset(self, offset_px: float = 0.0) -> float:
+        """Put the plant at rest with the centroid ``offset_px`` from the reference."""
+        self._y, self._dy = float(offset_px), 0.0
+        return self._y
+
+    @property
+    def state(self) -> np.ndarray:
+        """The state ``[y, dy/dt]`` (pixels, pixels per second)."""
+        return np.array([self._y, self._dy])
+
+    @property
+    def output(self) -> float:
+        """Centroid minus reference, pixels."""
+        return self._y
+
+    def step(self, dv: float, curvature: float) -> float:
+        """Apply ``dv`` volts for one sample while the line has ``curvature``; returns the
+        new output (centroid minus reference, pixels).
+        """
+        u = dv - self.robot.curvature_voltage(curvature)
+        y, dy = self._y, self._dy
+        self._y = self._a11 * y + self._a12 * dy + self._b1 * u
+        self._dy = self._a21 * y + self._a22 * dy + self._b2 * u
+        return self._y
+
+
+class IdentifiedRobot:
+    """The identified plant placed on a track, for the env and for plots.
+
+    The model says nothing about motion along the track, so the robot advances along the
+    reference line at ``robot.nominal_speed``; its lateral offset is the plant's output
+    times ``robot.metres_per_pixel`` (centroid right of centre: the robot is left of the
+    line), and its heading error the slope of that offset along the line.
+
+    Args:
+        track: the track to drive.
+        robot: physical parameters.
+        ts: control period, seconds.
+    """
+
+    def __init__(self, track, robot: RobotParameters | None = None, ts: float = paper.TS):
+        self.track = track
+        self.robot = robot or RobotParameters()
+        self.plant = IdentifiedPlant(self.robot, ts)
+        self.ts = ts
+        self.reset()
+
+    def reset(self, offset_px: float = 0.0) -> None:
+        """Start at the track's start line, at rest, ``offset_px`` off the reference."""
+        self.s = self.track.start_s
+        self.plant.reset(offset_px)
+        self._heading_error = 0.0
+        self._near_s = self.track.start_s
+        self._local = None
+        self._pose = None
+        self._sample_s, self._sample = math.nan, None
+
+    @property
+    def line_visible(self) -> bool:
+        """Whether the line's centroid lies in the image, ``[0, 320]``."""
+        return 0.0 <= self.centroid_px <= paper.IMAGE_WIDTH_PX
+
+    @property
+    def local(self):
+        """:meth:`Track.local_coordinates` of :attr:`pose`, searched near the last one."""
+        if self._local is None:
+            self._local = self.track.local_coordinates(self.pose, near_s=self._near_s)
+            self._near_s = self._local.s
+        return self._local
+
+    @property
+    def centroid_px(self) -> float:
+        """True centroid of the line in the image, pixels (may lie outside the image)."""
+        return paper.REFERENCE_PX + self.plant.output
+
+    @property
+    def pose(self):
+        """The robot's pose on the floor (computed once per step)."""
+        if self._pose is None:
+            x, y, heading, _ = self._line_sample()
+            lateral = self.plant.output * self.robot.metres_per_pixel
+            self._pose = pose_beside(x, y, heading, lateral, self._heading_error)
+        return self._pose
+
+    def _line_sample(self) -> tuple[float, float, float, float]:
+        """The reference line at ``s`` (:meth:`Polyline.sample`), sampled once for the
+        pose of one step and the curvature of the next.
+        """
+        if self._sample_s != self.s:
+            self._sample_s, self._sample = self.s, self.track.reference.sample(self.s)
+        return self._sample
+
+    def step(self, dv: float) -> None:
+        """Apply ``dv`` volts for one control period."""
+        before = self.plant.output
+        after = self.plant.step(dv, self._line_sample()[3])
+        advance = self.robot.nominal_speed * self.ts
+        self.s = self.track.reference.wrap_s(self.s + advance)
+        slope = (after - before) * self.robot.metres_per_pixel / advance
+        self._heading_error = math.atan(slope)
+        self._local = None
+        self._pose = None

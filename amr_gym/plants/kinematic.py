@@ -1,0 +1,227 @@
+"""The nonlinear plant: a differential-drive robot with its motors and its camera.
+
+- Kinematics: a unicycle pose ``(x, y, theta)`` driven by the two wheel speeds,
+  ``v = (v_r + v_l) / 2``, ``omega = (v_r - v_l) / wheel_base`` (no slip).
+- Motors: each wheel's speed follows ``motor_gain * deadzone(sat(V))`` through a
+  first-order lag of ``motor_time_constant``; ``sat`` clips to ``+-V_max``; the dead-zone
+  (static friction) zeroes ``|V| <= dead_zone`` and shifts the rest towards zero.
+  ``V_right = V_nominal + dV``, ``V_left = V_nominal - dV`` (Sec. III-A).
+- Integration: the voltages are held for the control period ``ts`` (zero-order hold);
+  inside it, ``substeps`` sub-steps (the physics rate, separate from the 20 Hz control
+  rate). Within a sub-step the lag is integrated exactly, and the pose by the exact arc of
+  the sub-step's mean wheel speeds; with constant wheel speeds the result is exact.
+- Camera: :class:`amr_gym.world.camera.TrackCamera`; the centroid reaches the controller
+  ``latency_frames`` frames late.
+
+This module imports no gymnasium.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+from amr_gym import paper
+from amr_gym.plants import _kernels
+from amr_gym.plants.base import RobotParameters
+from amr_gym.world.camera import METHODS, CameraParameters, LineMeasurement, TrackCamera
+from amr_gym.world.geometry import Pose, wrap_angle
+
+#: Default physics sub-steps per 0.05 s control period (200 Hz).
+DEFAULT_SUBSTEPS = 10
+
+
+def wheel_speed_target(voltage: float, robot: RobotParameters) -> float:
+    """Steady-state surface speed of a wheel at ``voltage``, m/s: saturation at
+    ``+-V_max``, then the dead-zone, then ``motor_gain``.
+    """
+    v = min(max(voltage, -paper.V_MAX), paper.V_MAX)
+    excess = abs(v) - robot.dead_zone
+    if excess <= 0.0:
+        return 0.0
+    return math.copysign(excess * robot.motor_gain, v)
+
+
+def advance_arc(pose: Pose, v: float, omega: float, dt: float) -> Pose:
+    """The pose after ``dt`` seconds at constant speed ``v`` and turn rate ``omega``:
+    exactly, along a straight line or a circular arc.
+    """
+    theta1 = pose.theta + omega * dt
+    if abs(omega * dt) < 1e-9:
+        mid = pose.theta + 0.5 * omega * dt
+        return Pose(
+            pose.x + v * dt * math.cos(mid), pose.y + v * dt * math.sin(mid), wrap_angle(theta1)
+        )
+    r = v / omega
+    return Pose(
+        pose.x + r * (math.sin(theta1) - math.sin(pose.theta)),
+        pose.y - r * (math.cos(theta1) - math.cos(pose.theta)),
+        wrap_angle(theta1),
+    )
+
+
+class DifferentialDrive:
+    """Pose and wheel speeds of the robot, stepped one control period at a time.
+
+    Args:
+        robot: physical parameters.
+        ts: control period, seconds.
+        substeps: physics sub-steps per control period.
+    """
+
+    def __init__(
+        self,
+        robot: RobotParameters | None = None,
+        ts: float = paper.TS,
+        substeps: int = DEFAULT_SUBSTEPS,
+    ) -> None:
+        if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+            raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
+        if not (math.isfinite(ts) and ts > 0):
+            raise ValueError(f"ts must be a positive finite number, got {ts!r}")
+        self.robot = robot or RobotParameters()
+        self.ts = float(ts)
+        self.substeps = substeps
+        self.dt = self.ts / substeps
+        tau = self.robot.motor_time_constant
+        #: Per sub-step: fraction of the gap to the target closed, and mean fraction.
+        self._decay = math.exp(-self.dt / tau)
+        self._mean_gap = tau / self.dt * (1.0 - self._decay)
+        self._wheel_base = float(self.robot.wheel_base)
+        self.reset(Pose(0.0, 0.0, 0.0))
+
+    def reset(self, pose: Pose, v_right: float | None = None, v_left: float | None = None) -> None:
+        """Place the robot; wheel speeds default to the steady state of ``V_nominal``."""
+        nominal = wheel_speed_target(paper.V_NOMINAL, self.robot)
+        self.pose = pose
+        self.v_right = nominal if v_right is None else float(v_right)
+        self.v_left = nominal if v_left is None else float(v_left)
+
+    @property
+    def speed(self) -> float:
+        """Forward speed of the axle's midpoint, m/s."""
+        return 0.5 * (self.v_right + self.v_left)
+
+    @property
+    def turn_rate(self) -> float:
+        """Turn rate, rad/s (positive: to the left)."""
+        return (self.v_right - self.v_left) / self.robot.wheel_base
+
+    def step_voltages(self, v_right: float, v_left: float) -> None:
+        """Hold the motor voltages for one control period (the sub-step loop, compiled, is
+        :func:`amr_gym.world._kernels.drive_substeps`).
+        """
+        target_r = wheel_speed_target(v_right, self.robot)
+        target_l = wheel_speed_target(v_left, self.robot)
+        pose = self.pose
+        x, y, theta, self.v_right, self.v_left = _kernels.drive_substeps(
+            float(pose.x),
+            float(pose.y),
+            float(pose.theta),
+            float(self.v_right),
+            float(self.v_left),
+            target_r,
+            target_l,
+            self._wheel_base,
+            self.dt,
+            self._decay,
+            self._mean_gap,
+            self.substeps,
+        )
+        self.pose = Pose(x, y, wrap_angle(theta))
+
+    def step(self, dv: float) -> None:
+        """Apply ``V_nominal + dv`` to the right motor and ``V_nominal - dv`` to the left."""
+        self.step_voltages(paper.V_NOMINAL + dv, paper.V_NOMINAL - dv)
+
+
+class KinematicRobot:
+    """The nonlinear robot on a track, seen through its camera: the env's
+    ``plant="kinematic"``.
+
+    The same interface as :class:`amr_gym.plants.identified.IdentifiedRobot`: ``reset(offset_px)``,
+    ``step(dv)``, ``pose``, ``local``, ``centroid_px``, ``line_visible``.
+
+    Args:
+        track: the track to drive.
+        robot: physical parameters.
+        camera: the camera.
+        ts: control period, seconds.
+        substeps: physics sub-steps per control period.
+        centroid_method: ``"fast"``, ``"raster"`` or ``"threshold"`` (see
+            :meth:`TrackCamera.measure`).
+    """
+
+    def __init__(
+        self,
+        track,
+        robot: RobotParameters | None = None,
+        camera: CameraParameters | None = None,
+        ts: float = paper.TS,
+        substeps: int = DEFAULT_SUBSTEPS,
+        centroid_method: str = "fast",
+    ) -> None:
+        if centroid_method not in METHODS:
+            raise ValueError(
+                f"unknown centroid_method {centroid_method!r}: expected one of {', '.join(METHODS)}"
+            )
+        self.track = track
+        self.robot = robot or RobotParameters()
+        self.camera = TrackCamera(track, camera)
+        self.drive = DifferentialDrive(self.robot, ts, substeps)
+        self.centroid_method = centroid_method
+        self.ts = ts
+        self.reset()
+
+    def reset(self, offset_px: float = 0.0) -> None:
+        """Start at the track's start line heading along it, wheels at the nominal speed,
+        ``offset_px * metres_per_pixel`` to the left of the line (so the centroid is about
+        ``160 + offset_px``). The frames before the start saw the same picture.
+        """
+        lateral = offset_px * self.robot.metres_per_pixel
+        self.drive.reset(self.track.start_pose(lateral))
+        self.local = self.track.local_coordinates(self.drive.pose, near_s=self.track.start_s)
+        frame = self._frame()
+        self._frames: deque = deque(
+            [frame] * (self.robot.latency_frames + 1), maxlen=self.robot.latency_frames + 1
+        )
+
+    def step(self, dv: float) -> None:
+        """Apply ``dv`` volts for one control period, then take a frame."""
+        self.drive.step(dv)
+        self.local = self.track.local_coordinates(self.drive.pose, near_s=self.local.s)
+        self._frames.append(self._frame())
+
+    def _frame(self) -> tuple[Pose, float, float, LineMeasurement]:
+        pose, local = self.drive.pose, self.local
+        m = self.camera.measure(pose, local.s, local.lateral, self.centroid_method)
+        return pose, local.s, local.lateral, m
+
+    @property
+    def pose(self) -> Pose:
+        """The robot's pose now."""
+        return self.drive.pose
+
+    @property
+    def measurement(self) -> LineMeasurement:
+        """The measurement the controller gets now (taken ``latency_frames`` ago)."""
+        return self._frames[0][3]
+
+    @property
+    def centroid_px(self) -> float:
+        """The centroid the controller gets, pixels (outside [0, 320] once lost)."""
+        return self._frames[0][3].centroid_px
+
+    @property
+    def line_visible(self) -> bool:
+        """Whether the line was in view in the frame the controller gets."""
+        return self._frames[0][3].visible
+
+    @property
+    def frame_pose(self) -> Pose:
+        """Pose at which the frame the controller gets was taken."""
+        return self._frames[0][0]
+
+    def image(self, size: tuple[int, int] | None = None):
+        """The camera image (grayscale uint8) of the frame the controller gets."""
+        return self.camera.image(self._frames[0][0], size)

@@ -1,0 +1,607 @@
+"""The robot's camera: a pinhole webcam looking down at the floor ahead, and the centroid
+of the followed line the way the paper's image-processing block measures it (Fig. 9).
+
+Frames and conventions:
+
+- Robot frame: origin at the middle of the wheel axle, ``X`` forward, ``Y`` left, on the
+  floor (metres).
+- Image: ``u`` to the right (0 .. 320), ``v`` down (0 .. 240), continuous pixel
+  coordinates with the corner convention: pixel column ``j`` covers ``[j, j + 1)``, so the
+  image centre is ``u = 160`` (the paper's reference, Fig. 11).
+- Sign convention: the camera looks forward, so a line to the robot's right appears right
+  of the centre (``u > 160``). A robot shifted left of the line, or turned left of it, sees
+  the centroid move right (it grows); positive ``dV`` turns the robot left, so it raises
+  the centroid, as on the identified plant.
+
+The floor-to-image map is a homography: straight edges of a painted polygon stay straight
+in the image. Hence the fast, exact path: the followed line near the robot is one polygon
+(its two edges resampled every :data:`LINE_SAMPLE_SPACING_M`, over the arc-length window
+the footprint can reach), clipped on the floor to the footprint (the image rectangle seen
+through the homography), projected, and its area moments taken with the shoelace formula;
+all of it in one compiled call per frame (:func:`amr_gym.world._kernels.line_centroid`; the
+tests check it against the numpy steps, :func:`clip_half_plane`, which the raster path and
+the image use too, and :func:`polygon_moments`). The raster path cuts the same polygon
+only below the image's bottom row (the floor just in front of the robot), draws it with
+OpenCV into a grayscale image (OpenCV clips to the image; drawn at
+:data:`RASTER_SUPERSAMPLE` times the resolution and averaged down), thresholds it and
+takes ``cv2.moments`` of the binary image, which is what the paper's Simulink block does
+(threshold, then centre of mass). The two agree within a pixel (tests); the fast one is
+the default.
+
+Segmentation (which bright pixels are "the line"). The paper's block thresholds the image
+and takes the centre of mass of what remains; it never says how the other markings are
+kept out. Here the centroid is taken of the *followed line's pixels only*: the part of the
+reference line within an arc-length window around the robot's foot point (see
+:meth:`TrackCamera.measure`). The zebra crossing, the centre dashes, the other limit line
+and the branch of the reference line that crosses at the figure-8's centre can all be in
+the camera image (``obs_mode="image"`` shows them) but never bias the centroid: an
+idealised segmentation, as if the processing tracked the one line it follows. The naive
+alternative, ``method="threshold"``, thresholds the full camera image and takes the centre
+of mass of every bright pixel: with it the zebra crossing and the crossing lines pull the
+centroid away (a disturbance the real robot may have seen; an experiment, not the
+default).
+
+This module imports no gymnasium.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from amr_gym import paper
+from amr_gym.world import _kernels
+from amr_gym.world.geometry import Pose
+from amr_gym.world.track import Track
+
+#: Spacing of the resampled edges of the followed line, metres. Fixed, so that the work per
+#: frame does not depend on how densely the track itself is sampled.
+LINE_SAMPLE_SPACING_M = 0.05
+#: Depth along the optical axis below which floor points are cut off before projecting,
+#: metres (every point of the image lies much farther; this only keeps the maths finite).
+NEAR_DEPTH_M = 0.02
+#: On an open road the followed line is taken as continuing straight this far past its
+#: ends, metres, so that a robot can reach the end (the lap) with the line in view.
+OPEN_END_EXTENSION_M = 2.0
+#: Grid cell of the spatial index of the painted markings, metres.
+GRID_CELL_M = 1.0
+#: Gray levels of the floor and of the paint, and the threshold between them.
+FLOOR_GRAY, PAINT_GRAY, THRESHOLD_GRAY = 40, 220, 128
+#: The raster path draws at this multiple of the camera's resolution and averages down
+#: (OpenCV fills polygons at whole-pixel precision; at 2x the drawn image's edges are
+#: within half a camera pixel, and the threshold keeps a pixel when paint covers half).
+RASTER_SUPERSAMPLE = 2
+#: Pixels drawn beyond the image on each side by the raster path (see ``_raster``).
+_RASTER_PAD = 2
+#: Index, in the footprint's half-planes, of its near edge (the image's bottom row).
+_BOTTOM_EDGE = 2
+#: Centroid methods of :meth:`TrackCamera.measure`.
+METHODS: tuple[str, ...] = ("fast", "raster", "threshold")
+
+
+@dataclass(frozen=True)
+class CameraParameters:
+    """The robot's webcam (Sec. I: "low cost web cameras") looking down at the floor.
+
+    The defaults are the calibrated ones (:mod:`amr_gym.workflow.calibration`): with them the
+    linearised robot matches the paper's ``G_ol(jw)`` and one pixel of centroid is
+    ``RobotParameters().metres_per_pixel`` of lateral offset.
+
+    Args:
+        height: height of the lens above the floor, metres (a webcam clipped to the top
+            of the laptop's lid, the laptop strapped on the chassis).
+        mount_x: position of the lens ahead of the wheel axle, metres.
+        tilt: angle of the optical axis below the horizontal, radians. Solved by the
+            calibration: 62.7 degrees, the floor from 0.1 m to 0.47 m ahead of the axle
+            (a line follower looks at the floor just in front of it).
+        focal_px: focal length in pixels at 320 x 240: 343 px is a horizontal field of
+            view of 50 degrees, a common webcam's (estimate).
+        width_px: image width, pixels (the paper's 320, Fig. 11).
+        height_px: image height, pixels (a 4:3 webcam mode).
+        min_line_pixels: line area below which the line counts as out of view, pixels
+            (a few stray pixels at a corner are not the line).
+    """
+
+    height: float = 0.40
+    mount_x: float = 0.05
+    tilt: float = 1.09389
+    focal_px: float = 343.12
+    width_px: int = paper.IMAGE_WIDTH_PX
+    height_px: int = 240
+    min_line_pixels: float = 20.0
+
+    def __post_init__(self) -> None:
+        for name in ("height", "focal_px", "min_line_pixels"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+        if not math.isfinite(self.mount_x):
+            raise ValueError(f"mount_x must be finite, got {self.mount_x!r}")
+        for name in ("width_px", "height_px"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 16:
+                raise ValueError(f"{name} must be an integer >= 16, got {value!r}")
+        if not (0.5 * self.vfov < self.tilt < 0.5 * math.pi):
+            raise ValueError(
+                f"tilt must lie in ({0.5 * self.vfov:.4f}, {0.5 * math.pi:.4f}) rad so that "
+                f"the whole image sees the floor, got {self.tilt!r}"
+            )
+
+    @property
+    def hfov(self) -> float:
+        """Horizontal field of view, radians."""
+        return 2.0 * math.atan(0.5 * self.width_px / self.focal_px)
+
+    @property
+    def vfov(self) -> float:
+        """Vertical field of view, radians."""
+        return 2.0 * math.atan(0.5 * self.height_px / self.focal_px)
+
+    @property
+    def axis_distance(self) -> float:
+        """Distance ahead of the axle where the optical axis meets the floor, metres."""
+        return self.mount_x + self.height / math.tan(self.tilt)
+
+    @property
+    def homography(self) -> np.ndarray:
+        """3x3 map from floor points ``(X, Y, 1)`` in the robot frame to ``(u w, v w, w)``;
+        ``w`` is the depth along the optical axis.
+        """
+        c, s = math.cos(self.tilt), math.sin(self.tilt)
+        f, cx, cy = self.focal_px, 0.5 * self.width_px, 0.5 * self.height_px
+        k = self.height * s - self.mount_x * c
+        return np.array(
+            [
+                [cx * c, -f, cx * k],
+                [cy * c - f * s, 0.0, cy * k + f * (self.mount_x * s + self.height * c)],
+                [c, 0.0, k],
+            ]
+        )
+
+    @property
+    def footprint(self) -> np.ndarray:
+        """The floor seen by the image: its four corners (top-left, top-right,
+        bottom-right, bottom-left of the image) in the robot frame, shape (4, 2).
+        """
+        w, h = self.width_px, self.height_px
+        corners = np.array([[0.0, 0.0, 1.0], [w, 0.0, 1.0], [w, h, 1.0], [0.0, h, 1.0]])
+        back = np.linalg.solve(self.homography, corners.T).T
+        return back[:, :2] / back[:, 2:]
+
+    @property
+    def near_plane(self) -> tuple[float, float, float]:
+        """Half-plane ``a X + b Y + c >= 0`` of floor points at depth >= NEAR_DEPTH_M."""
+        c, s = math.cos(self.tilt), math.sin(self.tilt)
+        return c, 0.0, self.height * s - self.mount_x * c - NEAR_DEPTH_M
+
+
+@dataclass(frozen=True)
+class LineMeasurement:
+    """What the image-processing block returns for one frame.
+
+    Attributes:
+        centroid_px: horizontal position of the line's centre of mass, pixels (0 .. 320
+            when visible; see :meth:`TrackCamera.measure` when not).
+        row_px: vertical position of the centre of mass, pixels (NaN when not visible).
+        area_px: the line's area in the image, pixels.
+        visible: whether the area reaches ``min_line_pixels``.
+    """
+
+    centroid_px: float
+    row_px: float
+    area_px: float
+    visible: bool
+
+
+def clip_half_plane(poly: np.ndarray, a: float, b: float, c: float) -> np.ndarray:
+    """Sutherland-Hodgman: the part of polygon ``poly`` (M, 2) where ``a x + b y + c >= 0``.
+
+    A concave polygon may come out with zero-width bridges along the clip line; they carry
+    no area and leave the moments exact.
+    """
+    d = poly @ np.array([a, b]) + c
+    inside = d >= 0.0
+    n_inside = int(np.count_nonzero(inside))
+    if n_inside == len(poly):
+        return poly
+    if n_inside == 0:
+        return poly[:0]
+    change = inside[:-1] != inside[1:]
+    crossings = np.flatnonzero(change).tolist()
+    if inside[-1] != inside[0]:
+        crossings.append(len(poly) - 1)
+    pieces = []
+    n = len(poly)
+    for j, i in enumerate(crossings):
+        k = (i + 1) % n
+        t = d[i] / (d[i] - d[k])
+        pieces.append((poly[i] + t * (poly[k] - poly[i]))[None])
+        if not inside[i]:  # entering: the inside run up to the next crossing
+            stop = crossings[(j + 1) % len(crossings)]
+            if stop >= i + 1:
+                pieces.append(poly[i + 1 : stop + 1])
+            else:
+                pieces += [poly[i + 1 :], poly[: stop + 1]]
+    return np.concatenate(pieces)
+
+
+def polygon_moments(poly: np.ndarray) -> tuple[float, float, float]:
+    """Area and centroid (area, cx, cy) of a simple polygon (M, 2), either orientation."""
+    if len(poly) < 3:
+        return 0.0, math.nan, math.nan
+    x, y = poly[:, 0], poly[:, 1]
+    x0, x1, y0, y1 = x[:-1], x[1:], y[:-1], y[1:]
+    cross = x0 * y1 - x1 * y0
+    close = float(x[-1] * y[0] - x[0] * y[-1])
+    a2 = float(cross.sum()) + close
+    if a2 == 0.0:
+        return 0.0, math.nan, math.nan
+    cx = (float((x0 + x1) @ cross) + float(x[-1] + x[0]) * close) / (3.0 * a2)
+    cy = (float((y0 + y1) @ cross) + float(y[-1] + y[0]) * close) / (3.0 * a2)
+    return abs(0.5 * a2), cx, cy
+
+
+def sample_line(line, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Points (K, 2) and headings (K,) of a Polyline at the arc lengths ``s`` (vectorised
+    :meth:`Polyline.sample`).
+    """
+    i = np.clip(np.searchsorted(line.s, s, side="right") - 1, 0, line.n_segments - 1)
+    t = (s - line.s[i]) / line.seg_len[i]
+    xy = line.seg_start[i] + t[:, None] * line.seg_vec[i]
+    j = (i + 1) % len(line.xy)
+    dh = np.angle(np.exp(1j * (line.heading[j] - line.heading[i])))
+    return xy, line.heading[i] + t * dh
+
+
+class TrackCamera:
+    """The camera of :class:`CameraParameters` on a robot driving ``track``.
+
+    Everything per track is precomputed: the followed line's edges resampled every
+    :data:`LINE_SAMPLE_SPACING_M` (indexed by arc length, so a frame takes a window of
+    them in O(1)), and a uniform grid of :data:`GRID_CELL_M` over every painted marking (so
+    drawing the camera image looks only at the markings near the footprint). The work of a
+    frame does not depend on how many points the track has.
+
+    The fast centroid repeats :meth:`view`, :meth:`arc_window` and :meth:`line_polygon`
+    inside its compiled kernel (:func:`amr_gym.world._kernels.line_centroid`): a change to one
+    of them belongs in both (``tests/test_kernels.py`` compares the two).
+
+    Args:
+        track: the track.
+        params: the camera.
+    """
+
+    def __init__(self, track: Track, params: CameraParameters | None = None) -> None:
+        self.track = track
+        self.params = params or CameraParameters()
+        self.homography = self.params.homography
+        self.footprint = self.params.footprint
+        self.near_plane = self.params.near_plane
+        self.footprint_radius = float(np.max(np.hypot(*self.footprint.T)))
+        self._footprint_planes = _inner_half_planes(self.footprint)
+        line = track.reference
+        self._closed = line.closed
+        n = max(int(math.ceil(line.length / LINE_SAMPLE_SPACING_M)), 2)
+        self._ds = line.length / n
+        if self._closed:
+            self._s0 = 0.0
+            s = np.arange(n) * self._ds
+        else:  # an open road's line is extended straight past both ends (see measure)
+            extra = int(math.ceil(OPEN_END_EXTENSION_M / self._ds))
+            self._s0 = -extra * self._ds
+            s = self._s0 + np.arange(n + 1 + 2 * extra) * self._ds
+        xy, heading = sample_line(line, np.clip(s, 0.0, line.length))
+        beyond = s - np.clip(s, 0.0, line.length)
+        xy = xy + beyond[:, None] * np.stack([np.cos(heading), np.sin(heading)], axis=1)
+        normal = np.stack([-np.sin(heading), np.cos(heading)], axis=1)
+        half = 0.5 * track.line_width
+        self._left = xy + half * normal
+        self._right = xy - half * normal
+        self._n = len(s)
+        frames = np.column_stack([xy, np.cos(heading), np.sin(heading)])
+        self._frames = frames.tolist()
+        self._max_curvature = track.max_abs_curvature
+        self._footprint_list = [tuple(map(float, p)) for p in self.footprint]
+        # The arguments of the compiled fast path (amr_gym.world._kernels.line_centroid) that
+        # do not change from frame to frame.
+        self._kernel_args = (
+            np.column_stack([self._left, self._right]),
+            frames,
+            self._closed,
+            float(self._s0),
+            float(self._ds),
+            np.ascontiguousarray(self.footprint, dtype=np.float64),
+            np.array(self._footprint_planes, dtype=np.float64),
+            np.ascontiguousarray(self.homography, dtype=np.float64),
+            float(self._max_curvature),
+            0.1 + self.track.line_width,
+            self.footprint_radius,
+        )
+        self._markings = [m.polygon for m in track.markings()]
+        self._grid: dict[tuple[int, int], list[int]] = {}
+        for k, poly in enumerate(self._markings):
+            lo = np.floor(poly.min(axis=0) / GRID_CELL_M).astype(int)
+            hi = np.floor(poly.max(axis=0) / GRID_CELL_M).astype(int)
+            for gx in range(lo[0], hi[0] + 1):
+                for gy in range(lo[1], hi[1] + 1):
+                    self._grid.setdefault((gx, gy), []).append(k)
+
+    # ----------------------------------------------------------------------------------
+    # geometry
+    def to_robot(self, pose: Pose, xy: np.ndarray) -> np.ndarray:
+        """World points (K, 2) into the robot frame of ``pose``."""
+        c, s = math.cos(pose.theta), math.sin(pose.theta)
+        return (xy - (pose.x, pose.y)) @ np.array([[c, -s], [s, c]])
+
+    def to_world(self, pose: Pose, xy: np.ndarray) -> np.ndarray:
+        """Robot-frame points (K, 2) of ``pose`` into the world."""
+        c, s = math.cos(pose.theta), math.sin(pose.theta)
+        return xy @ np.array([[c, s], [-s, c]]) + (pose.x, pose.y)
+
+    def footprint_world(self, pose: Pose) -> np.ndarray:
+        """The floor the image sees, as a world quadrilateral (4, 2)."""
+        return self.to_world(pose, self.footprint)
+
+    def project(self, robot_xy: np.ndarray) -> np.ndarray:
+        """Robot-frame floor points (K, 2), all in front of the camera, to image (u, v)."""
+        return _apply(self.homography, robot_xy)
+
+    def line_polygon(self, s: float, half_window: float, ahead: float | None = None) -> np.ndarray:
+        """The followed line from ``s - half_window`` to ``s + half_window`` (or to
+        ``s + ahead``) as one polygon in world coordinates (left edge forward, right edge
+        back).
+        """
+        ahead = half_window if ahead is None else ahead
+        i0 = int(math.floor((s - half_window - self._s0) / self._ds))
+        i1 = int(math.ceil((s + ahead - self._s0) / self._ds))
+        if self._closed:
+            i1 = min(i1, i0 + self._n - 1)
+            if i0 < 0 or i1 >= self._n:  # across the start of the loop
+                idx = np.arange(i0, i1 + 1) % self._n
+                return np.concatenate([self._left[idx], self._right[idx[::-1]]])
+        else:
+            i0, i1 = max(i0, 0), min(i1, self._n - 1)
+        return np.concatenate([self._left[i0 : i1 + 1], self._right[i0 : i1 + 1][::-1]])
+
+    def view(self, pose: Pose) -> tuple[list, list, np.ndarray]:
+        """Per-frame geometry in the world frame: the footprint's corners, the footprint's
+        half-planes ``a x + b y + c >= 0`` and the homography from floor points
+        ``(x, y, 1)`` to ``(u w, v w, w)``.
+        """
+        ct, st, x, y = math.cos(pose.theta), math.sin(pose.theta), pose.x, pose.y
+        corners = [
+            (x + ct * cx - st * cy, y + st * cx + ct * cy) for cx, cy in self._footprint_list
+        ]
+        planes = [_plane_to_world(plane, ct, st, x, y) for plane in self._footprint_planes]
+        to_robot = np.array(
+            [[ct, st, -(ct * x + st * y)], [-st, ct, st * x - ct * y], [0.0, 0.0, 1.0]]
+        )
+        return corners, planes, self.homography @ to_robot
+
+    def arc_window(self, pose: Pose, s: float, corners: list | None = None) -> tuple[float, float]:
+        """Arc lengths ``(s_lo, s_hi)`` between which every point of the followed line
+        that the footprint can contain lies.
+
+        The footprint's corners are projected on the line's tangent at ``s``; on a curve
+        of radius ``R`` a point ``y`` off the tangent projects up to ``R / (R - |y|)``
+        times farther along the arc, hence the stretch; a margin covers the line's width
+        and the tangent's error. If the stretch is not bounded (a footprint reaching the
+        centre of the tightest curve), a window of the footprint's whole radius each way.
+        """
+        if corners is None:
+            corners = self.view(pose)[0]
+        i = min(max(int(round((s - self._s0) / self._ds)), 0), self._n - 1)
+        fx, fy, ch, sh = self._frames[i]
+        lo, hi, far = math.inf, -math.inf, 0.0
+        for cx, cy in corners:
+            dx, dy = cx - fx, cy - fy
+            along = dx * ch + dy * sh
+            lo, hi = min(lo, along), max(hi, along)
+            far = max(far, abs(dy * ch - dx * sh))
+        bend = self._max_curvature * far
+        margin = 0.1 + self.track.line_width
+        if bend >= 0.8:
+            reach = 1.25 * (self.footprint_radius + math.hypot(pose.x - fx, pose.y - fy))
+            return s - reach - margin, s + reach + margin
+        stretch = 1.0 / (1.0 - bend)
+        lo = lo * stretch if lo < 0.0 else lo
+        hi = hi * stretch if hi > 0.0 else hi
+        return s + lo - margin, s + hi + margin
+
+    def _line_window(self, pose: Pose, s: float, corners: list) -> np.ndarray:
+        """The followed line around the robot, in the world frame."""
+        lo, hi = self.arc_window(pose, s, corners)
+        return self.line_polygon(s, s - lo, hi - s)
+
+    # ----------------------------------------------------------------------------------
+    # the centroid
+    def measure(
+        self, pose: Pose, s: float, lateral: float = 0.0, method: str = "fast"
+    ) -> LineMeasurement:
+        """The line's centroid in the frame taken at ``pose``.
+
+        Args:
+            pose: the robot's pose.
+            s: arc length of the robot's foot point on the reference line (from
+                :meth:`Track.local_coordinates`): the followed line is taken within a
+                window around it, wide enough for the whole footprint.
+            lateral: the robot's lateral offset from the line, metres (widens the window).
+            method: ``"fast"`` (exact polygon moments), ``"raster"`` (draw, threshold,
+                ``cv2.moments``) or ``"threshold"`` (every bright pixel of the full camera
+                image, zebra and other lines included).
+
+        On an open road the followed line continues straight for
+        :data:`OPEN_END_EXTENSION_M` past both ends (the camera image shows the paint as
+        it is). When the line is out of view (area below ``min_line_pixels``),
+        ``centroid_px`` is
+        where the line's point at the optical axis' distance would be seen, pushed outside
+        ``[0, width]`` on the side the line left by.
+        """
+        if method == "fast":
+            area, cu, cv = self._fast(pose, s, lateral)
+        elif method == "raster":
+            area, cu, cv = self._raster(pose, s, lateral)
+        elif method == "threshold":
+            _, binary = cv2.threshold(self.image(pose), THRESHOLD_GRAY, 1, cv2.THRESH_BINARY)
+            area, cu, cv = _binary_moments(binary)
+        else:
+            raise ValueError(f"unknown method {method!r}: expected one of {', '.join(METHODS)}")
+        if area >= self.params.min_line_pixels:
+            return LineMeasurement(cu, cv, area, True)
+        return LineMeasurement(self._lost_centroid(pose, s), math.nan, area, False)
+
+    def _fast(self, pose: Pose, s: float, lateral: float) -> tuple[float, float, float]:
+        """Clip to the footprint on the floor (the image rectangle seen through the
+        homography), project, polygon moments: :meth:`view`, :meth:`arc_window`,
+        :meth:`line_polygon`, :func:`clip_half_plane` on the four half-planes and
+        :func:`polygon_moments`, in one compiled call
+        (:func:`amr_gym.world._kernels.line_centroid`).
+        """
+        return _kernels.line_centroid(
+            *self._kernel_args, float(pose.x), float(pose.y), float(pose.theta), float(s)
+        )
+
+    def _raster(self, pose: Pose, s: float, lateral: float) -> tuple[float, float, float]:
+        """Cut below the image's bottom row (on the floor: the footprint's near edge, in
+        front of the camera), project, draw, threshold, ``cv2.moments``.
+
+        Only the region that can hold paint is drawn (the rest is floor): the projection's
+        bounding box, with :data:`_RASTER_PAD` pixels beyond the image on each side, so
+        that where OpenCV clips a polygon (it clamps spans at the canvas' border) lies
+        outside the image; the canvas is then cropped to the image.
+        """
+        corners, planes, hom = self.view(pose)
+        poly = clip_half_plane(self._line_window(pose, s, corners), *planes[_BOTTOM_EDGE])
+        if len(poly) < 3:
+            return 0.0, math.nan, math.nan
+        uv = _apply(hom, poly)
+        w, h, pad = self.params.width_px, self.params.height_px, _RASTER_PAD
+        x0 = min(max(int(math.floor(uv[:, 0].min())) - 1, -pad), w)
+        x1 = min(max(int(math.ceil(uv[:, 0].max())) + 1, 0), w + pad)
+        y0 = min(max(int(math.floor(uv[:, 1].min())) - 1, -pad), h)
+        y1 = min(max(int(math.ceil(uv[:, 1].max())) + 1, 0), h + pad)
+        if x1 <= max(x0, 0) or y1 <= max(y0, 0):
+            return 0.0, math.nan, math.nan
+        k = RASTER_SUPERSAMPLE
+        gray = np.full(((y1 - y0) * k, (x1 - x0) * k), FLOOR_GRAY, np.uint8)
+        _fill(gray, (uv - (x0, y0)) * k, PAINT_GRAY, erase_outline=True)
+        if k > 1:
+            gray = cv2.resize(gray, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA)
+        cx0, cy0 = max(x0, 0), max(y0, 0)  # the image's part of the canvas
+        gray = gray[cy0 - y0 : min(y1, h) - y0, cx0 - x0 : min(x1, w) - x0]
+        _, binary = cv2.threshold(gray, THRESHOLD_GRAY, 1, cv2.THRESH_BINARY)
+        area, cu, cv = _binary_moments(binary)
+        return area, cu + cx0, cv + cy0
+
+    def _lost_centroid(self, pose: Pose, s: float) -> float:
+        ahead = self.track.reference.pose_at(s + self.params.axis_distance)
+        point = self.to_robot(pose, np.array([[ahead.x, ahead.y]]))
+        a, b, c = self.near_plane
+        w = float(self.params.width_px)
+        if a * point[0, 0] + b * point[0, 1] + c > 0.0:
+            u = float(self.project(point)[0, 0])
+        else:
+            u = w + 1.0 if point[0, 1] < 0.0 else -1.0
+        if 0.0 <= u <= w:
+            u = w + 1.0 if u >= 0.5 * w else -1.0
+        return u
+
+    # ----------------------------------------------------------------------------------
+    # the image
+    def markings_near(self, pose: Pose) -> list[np.ndarray]:
+        """The painted polygons whose grid cells meet the footprint's bounding box."""
+        fp = self.footprint_world(pose)
+        lo = np.floor(fp.min(axis=0) / GRID_CELL_M).astype(int)
+        hi = np.floor(fp.max(axis=0) / GRID_CELL_M).astype(int)
+        ids: set[int] = set()
+        for gx in range(lo[0], hi[0] + 1):
+            for gy in range(lo[1], hi[1] + 1):
+                ids.update(self._grid.get((gx, gy), ()))
+        return [self._markings[k] for k in sorted(ids)]
+
+    def image(self, pose: Pose, size: tuple[int, int] | None = None) -> np.ndarray:
+        """The grayscale camera image (height, width) uint8 of every marking in view.
+
+        Args:
+            pose: the robot's pose.
+            size: (width, height) of the returned image; the camera's own by default.
+                Drawn directly at that size (the projection is scaled), anti-aliased.
+        """
+        width, height = size or (self.params.width_px, self.params.height_px)
+        scale = np.array([width / self.params.width_px, height / self.params.height_px])
+        gray = np.full((height, width), FLOOR_GRAY, np.uint8)
+        ct, st = math.cos(pose.theta), math.sin(pose.theta)
+        front = _plane_to_world(self.near_plane, ct, st, pose.x, pose.y)
+        hom = self.view(pose)[2]
+        for poly in self.markings_near(pose):
+            poly = clip_half_plane(poly, *front)
+            if len(poly) >= 3:
+                _fill(gray, _apply(hom, poly) * scale, PAINT_GRAY, antialias=True)
+        return gray
+
+
+def _apply(hom: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """Points (K, 2) through the homography ``hom``: (K, 2)."""
+    p = xy @ hom[:, :2].T + hom[:, 2]
+    return p[:, :2] / p[:, 2:]
+
+
+def _plane_to_world(
+    plane: tuple[float, float, float], ct: float, st: float, x: float, y: float
+) -> tuple[float, float, float]:
+    """A robot-frame half-plane ``a X + b Y + c >= 0`` in world coordinates, for a robot
+    at ``(x, y)`` with heading cosine ``ct`` and sine ``st``.
+    """
+    a, b, c = plane
+    aw, bw = a * ct - b * st, a * st + b * ct
+    return aw, bw, c - aw * x - bw * y
+
+
+def _inner_half_planes(quad: np.ndarray) -> list[tuple[float, float, float]]:
+    """The half-planes ``a x + b y + c >= 0`` whose intersection is the convex ``quad``."""
+    centre = quad.mean(axis=0)
+    planes = []
+    for p, q in zip(quad, np.roll(quad, -1, axis=0), strict=True):
+        a, b = float(q[1] - p[1]), float(p[0] - q[0])
+        c = -(a * p[0] + b * p[1])
+        if a * centre[0] + b * centre[1] + c < 0.0:
+            a, b, c = -a, -b, -c
+        planes.append((a, b, c))
+    return planes
+
+
+def _fill(
+    image: np.ndarray,
+    uv: np.ndarray,
+    value: int,
+    antialias: bool = False,
+    erase_outline: bool = False,
+) -> None:
+    """Fill a polygon given in continuous (corner-convention) coordinates: OpenCV's
+    integer coordinates are pixel centres, hence the -0.5 (sub-pixel positions count only
+    for the anti-aliased fill).
+    The polygon is first clipped to a guard band around the image (exact: no pixel
+    changes).
+    """
+    h, w = image.shape[:2]
+    for a, b, c in ((1.0, 0.0, w), (-1.0, 0.0, 2.0 * w), (0.0, 1.0, h), (0.0, -1.0, 2.0 * h)):
+        uv = clip_half_plane(uv, a, b, c)  # a guard band: far-off vertices fit in int32
+        if len(uv) < 3:
+            return
+    pts = np.round((uv - 0.5) * 256.0).astype(np.int32)
+    cv2.fillPoly(image, [pts], int(value), cv2.LINE_AA if antialias else cv2.LINE_8, 8)
+    if erase_outline:
+        # OpenCV's fill takes every pixel its outline touches, i.e. it grows the polygon by
+        # up to a pixel, unevenly; erasing the outline leaves the pixels whose centres are
+        # inside (up to the outline's own half pixel, the same on every edge).
+        cv2.polylines(image, [pts], True, FLOOR_GRAY, 1, cv2.LINE_8, 8)
+
+
+def _binary_moments(binary: np.ndarray) -> tuple[float, float, float]:
+    m = cv2.moments(binary, binaryImage=True)
+    if m["m00"] <= 0.0:
+        return 0.0, math.nan, math.nan
+    return float(m["m00"]), m["m10"] / m["m00"] + 0.5, m["m01"] / m["m00"] + 0.5
