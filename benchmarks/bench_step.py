@@ -26,8 +26,8 @@ import gymnasium as gym
 import numpy as np
 
 import amr_gym  # noqa: F401  (registers AMRTrack-v0)
-from amr_gym.world.camera import sample_line
 from amr_gym.world.geometry import Polyline
+from amr_gym.world.painted import sample_line
 from amr_gym.world.track import Track
 from amr_gym.world.tracks import oval_track
 

@@ -12,13 +12,9 @@ import pytest
 from numpy.testing import assert_allclose
 
 from amr_gym import paper
-from amr_gym.world.camera import (
-    CameraParameters,
-    TrackCamera,
-    clip_half_plane,
-    polygon_moments,
-)
+from amr_gym.world.camera import CameraParameters, TrackCamera
 from amr_gym.world.geometry import Polyline
+from amr_gym.world.polygons import clip_half_plane, polygon_moments
 from amr_gym.world.track import Track
 from amr_gym.world.tracks import BUILTIN_TRACKS, make_track, oval_track
 
@@ -140,7 +136,7 @@ def test_image_shows_the_line_where_the_centroid_is():
 
 def test_work_per_frame_does_not_depend_on_track_sampling():
     """Same oval sampled with 100 and 100,000 points: the same window of the line."""
-    from amr_gym.world.camera import sample_line
+    from amr_gym.world.painted import sample_line
 
     base = oval_track()
     polys = []

@@ -19,8 +19,10 @@ from amr_gym.plants import _kernels as _plant_kernels
 from amr_gym.plants.base import RobotParameters
 from amr_gym.plants.kinematic import DifferentialDrive, wheel_speed_target
 from amr_gym.world import _kernels
-from amr_gym.world.camera import TrackCamera, _apply, clip_half_plane, polygon_moments
+from amr_gym.world.camera import TrackCamera
 from amr_gym.world.geometry import Pose, wrap_angle
+from amr_gym.world.polygons import apply_homography as _apply
+from amr_gym.world.polygons import clip_half_plane, polygon_moments
 from amr_gym.world.tracks import BUILTIN_TRACKS, make_track
 
 TRACKS = [*BUILTIN_TRACKS, "generated-3"]

@@ -19,9 +19,10 @@ number to a Python float first, so that each kernel is compiled for one signatur
   tests: the same to 1e-9 px; the sums run in another order, so the last bits differ.
 - :func:`polyline_sample`, :func:`polyline_project` and :func:`polyline_foot` are
   :meth:`Polyline.sample` and the two searches of :meth:`Polyline.local_coordinates`
-  (:mod:`amr_gym.world.geometry`). They do the same floating-point operations in the same order as the plain Python they replaced
-  (no fast-math: no reassociation, no fused multiply-adds), so their results are the same
-  bit for bit; ``tests/test_kernels.py`` spells that Python out and checks it.
+  (:mod:`amr_gym.world.geometry`). They do the same floating-point operations in the same
+  order as the plain Python they replaced (no fast-math: no reassociation, no fused
+  multiply-adds), so their results are the same bit for bit; ``tests/test_kernels.py``
+  spells that Python out and checks it.
 
 Compilation: the first call of each kernel in a process compiles it (about 2 s for all of
 them); ``cache=True`` keeps the machine code in ``__pycache__`` (or ``NUMBA_CACHE_DIR``),

@@ -55,19 +55,23 @@ import numpy as np
 from amr_gym import paper
 from amr_gym.world import _kernels
 from amr_gym.world.geometry import Pose
+from amr_gym.world.painted import (
+    MarkingIndex,
+    SampledLine,
+)
+from amr_gym.world.polygons import (
+    apply_homography,
+    binary_moments,
+    clip_half_plane,
+    fill_polygon,
+    inner_half_planes,
+    plane_to_world,
+)
 from amr_gym.world.track import Track
 
-#: Spacing of the resampled edges of the followed line, metres. Fixed, so that the work per
-#: frame does not depend on how densely the track itself is sampled.
-LINE_SAMPLE_SPACING_M = 0.05
 #: Depth along the optical axis below which floor points are cut off before projecting,
 #: metres (every point of the image lies much farther; this only keeps the maths finite).
 NEAR_DEPTH_M = 0.02
-#: On an open road the followed line is taken as continuing straight this far past its
-#: ends, metres, so that a robot can reach the end (the lap) with the line in view.
-OPEN_END_EXTENSION_M = 2.0
-#: Grid cell of the spatial index of the painted markings, metres.
-GRID_CELL_M = 1.0
 #: Gray levels of the floor and of the paint, and the threshold between them.
 FLOOR_GRAY, PAINT_GRAY, THRESHOLD_GRAY = 40, 220, 128
 #: The raster path draws at this multiple of the camera's resolution and averages down
@@ -196,66 +200,6 @@ class LineMeasurement:
     visible: bool
 
 
-def clip_half_plane(poly: np.ndarray, a: float, b: float, c: float) -> np.ndarray:
-    """Sutherland-Hodgman: the part of polygon ``poly`` (M, 2) where ``a x + b y + c >= 0``.
-
-    A concave polygon may come out with zero-width bridges along the clip line; they carry
-    no area and leave the moments exact.
-    """
-    d = poly @ np.array([a, b]) + c
-    inside = d >= 0.0
-    n_inside = int(np.count_nonzero(inside))
-    if n_inside == len(poly):
-        return poly
-    if n_inside == 0:
-        return poly[:0]
-    change = inside[:-1] != inside[1:]
-    crossings = np.flatnonzero(change).tolist()
-    if inside[-1] != inside[0]:
-        crossings.append(len(poly) - 1)
-    pieces = []
-    n = len(poly)
-    for j, i in enumerate(crossings):
-        k = (i + 1) % n
-        t = d[i] / (d[i] - d[k])
-        pieces.append((poly[i] + t * (poly[k] - poly[i]))[None])
-        if not inside[i]:  # entering: the inside run up to the next crossing
-            stop = crossings[(j + 1) % len(crossings)]
-            if stop >= i + 1:
-                pieces.append(poly[i + 1 : stop + 1])
-            else:
-                pieces += [poly[i + 1 :], poly[: stop + 1]]
-    return np.concatenate(pieces)
-
-
-def polygon_moments(poly: np.ndarray) -> tuple[float, float, float]:
-    """Area and centroid (area, cx, cy) of a simple polygon (M, 2), either orientation."""
-    if len(poly) < 3:
-        return 0.0, math.nan, math.nan
-    x, y = poly[:, 0], poly[:, 1]
-    x0, x1, y0, y1 = x[:-1], x[1:], y[:-1], y[1:]
-    cross = x0 * y1 - x1 * y0
-    close = float(x[-1] * y[0] - x[0] * y[-1])
-    a2 = float(cross.sum()) + close
-    if a2 == 0.0:
-        return 0.0, math.nan, math.nan
-    cx = (float((x0 + x1) @ cross) + float(x[-1] + x[0]) * close) / (3.0 * a2)
-    cy = (float((y0 + y1) @ cross) + float(y[-1] + y[0]) * close) / (3.0 * a2)
-    return abs(0.5 * a2), cx, cy
-
-
-def sample_line(line, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Points (K, 2) and headings (K,) of a Polyline at the arc lengths ``s`` (vectorised
-    :meth:`Polyline.sample`).
-    """
-    i = np.clip(np.searchsorted(line.s, s, side="right") - 1, 0, line.n_segments - 1)
-    t = (s - line.s[i]) / line.seg_len[i]
-    xy = line.seg_start[i] + t[:, None] * line.seg_vec[i]
-    j = (i + 1) % len(line.xy)
-    dh = np.angle(np.exp(1j * (line.heading[j] - line.heading[i])))
-    return xy, line.heading[i] + t * dh
-
-
 class TrackCamera:
     """The camera of :class:`CameraParameters` on a robot driving ``track``.
 
@@ -281,34 +225,18 @@ class TrackCamera:
         self.footprint = self.params.footprint
         self.near_plane = self.params.near_plane
         self.footprint_radius = float(np.max(np.hypot(*self.footprint.T)))
-        self._footprint_planes = _inner_half_planes(self.footprint)
-        line = track.reference
-        self._closed = line.closed
-        n = max(int(math.ceil(line.length / LINE_SAMPLE_SPACING_M)), 2)
-        self._ds = line.length / n
-        if self._closed:
-            self._s0 = 0.0
-            s = np.arange(n) * self._ds
-        else:  # an open road's line is extended straight past both ends (see measure)
-            extra = int(math.ceil(OPEN_END_EXTENSION_M / self._ds))
-            self._s0 = -extra * self._ds
-            s = self._s0 + np.arange(n + 1 + 2 * extra) * self._ds
-        xy, heading = sample_line(line, np.clip(s, 0.0, line.length))
-        beyond = s - np.clip(s, 0.0, line.length)
-        xy = xy + beyond[:, None] * np.stack([np.cos(heading), np.sin(heading)], axis=1)
-        normal = np.stack([-np.sin(heading), np.cos(heading)], axis=1)
-        half = 0.5 * track.line_width
-        self._left = xy + half * normal
-        self._right = xy - half * normal
-        self._n = len(s)
-        frames = np.column_stack([xy, np.cos(heading), np.sin(heading)])
+        self._footprint_planes = inner_half_planes(self.footprint)
+        self.line = SampledLine(track.reference, track.line_width)
+        line = self.line
+        self._closed, self._s0, self._ds, self._n = line.closed, line.s0, line.ds, line.n
+        frames = line.frames
         self._frames = frames.tolist()
         self._max_curvature = track.max_abs_curvature
         self._footprint_list = [tuple(map(float, p)) for p in self.footprint]
         # The arguments of the compiled fast path (amr_gym.world._kernels.line_centroid) that
         # do not change from frame to frame.
         self._kernel_args = (
-            np.column_stack([self._left, self._right]),
+            np.column_stack([line.left, line.right]),
             frames,
             self._closed,
             float(self._s0),
@@ -320,14 +248,7 @@ class TrackCamera:
             0.1 + self.track.line_width,
             self.footprint_radius,
         )
-        self._markings = [m.polygon for m in track.markings()]
-        self._grid: dict[tuple[int, int], list[int]] = {}
-        for k, poly in enumerate(self._markings):
-            lo = np.floor(poly.min(axis=0) / GRID_CELL_M).astype(int)
-            hi = np.floor(poly.max(axis=0) / GRID_CELL_M).astype(int)
-            for gx in range(lo[0], hi[0] + 1):
-                for gy in range(lo[1], hi[1] + 1):
-                    self._grid.setdefault((gx, gy), []).append(k)
+        self.markings = MarkingIndex(track.markings())
 
     # ----------------------------------------------------------------------------------
     # geometry
@@ -347,24 +268,13 @@ class TrackCamera:
 
     def project(self, robot_xy: np.ndarray) -> np.ndarray:
         """Robot-frame floor points (K, 2), all in front of the camera, to image (u, v)."""
-        return _apply(self.homography, robot_xy)
+        return apply_homography(self.homography, robot_xy)
 
     def line_polygon(self, s: float, half_window: float, ahead: float | None = None) -> np.ndarray:
         """The followed line from ``s - half_window`` to ``s + half_window`` (or to
-        ``s + ahead``) as one polygon in world coordinates (left edge forward, right edge
-        back).
+        ``s + ahead``) as one world polygon (:meth:`SampledLine.polygon`).
         """
-        ahead = half_window if ahead is None else ahead
-        i0 = int(math.floor((s - half_window - self._s0) / self._ds))
-        i1 = int(math.ceil((s + ahead - self._s0) / self._ds))
-        if self._closed:
-            i1 = min(i1, i0 + self._n - 1)
-            if i0 < 0 or i1 >= self._n:  # across the start of the loop
-                idx = np.arange(i0, i1 + 1) % self._n
-                return np.concatenate([self._left[idx], self._right[idx[::-1]]])
-        else:
-            i0, i1 = max(i0, 0), min(i1, self._n - 1)
-        return np.concatenate([self._left[i0 : i1 + 1], self._right[i0 : i1 + 1][::-1]])
+        return self.line.polygon(s, half_window, ahead)
 
     def view(self, pose: Pose) -> tuple[list, list, np.ndarray]:
         """Per-frame geometry in the world frame: the footprint's corners, the footprint's
@@ -375,7 +285,7 @@ class TrackCamera:
         corners = [
             (x + ct * cx - st * cy, y + st * cx + ct * cy) for cx, cy in self._footprint_list
         ]
-        planes = [_plane_to_world(plane, ct, st, x, y) for plane in self._footprint_planes]
+        planes = [plane_to_world(plane, ct, st, x, y) for plane in self._footprint_planes]
         to_robot = np.array(
             [[ct, st, -(ct * x + st * y)], [-st, ct, st * x - ct * y], [0.0, 0.0, 1.0]]
         )
@@ -446,7 +356,7 @@ class TrackCamera:
             area, cu, cv = self._raster(pose, s, lateral)
         elif method == "threshold":
             _, binary = cv2.threshold(self.image(pose), THRESHOLD_GRAY, 1, cv2.THRESH_BINARY)
-            area, cu, cv = _binary_moments(binary)
+            area, cu, cv = binary_moments(binary)
         else:
             raise ValueError(f"unknown method {method!r}: expected one of {', '.join(METHODS)}")
         if area >= self.params.min_line_pixels:
@@ -477,7 +387,7 @@ class TrackCamera:
         poly = clip_half_plane(self._line_window(pose, s, corners), *planes[_BOTTOM_EDGE])
         if len(poly) < 3:
             return 0.0, math.nan, math.nan
-        uv = _apply(hom, poly)
+        uv = apply_homography(hom, poly)
         w, h, pad = self.params.width_px, self.params.height_px, _RASTER_PAD
         x0 = min(max(int(math.floor(uv[:, 0].min())) - 1, -pad), w)
         x1 = min(max(int(math.ceil(uv[:, 0].max())) + 1, 0), w + pad)
@@ -487,13 +397,15 @@ class TrackCamera:
             return 0.0, math.nan, math.nan
         k = RASTER_SUPERSAMPLE
         gray = np.full(((y1 - y0) * k, (x1 - x0) * k), FLOOR_GRAY, np.uint8)
-        _fill(gray, (uv - (x0, y0)) * k, PAINT_GRAY, erase_outline=True)
+        fill_polygon(
+            gray, (uv - (x0, y0)) * k, PAINT_GRAY, erase_outline=True, background=FLOOR_GRAY
+        )
         if k > 1:
             gray = cv2.resize(gray, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA)
         cx0, cy0 = max(x0, 0), max(y0, 0)  # the image's part of the canvas
         gray = gray[cy0 - y0 : min(y1, h) - y0, cx0 - x0 : min(x1, w) - x0]
         _, binary = cv2.threshold(gray, THRESHOLD_GRAY, 1, cv2.THRESH_BINARY)
-        area, cu, cv = _binary_moments(binary)
+        area, cu, cv = binary_moments(binary)
         return area, cu + cx0, cv + cy0
 
     def _lost_centroid(self, pose: Pose, s: float) -> float:
@@ -512,15 +424,8 @@ class TrackCamera:
     # ----------------------------------------------------------------------------------
     # the image
     def markings_near(self, pose: Pose) -> list[np.ndarray]:
-        """The painted polygons whose grid cells meet the footprint's bounding box."""
-        fp = self.footprint_world(pose)
-        lo = np.floor(fp.min(axis=0) / GRID_CELL_M).astype(int)
-        hi = np.floor(fp.max(axis=0) / GRID_CELL_M).astype(int)
-        ids: set[int] = set()
-        for gx in range(lo[0], hi[0] + 1):
-            for gy in range(lo[1], hi[1] + 1):
-                ids.update(self._grid.get((gx, gy), ()))
-        return [self._markings[k] for k in sorted(ids)]
+        """The painted polygons near the footprint (:meth:`MarkingIndex.near`)."""
+        return self.markings.near(self.footprint_world(pose))
 
     def image(self, pose: Pose, size: tuple[int, int] | None = None) -> np.ndarray:
         """The grayscale camera image (height, width) uint8 of every marking in view.
@@ -534,74 +439,10 @@ class TrackCamera:
         scale = np.array([width / self.params.width_px, height / self.params.height_px])
         gray = np.full((height, width), FLOOR_GRAY, np.uint8)
         ct, st = math.cos(pose.theta), math.sin(pose.theta)
-        front = _plane_to_world(self.near_plane, ct, st, pose.x, pose.y)
+        front = plane_to_world(self.near_plane, ct, st, pose.x, pose.y)
         hom = self.view(pose)[2]
         for poly in self.markings_near(pose):
             poly = clip_half_plane(poly, *front)
             if len(poly) >= 3:
-                _fill(gray, _apply(hom, poly) * scale, PAINT_GRAY, antialias=True)
+                fill_polygon(gray, apply_homography(hom, poly) * scale, PAINT_GRAY, antialias=True)
         return gray
-
-
-def _apply(hom: np.ndarray, xy: np.ndarray) -> np.ndarray:
-    """Points (K, 2) through the homography ``hom``: (K, 2)."""
-    p = xy @ hom[:, :2].T + hom[:, 2]
-    return p[:, :2] / p[:, 2:]
-
-
-def _plane_to_world(
-    plane: tuple[float, float, float], ct: float, st: float, x: float, y: float
-) -> tuple[float, float, float]:
-    """A robot-frame half-plane ``a X + b Y + c >= 0`` in world coordinates, for a robot
-    at ``(x, y)`` with heading cosine ``ct`` and sine ``st``.
-    """
-    a, b, c = plane
-    aw, bw = a * ct - b * st, a * st + b * ct
-    return aw, bw, c - aw * x - bw * y
-
-
-def _inner_half_planes(quad: np.ndarray) -> list[tuple[float, float, float]]:
-    """The half-planes ``a x + b y + c >= 0`` whose intersection is the convex ``quad``."""
-    centre = quad.mean(axis=0)
-    planes = []
-    for p, q in zip(quad, np.roll(quad, -1, axis=0), strict=True):
-        a, b = float(q[1] - p[1]), float(p[0] - q[0])
-        c = -(a * p[0] + b * p[1])
-        if a * centre[0] + b * centre[1] + c < 0.0:
-            a, b, c = -a, -b, -c
-        planes.append((a, b, c))
-    return planes
-
-
-def _fill(
-    image: np.ndarray,
-    uv: np.ndarray,
-    value: int,
-    antialias: bool = False,
-    erase_outline: bool = False,
-) -> None:
-    """Fill a polygon given in continuous (corner-convention) coordinates: OpenCV's
-    integer coordinates are pixel centres, hence the -0.5 (sub-pixel positions count only
-    for the anti-aliased fill).
-    The polygon is first clipped to a guard band around the image (exact: no pixel
-    changes).
-    """
-    h, w = image.shape[:2]
-    for a, b, c in ((1.0, 0.0, w), (-1.0, 0.0, 2.0 * w), (0.0, 1.0, h), (0.0, -1.0, 2.0 * h)):
-        uv = clip_half_plane(uv, a, b, c)  # a guard band: far-off vertices fit in int32
-        if len(uv) < 3:
-            return
-    pts = np.round((uv - 0.5) * 256.0).astype(np.int32)
-    cv2.fillPoly(image, [pts], int(value), cv2.LINE_AA if antialias else cv2.LINE_8, 8)
-    if erase_outline:
-        # OpenCV's fill takes every pixel its outline touches, i.e. it grows the polygon by
-        # up to a pixel, unevenly; erasing the outline leaves the pixels whose centres are
-        # inside (up to the outline's own half pixel, the same on every edge).
-        cv2.polylines(image, [pts], True, FLOOR_GRAY, 1, cv2.LINE_8, 8)
-
-
-def _binary_moments(binary: np.ndarray) -> tuple[float, float, float]:
-    m = cv2.moments(binary, binaryImage=True)
-    if m["m00"] <= 0.0:
-        return 0.0, math.nan, math.nan
-    return float(m["m00"]), m["m10"] / m["m00"] + 0.5, m["m01"] / m["m00"] + 0.5
