@@ -12,6 +12,7 @@ from gymnasium import spaces
 from amr_gym import paper
 from amr_gym.plants import PLANTS as _PLANT_SPECS
 from amr_gym.plants import RobotParameters, make_plant, plant_spec
+from amr_gym.plants.conditions import Conditions, World, check_plant, resolve_conditions
 from amr_gym.plants.kinematic import DEFAULT_SUBSTEPS
 from amr_gym.world.camera import METHODS, CameraParameters
 from amr_gym.world.track import LapCounter, Track
@@ -121,6 +122,17 @@ class AMRTrackEnv(gym.Env):
     | ``camera``             | defaults        | :class:`CameraParameters` (kinematic)        |
     | ``centroid_method``    | ``"fast"``      | ``"fast"``, ``"raster"``, ``"threshold"``    |
     | ``physics_substeps``   | ``10``          | integrator sub-steps per 0.05 s (kinematic)  |
+    | ``conditions``         | ``"nominal"``   | ``"nominal"``, ``"randomized"``, ``"shifted"``,|
+    |                        |                 | a ``Conditions`` or a ``World`` (see below)  |
+
+    Conditions (:mod:`amr_gym.plants.conditions`): ``"nominal"`` is today's robot, and
+    draws nothing. Any other value draws a world at every reset from a child generator of
+    ``np_random`` (the start offset and noise draws are unchanged): a robot of the
+    calibration ensemble, motor asymmetry, battery sag, latency jitter, dropped frames,
+    noise; reset's ``info["conditions"]`` then holds what was drawn, and
+    ``conditions=world_from_info(info)`` replays it. With ``robots="ensemble"`` the
+    robot and camera come from the ensemble: passing ``robot`` or ``camera`` too is an
+    error.
 
     ## Version History
     - v0 (amr-gym 0.1): the calibrated kinematic plant is the default: differential
@@ -149,8 +161,20 @@ class AMRTrackEnv(gym.Env):
         camera: CameraParameters | None = None,
         centroid_method: str = "fast",
         physics_substeps: int = DEFAULT_SUBSTEPS,
+        conditions: str | Conditions | World = "nominal",
     ) -> None:
         spec = plant_spec(plant)
+        self.conditions = resolve_conditions(conditions)
+        check_plant(self.conditions, spec.camera)
+        if (
+            isinstance(self.conditions, Conditions)
+            and self.conditions.robots == "ensemble"
+            and (robot is not None or camera is not None)
+        ):
+            raise ValueError(
+                "conditions with robots='ensemble' draw the robot and camera: "
+                "do not pass robot= or camera= as well"
+            )
         if obs_mode not in OBS_MODES:
             raise ValueError(
                 f"unknown obs_mode {obs_mode!r}: expected one of {', '.join(OBS_MODES)}"
@@ -185,7 +209,9 @@ class AMRTrackEnv(gym.Env):
         self.laps = int(laps)
         self.start_offset_px = float(start_offset_px)
         self.measurement_noise_px = float(measurement_noise_px)
+        self._noise_px = self.measurement_noise_px
         self.robot = robot or RobotParameters()
+        self._camera_params = camera
         self.render_mode = render_mode
         self.obs_mode = obs_mode
 
@@ -224,7 +250,11 @@ class AMRTrackEnv(gym.Env):
         offset = 0.0
         if self.start_offset_px > 0.0:
             offset = float(self.np_random.uniform(-self.start_offset_px, self.start_offset_px))
-        self.sim.reset(offset)
+        world = self._draw_world()
+        if world is None:
+            self.sim.reset(offset)
+        else:
+            self.sim.reset(offset, world)
         self.lap_counter.reset()
         self._reset_state()
         local = self.sim.local
@@ -233,7 +263,20 @@ class AMRTrackEnv(gym.Env):
         obs, info = self._observe(
             local, 0.0, terms, bool(self.sim.line_visible), self.sim.centroid_px
         )
+        if world is not None:
+            info["conditions"] = world.to_info()
         return obs, info
+
+    def _draw_world(self) -> World | None:
+        """This episode's world (None when nominal), its noise and progress unit."""
+        if self.conditions is None:
+            return None
+        world = self.conditions
+        if isinstance(world, Conditions):
+            world = world.draw(self.np_random.spawn(1)[0], self.robot, self._camera_params)
+        self._noise_px = math.hypot(self.measurement_noise_px, world.measurement_noise_px)
+        self._nominal_step_length = world.robot.nominal_speed * paper.TS
+        return world
 
     def step(self, action):
         """Apply ``dV = action[0]`` volts for one period of 0.05 s."""
@@ -278,8 +321,8 @@ class AMRTrackEnv(gym.Env):
         ``line_visible`` and ``centroid_px``.
         """
         measured = true_centroid
-        if self.measurement_noise_px > 0.0:
-            measured += float(self.np_random.normal(0.0, self.measurement_noise_px))
+        if self._noise_px > 0.0:
+            measured += float(self.np_random.normal(0.0, self._noise_px))
         measured = min(max(measured, 0.0), _IMAGE_WIDTH)
         if self.render_mode is not None:  # history for the picture only
             pose = self.sim.pose

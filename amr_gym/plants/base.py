@@ -114,9 +114,10 @@ class Plant(Protocol):
     track: Track
     robot: RobotParameters
 
-    def reset(self, offset_px: float = 0.0) -> None:
+    def reset(self, offset_px: float = 0.0, world=None) -> None:
         """Put the robot at the track's start, at rest, with the centroid about
-        ``160 + offset_px``.
+        ``160 + offset_px``; ``world`` (:class:`amr_gym.plants.conditions.World`, opt-in)
+        is the episode's drawn robot and effects.
         """
 
     def step(self, dv: float) -> None:

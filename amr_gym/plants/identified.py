@@ -102,13 +102,21 @@ class IdentifiedRobot:
 
     def __init__(self, track, robot: RobotParameters | None = None, ts: float = paper.TS):
         self.track = track
-        self.robot = robot or RobotParameters()
+        self.robot = self._base_robot = robot or RobotParameters()
         self.plant = IdentifiedPlant(self.robot, ts)
         self.ts = ts
         self.reset()
 
-    def reset(self, offset_px: float = 0.0) -> None:
-        """Start at the track's start line, at rest, ``offset_px`` off the reference."""
+    def reset(self, offset_px: float = 0.0, world=None) -> None:
+        """Start at the track's start line, at rest, ``offset_px`` off the reference.
+
+        ``world`` (:class:`amr_gym.plants.conditions.World`): the episode's robot (its
+        curvature voltage, speed and pixel scale); the env checks that it asks for
+        nothing else (:func:`amr_gym.plants.conditions.check_plant`). None: the robot
+        this plant was made with.
+        """
+        self.robot = self._base_robot if world is None else world.robot
+        self.plant.robot = self.robot
         self.s = self.track.start_s
         self.plant.reset(offset_px)
         self._heading_error = 0.0

@@ -12,6 +12,9 @@
   the sub-step's mean wheel speeds; with constant wheel speeds the result is exact.
 - Camera: :class:`amr_gym.world.camera.TrackCamera`; the centroid reaches the controller
   ``latency_frames`` frames late.
+- Conditions (opt-in, :mod:`amr_gym.plants.conditions`): ``reset(world=...)`` gives an
+  episode its own robot and camera, motor asymmetry, battery sag, latency jitter and
+  dropped frames. Without a world, the step is the one above, bit for bit.
 
 This module imports no gymnasium.
 """
@@ -20,12 +23,18 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from typing import TYPE_CHECKING
+
+import numpy as np
 
 from amr_gym import paper
 from amr_gym.plants import _kernels
 from amr_gym.plants.base import RobotParameters
 from amr_gym.world.camera import METHODS, CameraParameters, LineMeasurement, TrackCamera
 from amr_gym.world.geometry import Pose, wrap_angle
+
+if TYPE_CHECKING:
+    from amr_gym.plants.conditions import World
 
 #: Default physics sub-steps per 0.05 s control period (200 Hz).
 DEFAULT_SUBSTEPS = 10
@@ -111,8 +120,12 @@ class DifferentialDrive:
         """Hold the motor voltages for one control period (the sub-step loop, compiled, is
         :func:`amr_gym.world._kernels.drive_substeps`).
         """
-        target_r = wheel_speed_target(v_right, self.robot)
-        target_l = wheel_speed_target(v_left, self.robot)
+        self.step_targets(
+            wheel_speed_target(v_right, self.robot), wheel_speed_target(v_left, self.robot)
+        )
+
+    def step_targets(self, target_r: float, target_l: float) -> None:
+        """Hold the wheels' target speeds (m/s) for one control period."""
         pose = self.pose
         x, y, theta, self.v_right, self.v_left = _kernels.drive_substeps(
             float(pose.x),
@@ -166,31 +179,102 @@ class KinematicRobot:
                 f"unknown centroid_method {centroid_method!r}: expected one of {', '.join(METHODS)}"
             )
         self.track = track
-        self.robot = robot or RobotParameters()
-        self.camera = TrackCamera(track, camera)
+        self.robot = self._base_robot = robot or RobotParameters()
+        self.camera = self._base_camera = TrackCamera(track, camera)
         self.drive = DifferentialDrive(self.robot, ts, substeps)
         self.centroid_method = centroid_method
         self.ts = ts
         self.reset()
 
-    def reset(self, offset_px: float = 0.0) -> None:
+    def reset(self, offset_px: float = 0.0, world: World | None = None) -> None:
         """Start at the track's start line heading along it, wheels at the nominal speed,
         ``offset_px * metres_per_pixel`` to the left of the line (so the centroid is about
         ``160 + offset_px``). The frames before the start saw the same picture.
+
+        ``world`` (:class:`amr_gym.plants.conditions.World`) is the episode's robot and
+        effects; None is the robot this plant was made with.
         """
+        self._world = world
+        if world is not None:
+            self._enter_world(world)
+        else:
+            self.camera = self._base_camera
+            if self.robot is not self._base_robot:
+                self.robot = self._base_robot
+                self.drive = DifferentialDrive(self.robot, self.ts, self.drive.substeps)
         lateral = offset_px * self.robot.metres_per_pixel
         self.drive.reset(self.track.start_pose(lateral))
+        if world is not None and not world.motors_ideal:
+            v_r, v_l = self._wheel_targets(0.0)
+            self.drive.reset(self.track.start_pose(lateral), v_r, v_l)
         self.local = self.track.local_coordinates(self.drive.pose, near_s=self.track.start_s)
         frame = self._frame()
         self._frames: deque = deque(
             [frame] * (self.robot.latency_frames + 1), maxlen=self.robot.latency_frames + 1
         )
+        if world is not None and not world.frames_ideal:
+            self._frames = deque([frame], maxlen=1)
 
     def step(self, dv: float) -> None:
         """Apply ``dv`` volts for one control period, then take a frame."""
+        if self._world is not None:
+            self._step_world(dv)
+            return
         self.drive.step(dv)
         self.local = self.track.local_coordinates(self.drive.pose, near_s=self.local.s)
         self._frames.append(self._frame())
+
+    # ----------------------------------------------------------------------------------
+    # a drawn world (amr_gym.plants.conditions): opt-in, the path above stays as it was
+    def _enter_world(self, world: World) -> None:
+        robot = world.robot
+        params = world.camera or self._base_camera.params
+        if robot != self.robot:
+            self.robot = robot
+            self.drive = DifferentialDrive(robot, self.ts, self.drive.substeps)
+        if params != self.camera.params:
+            self.camera = self._base_camera.with_params(params)
+        self._time = 0.0
+        self._gain_r = 1.0 + 0.5 * world.asymmetry
+        self._gain_l = 1.0 - 0.5 * world.asymmetry
+        self._step_index = 0
+        self._pending: deque = deque()
+        self._rng = np.random.default_rng(world.seed)
+        self._uniforms: list[float] = []
+        self._next = 0
+
+    def _wheel_targets(self, dv: float) -> tuple[float, float]:
+        """Target wheel speeds under the world's battery level and motor asymmetry."""
+        level = self._world.battery_level(self._time)
+        right = wheel_speed_target(level * (paper.V_NOMINAL + dv), self.robot) * self._gain_r
+        left = wheel_speed_target(level * (paper.V_NOMINAL - dv), self.robot) * self._gain_l
+        return right, left
+
+    def _step_world(self, dv: float) -> None:
+        world = self._world
+        if world.motors_ideal:
+            self.drive.step(dv)
+        else:
+            self.drive.step_targets(*self._wheel_targets(dv))
+        self._time += self.ts
+        self.local = self.track.local_coordinates(self.drive.pose, near_s=self.local.s)
+        if world.frames_ideal:
+            self._frames.append(self._frame())
+            return
+        # Frame k reaches the controller at step k + latency (+1 if late) unless lost;
+        # arrivals stay in capture order, and the controller keeps the newest arrived.
+        self._step_index += 1
+        if self._next == len(self._uniforms):
+            self._uniforms, self._next = self._rng.random(256).tolist(), 0
+        u = self._uniforms[self._next]
+        self._next += 1
+        if u >= world.frame_drop:
+            late = 1 if u < world.frame_drop + world.latency_jitter else 0
+            arrival = self._step_index + self.robot.latency_frames + late
+            self._pending.append((arrival, self._frame()))
+        pending = self._pending
+        while pending and pending[0][0] <= self._step_index:
+            self._frames.append(pending.popleft()[1])
 
     def _frame(self) -> tuple[Pose, float, float, LineMeasurement]:
         pose, local = self.drive.pose, self.local

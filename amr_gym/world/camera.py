@@ -46,6 +46,7 @@ This module imports no gymnasium.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 
@@ -220,24 +221,29 @@ class TrackCamera:
 
     def __init__(self, track: Track, params: CameraParameters | None = None) -> None:
         self.track = track
-        self.params = params or CameraParameters()
+        self.line = SampledLine(track.reference, track.line_width)
+        line = self.line
+        self._closed, self._s0, self._ds, self._n = line.closed, line.s0, line.ds, line.n
+        self._frames = line.frames.tolist()
+        self._max_curvature = track.max_abs_curvature
+        self.markings = MarkingIndex(track.markings())
+        self._set_params(params or CameraParameters())
+
+    def _set_params(self, params: CameraParameters) -> None:
+        """Everything that depends on the camera's parameters (not on the track)."""
+        self.params = params
         self.homography = self.params.homography
         self.footprint = self.params.footprint
         self.near_plane = self.params.near_plane
         self.footprint_radius = float(np.max(np.hypot(*self.footprint.T)))
         self._footprint_planes = inner_half_planes(self.footprint)
-        self.line = SampledLine(track.reference, track.line_width)
         line = self.line
-        self._closed, self._s0, self._ds, self._n = line.closed, line.s0, line.ds, line.n
-        frames = line.frames
-        self._frames = frames.tolist()
-        self._max_curvature = track.max_abs_curvature
         self._footprint_list = [tuple(map(float, p)) for p in self.footprint]
         # The arguments of the compiled fast path (amr_gym.world._kernels.line_centroid) that
         # do not change from frame to frame.
         self._kernel_args = (
             np.column_stack([line.left, line.right]),
-            frames,
+            line.frames,
             self._closed,
             float(self._s0),
             float(self._ds),
@@ -248,7 +254,15 @@ class TrackCamera:
             0.1 + self.track.line_width,
             self.footprint_radius,
         )
-        self.markings = MarkingIndex(track.markings())
+
+    def with_params(self, params: CameraParameters) -> TrackCamera:
+        """The camera ``params`` on the same track, sharing this one's per-track work (the
+        resampled line and the marking grid): cheap enough for a robot drawn per episode.
+        Equal to ``TrackCamera(self.track, params)``.
+        """
+        other = copy.copy(self)
+        other._set_params(params)
+        return other
 
     # ----------------------------------------------------------------------------------
     # geometry

@@ -1,0 +1,55 @@
+"""``amr-gym conditions``: regenerate ``results/conditions.md`` and
+``results/conditions/*`` (the calibration ensemble, the condition presets' distributions,
+and P against lead on ``competition`` across the ensemble). ``--ensemble`` first
+regenerates the ensemble file itself (a few minutes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+NAME = "conditions"
+HELP = (
+    "Write results/conditions.md: the calibration ensemble, the condition presets and "
+    "P/lead outcomes on competition across the ensemble."
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of the conditions report."""
+    parser.add_argument(
+        "--out", type=Path, default=Path("results"), help="directory of conditions.md"
+    )
+    parser.add_argument(
+        "--ensemble",
+        action="store_true",
+        help="regenerate amr_gym/plants/data/ensemble.json first",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    """Write the report (and the ensemble) and print the paths."""
+    if args.ensemble:
+        from amr_gym.plants.ensemble import load_ensemble
+        from amr_gym.workflow import ensemble
+
+        data = ensemble.generate()
+        print(f"wrote {ensemble.write(data)}: {len(data['members'])} members")
+        load_ensemble.cache_clear()
+    from amr_gym.workflow.conditions_report import write_report
+
+    print(f"wrote {write_report(args.out)}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``python -m amr_gym.cli.conditions``."""
+    parser = argparse.ArgumentParser(prog="python -m amr_gym.cli.conditions", description=HELP)
+    add_arguments(parser)
+    return run(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,373 @@
+"""Conditions: the distribution of worlds an episode is drawn from (the env's
+``conditions=``), and :class:`World`, the one drawn at a reset.
+
+Presets (:data:`PRESETS`):
+
+- ``"nominal"``: today's robot, exactly (the default; no draw at all, so v0's rollouts
+  stay bit for bit what they were);
+- ``"randomized"``: the training distribution: a robot of the calibration ensemble
+  (:mod:`amr_gym.plants.ensemble`: every plausible robot whose linearisation fits
+  ``G_ol``), left/right motor asymmetry, battery sag over the episode, latency jitter and
+  dropped frames, stronger measurement noise, and the ``"paper"`` image disturbances;
+- ``"shifted"``: beyond it: an ensemble robot with its speed, motor lag, wheel base and
+  latency pushed out by the stated factors (its linearisation no longer fits ``G_ol``),
+  larger asymmetry, sag, jitter, drops and noise, and ``"strong"`` disturbances.
+
+Or a :class:`Conditions` of one's own (validated at construction), or a fixed
+:class:`World` (the same world every episode: :func:`world_from_info` recreates the one
+an episode drew).
+
+Effects (all in the kinematic plant, :class:`amr_gym.plants.kinematic.KinematicRobot`):
+
+- motor asymmetry ``a``: the right motor's gain times ``1 + a/2``, the left's ``1 - a/2``
+  (two motors of one model differ by a few percent);
+- battery sag: the motors get the commanded voltage times the battery's level,
+  ``battery_start - battery_sag_per_min * t / 60`` (PWM from a pack that discharges);
+  the dead-zone stays in volts, so a sagging robot slows and turns less per volt;
+- latency jitter: each frame reaches the controller one period later than
+  ``latency_frames`` with probability ``latency_jitter``;
+- dropped frames: each frame is lost with probability ``frame_drop``; the controller keeps
+  the newest frame that arrived;
+- measurement noise: Gaussian on the centroid, combined with the env's
+  ``measurement_noise_px`` as ``hypot(env, world)`` and drawn, as that one is, from the
+  env's ``np_random``.
+
+The identified plant takes the drawn robot (its curvature voltage
+``kappa b (V_nominal - dead_zone) / 2``, speed and pixel scale) and the noise; it has no
+motors or frames, so conditions with asymmetry, sag, jitter, drops or disturbances raise
+there (:func:`check_plant`).
+
+Draws: at every reset the env spawns a child generator of its ``np_random``
+(``Generator.spawn``, which leaves the parent's stream untouched: the start offset and
+the noise are the draws they were) and :meth:`Conditions.draw` takes everything from it.
+The frame jitter and drops of the episode come from a generator seeded with the drawn
+``World.seed``; the disturbances get ``World.disturbance_seed``.
+
+This module imports no gymnasium.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields, replace
+
+import numpy as np
+
+from amr_gym.plants.base import RobotParameters
+from amr_gym.plants.ensemble import load_ensemble
+from amr_gym.world.camera import CameraParameters
+
+#: Image disturbance presets a condition may name (``amr_gym.world.disturbances``; the env
+#: passes the name on).
+DISTURBANCE_PRESETS: tuple[str, ...] = ("none", "mild", "paper", "strong")
+#: Where a condition's robot comes from.
+ROBOT_SOURCES: tuple[str, ...] = ("nominal", "ensemble")
+#: Largest probability of a late or a dropped frame.
+MAX_FRAME_PROBABILITY = 0.5
+
+
+@dataclass(frozen=True)
+class World:
+    """One drawn world: the robot and the effects of one episode (JSON-able through
+    :meth:`to_info`).
+
+    Attributes:
+        robot: the robot's physical parameters.
+        camera: its camera, or None for the env's.
+        member: index of the ensemble member it came from, or None.
+        asymmetry: relative gain difference of the motors, right minus left.
+        battery_start: battery level at the start, a fraction of full.
+        battery_sag_per_min: loss of battery level per minute.
+        latency_jitter: probability that a frame is one period late.
+        frame_drop: probability that a frame is lost.
+        measurement_noise_px: std of the centroid's noise, pixels.
+        disturbances: an image disturbance preset, or None.
+        seed: seed of the episode's frame jitter and drops.
+        disturbance_seed: seed of the image disturbances.
+    """
+
+    robot: RobotParameters
+    camera: CameraParameters | None = None
+    member: int | None = None
+    asymmetry: float = 0.0
+    battery_start: float = 1.0
+    battery_sag_per_min: float = 0.0
+    latency_jitter: float = 0.0
+    frame_drop: float = 0.0
+    measurement_noise_px: float = 0.0
+    disturbances: str | None = None
+    seed: int = 0
+    disturbance_seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.robot, RobotParameters):
+            raise TypeError(f"robot must be a RobotParameters, got {type(self.robot).__name__}")
+        if self.camera is not None and not isinstance(self.camera, CameraParameters):
+            raise TypeError(
+                f"camera must be a CameraParameters or None, got {type(self.camera).__name__}"
+            )
+        _check("asymmetry", self.asymmetry, -0.5, 0.5)
+        _check("battery_start", self.battery_start, 0.5, 1.0)
+        _check("battery_sag_per_min", self.battery_sag_per_min, 0.0, 0.2)
+        _check("latency_jitter", self.latency_jitter, 0.0, MAX_FRAME_PROBABILITY)
+        _check("frame_drop", self.frame_drop, 0.0, MAX_FRAME_PROBABILITY)
+        _check("measurement_noise_px", self.measurement_noise_px, 0.0, 50.0)
+        _check_disturbances(self.disturbances)
+        for name in ("seed", "disturbance_seed"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+                raise ValueError(f"{name} must be an integer >= 0, got {value!r}")
+
+    @property
+    def frames_ideal(self) -> bool:
+        """Whether every frame arrives, ``latency_frames`` late."""
+        return self.latency_jitter == 0.0 and self.frame_drop == 0.0
+
+    @property
+    def motors_ideal(self) -> bool:
+        """Whether the motors are symmetric on a full battery that does not sag."""
+        return (
+            self.asymmetry == 0.0
+            and self.battery_start == 1.0
+            and (self.battery_sag_per_min == 0.0)
+        )
+
+    def battery_level(self, t: float) -> float:
+        """The battery's level ``t`` seconds into the episode (a fraction of full)."""
+        return max(self.battery_start - self.battery_sag_per_min * t / 60.0, 0.0)
+
+    def to_info(self) -> dict:
+        """The world as plain JSON types (``info["conditions"]``)."""
+        out = asdict(self)
+        out["robot"] = asdict(self.robot)
+        out["camera"] = None if self.camera is None else asdict(self.camera)
+        return out
+
+
+def world_from_info(info: dict) -> World:
+    """The :class:`World` an episode drew, from its reset ``info`` (or from
+    ``info["conditions"]`` itself); pass it as ``conditions=`` to replay that world.
+    """
+    data = dict(info.get("conditions", info))
+    if "robot" not in data:
+        raise ValueError("info has no 'conditions' (was the env made with conditions=?)")
+    data["robot"] = RobotParameters(**data["robot"])
+    if data.get("camera") is not None:
+        data["camera"] = CameraParameters(**data["camera"])
+    names = {f.name for f in fields(World)}
+    unknown = set(data) - names
+    if unknown:
+        raise ValueError(f"unknown world fields {sorted(unknown)}: expected {sorted(names)}")
+    return World(**data)
+
+
+@dataclass(frozen=True)
+class Conditions:
+    """A distribution of worlds; :meth:`draw` takes one at each reset.
+
+    Each ``(low, high)`` pair is a uniform range (equal ends: a fixed value).
+
+    Args:
+        robots: ``"nominal"`` (the env's ``robot`` and ``camera``) or ``"ensemble"`` (a
+            member of the calibration ensemble, uniformly).
+        speed_scale: factor on the robot's nominal speed.
+        motor_lag_scale: factor on its motor time constant.
+        wheel_base_scale: factor on its wheel base.
+        extra_latency_frames: whole frames added to its latency (integers, inclusive).
+        asymmetry: ``|a|`` below this (uniform in ``[-asymmetry, asymmetry]``).
+        battery_start: the battery's level at the start.
+        battery_sag_per_min: its loss of level per minute.
+        latency_jitter: probability that a frame is one period late.
+        frame_drop: probability that a frame is lost.
+        measurement_noise_px: std of the centroid noise, pixels.
+        disturbances: an image disturbance preset (:data:`DISTURBANCE_PRESETS`) or None.
+    """
+
+    robots: str = "nominal"
+    speed_scale: tuple[float, float] = (1.0, 1.0)
+    motor_lag_scale: tuple[float, float] = (1.0, 1.0)
+    wheel_base_scale: tuple[float, float] = (1.0, 1.0)
+    extra_latency_frames: tuple[int, int] = (0, 0)
+    asymmetry: float = 0.0
+    battery_start: tuple[float, float] = (1.0, 1.0)
+    battery_sag_per_min: tuple[float, float] = (0.0, 0.0)
+    latency_jitter: float = 0.0
+    frame_drop: float = 0.0
+    measurement_noise_px: tuple[float, float] = (0.0, 0.0)
+    disturbances: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.robots not in ROBOT_SOURCES:
+            raise ValueError(
+                f"unknown robots {self.robots!r}: expected one of {', '.join(ROBOT_SOURCES)}"
+            )
+        for name in ("speed_scale", "motor_lag_scale", "wheel_base_scale"):
+            _check_pair(name, getattr(self, name), 0.2, 5.0)
+        _check_pair("extra_latency_frames", self.extra_latency_frames, 0, 10, integer=True)
+        _check("asymmetry", self.asymmetry, 0.0, 0.5)
+        _check_pair("battery_start", self.battery_start, 0.5, 1.0)
+        _check_pair("battery_sag_per_min", self.battery_sag_per_min, 0.0, 0.2)
+        _check("latency_jitter", self.latency_jitter, 0.0, MAX_FRAME_PROBABILITY)
+        _check("frame_drop", self.frame_drop, 0.0, MAX_FRAME_PROBABILITY)
+        _check_pair("measurement_noise_px", self.measurement_noise_px, 0.0, 50.0)
+        _check_disturbances(self.disturbances)
+
+    @property
+    def is_nominal(self) -> bool:
+        """Whether every episode is today's robot exactly (nothing to draw)."""
+        return self == Conditions()
+
+    def draw(
+        self,
+        rng: np.random.Generator,
+        robot: RobotParameters | None = None,
+        camera: CameraParameters | None = None,
+    ) -> World:
+        """One world; ``robot`` and ``camera`` are the env's (used when ``robots`` is
+        ``"nominal"``). Every number comes from ``rng``, in a fixed order.
+        """
+        member = None
+        robot = robot or RobotParameters()
+        if self.robots == "ensemble":
+            ensemble = load_ensemble()
+            member = int(rng.integers(len(ensemble)))
+            robot, camera = ensemble[member].robot, ensemble[member].camera
+        extra = int(rng.integers(self.extra_latency_frames[0], self.extra_latency_frames[1] + 1))
+        robot = replace(
+            robot,
+            nominal_speed=robot.nominal_speed * _uniform(rng, self.speed_scale),
+            motor_time_constant=robot.motor_time_constant * _uniform(rng, self.motor_lag_scale),
+            wheel_base=robot.wheel_base * _uniform(rng, self.wheel_base_scale),
+            latency_frames=robot.latency_frames + extra,
+        )
+        return World(
+            robot=robot,
+            camera=camera,
+            member=member,
+            asymmetry=float(rng.uniform(-self.asymmetry, self.asymmetry)),
+            battery_start=_uniform(rng, self.battery_start),
+            battery_sag_per_min=_uniform(rng, self.battery_sag_per_min),
+            latency_jitter=self.latency_jitter,
+            frame_drop=self.frame_drop,
+            measurement_noise_px=_uniform(rng, self.measurement_noise_px),
+            disturbances=self.disturbances,
+            seed=int(rng.integers(2**63)),
+            disturbance_seed=int(rng.integers(2**63)),
+        )
+
+
+#: The named conditions (module doc; the reasons for each number in results/conditions.md).
+PRESETS: dict[str, Conditions] = {
+    "nominal": Conditions(),
+    "randomized": Conditions(
+        robots="ensemble",
+        asymmetry=0.05,
+        battery_start=(0.9, 1.0),
+        battery_sag_per_min=(0.0, 0.03),
+        latency_jitter=0.1,
+        frame_drop=0.05,
+        measurement_noise_px=(0.5, 3.0),
+        disturbances="paper",
+    ),
+    "shifted": Conditions(
+        robots="ensemble",
+        speed_scale=(1.15, 1.3),
+        motor_lag_scale=(2.0, 3.0),
+        wheel_base_scale=(1.1, 1.25),
+        extra_latency_frames=(1, 1),
+        asymmetry=0.15,
+        battery_start=(0.75, 0.9),
+        battery_sag_per_min=(0.03, 0.08),
+        latency_jitter=0.25,
+        frame_drop=0.15,
+        measurement_noise_px=(3.0, 8.0),
+        disturbances="strong",
+    ),
+}
+
+
+def resolve_conditions(value) -> Conditions | World | None:
+    """The env's ``conditions=`` value as a :class:`Conditions` or a fixed :class:`World`,
+    or None when it is nominal (nothing to draw).
+
+    Raises:
+        ValueError: for an unknown preset name.
+        TypeError: for any other type.
+    """
+    if isinstance(value, str):
+        if value not in PRESETS:
+            raise ValueError(
+                f"unknown conditions {value!r}: expected one of {', '.join(PRESETS)}, "
+                "a Conditions or a World"
+            )
+        value = PRESETS[value]
+    if isinstance(value, World):
+        return value
+    if not isinstance(value, Conditions):
+        raise TypeError(
+            f"conditions must be a preset name, a Conditions or a World, got {type(value).__name__}"
+        )
+    return None if value.is_nominal else value
+
+
+def check_plant(conditions: Conditions | World | None, camera: bool) -> None:
+    """Raise if a plant without motors and frames (``camera=False``: the identified one)
+    is asked for effects it cannot have.
+    """
+    if conditions is None or camera:
+        return
+    unsupported = []
+    if conditions.asymmetry != 0.0:
+        unsupported.append("asymmetry")
+    if isinstance(conditions, World):
+        if not conditions.motors_ideal:
+            unsupported.append("battery")
+    elif conditions.battery_start != (1.0, 1.0) or conditions.battery_sag_per_min != (0.0, 0.0):
+        unsupported.append("battery_start/battery_sag_per_min")
+    if conditions.latency_jitter or conditions.frame_drop:
+        unsupported.append("latency_jitter/frame_drop")
+    if conditions.disturbances not in (None, "none"):
+        unsupported.append("disturbances")
+    if unsupported:
+        raise ValueError(
+            "the identified plant has no motors, frames or image: these conditions do not "
+            f"apply to it: {', '.join(unsupported)} (it takes the drawn robot and "
+            "measurement_noise_px only; use plant='kinematic')"
+        )
+
+
+def _uniform(rng: np.random.Generator, pair: tuple[float, float]) -> float:
+    return float(rng.uniform(pair[0], pair[1]))
+
+
+def _check(name: str, value, lo: float, hi: float) -> None:
+    ok = isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool)
+    if not (ok and math.isfinite(float(value)) and lo <= float(value) <= hi):
+        raise ValueError(f"{name} must be a number in [{lo}, {hi}], got {value!r}")
+
+
+def _check_pair(name: str, pair, lo: float, hi: float, integer: bool = False) -> None:
+    kind = "integers" if integer else "numbers"
+    ok = isinstance(pair, tuple) and len(pair) == 2
+    if ok:
+        types = (int, np.integer) if integer else (int, float, np.floating, np.integer)
+        ok = all(isinstance(x, types) and not isinstance(x, bool) for x in pair)
+        ok = ok and all(math.isfinite(float(x)) and lo <= float(x) <= hi for x in pair)
+        ok = ok and float(pair[0]) <= float(pair[1])
+    if not ok:
+        raise ValueError(
+            f"{name} must be a (low, high) tuple of {kind} with {lo} <= low <= high <= {hi}, "
+            f"got {pair!r}"
+        )
+
+
+def _check_disturbances(name) -> None:
+    if name is not None and name not in DISTURBANCE_PRESETS:
+        raise ValueError(
+            f"unknown disturbances {name!r}: expected None or one of "
+            f"{', '.join(DISTURBANCE_PRESETS)}"
+        )
+
+
+__all__ = ["DISTURBANCE_PRESETS", "PRESETS", "Conditions", "World", "check_plant"]
+__all__ += ["resolve_conditions", "world_from_info"]

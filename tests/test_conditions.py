@@ -1,0 +1,265 @@
+"""Conditions: nominal stays v0 bit for bit, the drawn world is reported and replayable,
+the effects do what their closed forms say, draws are deterministic in any process, and
+bad values fail at construction."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import pickle
+import subprocess
+import sys
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from numpy.testing import assert_allclose
+
+import amr_gym  # noqa: F401
+from amr_gym import paper
+from amr_gym.baselines.classical import LeadCompensator
+from amr_gym.plants.base import RobotParameters
+from amr_gym.plants.conditions import PRESETS, Conditions, World, world_from_info
+from amr_gym.plants.ensemble import load_ensemble
+from amr_gym.plants.kinematic import KinematicRobot
+from amr_gym.world.tracks import make_track
+
+
+def rollout(env, seed: int, steps: int = 400) -> list[tuple]:
+    """(obs bytes, reward, terminated) of the lead compensator over ``steps`` steps,
+    through a reset at the end of an episode."""
+    lead = LeadCompensator()
+    obs, info = env.reset(seed=seed)
+    lead.reset()
+    out = [(obs.tobytes(), json.dumps(info.get("conditions")))]
+    for _ in range(steps):
+        obs, reward, terminated, truncated, info = env.step(lead.act(obs))
+        out.append((obs.tobytes(), reward, terminated))
+        if terminated or truncated:
+            obs, info = env.reset()
+            lead.reset()
+            out.append((obs.tobytes(), json.dumps(info.get("conditions"))))
+    return out
+
+
+def test_nominal_is_the_default_and_draws_nothing():
+    kwargs = dict(start_offset_px=10.0, measurement_noise_px=2.0)
+    base = gym.make("AMRTrack-v0", **kwargs)
+    for value in ("nominal", Conditions()):
+        env = gym.make("AMRTrack-v0", conditions=value, **kwargs)
+        assert env.unwrapped.conditions is None
+        assert rollout(env, 4) == rollout(base, 4)
+    _, info = base.reset(seed=0)
+    assert "conditions" not in info
+
+
+@pytest.mark.parametrize("asymmetry", [0.0, 1e-300])
+def test_a_world_without_effects_is_the_nominal_robot_bit_for_bit(asymmetry):
+    # 1e-300 takes the plant's motor path (battery level and gains applied), whose
+    # arithmetic with gains of exactly 1.0 must then be the nominal arithmetic.
+    world = World(robot=RobotParameters(), asymmetry=asymmetry)
+    env = gym.make("AMRTrack-v0", conditions=world, start_offset_px=15.0)
+    assert rollout(env, 2) [1:] == rollout(gym.make("AMRTrack-v0", start_offset_px=15.0), 2)[1:]
+
+
+def test_spawning_the_world_leaves_the_env_stream_alone():
+    kwargs = dict(start_offset_px=20.0, measurement_noise_px=1.0)
+    a = gym.make("AMRTrack-v0", conditions="randomized", **kwargs)
+    b = gym.make("AMRTrack-v0", **kwargs)
+    a.reset(seed=9)
+    b.reset(seed=9)
+    assert a.unwrapped.np_random.bit_generator.state == b.unwrapped.np_random.bit_generator.state
+
+
+def test_reset_reports_a_json_world_that_replays_bit_for_bit():
+    env = gym.make("AMRTrack-v0", conditions="randomized", start_offset_px=10.0)
+    _, info = env.reset(seed=3)
+    drawn = json.loads(json.dumps(info["conditions"]))
+    assert drawn["member"] is not None and drawn["disturbances"] == "paper"
+    assert drawn["robot"] == json.loads(json.dumps(load_ensemble()[drawn["member"]].robot.__dict__))
+    first = rollout(env, 3, steps=300)
+    replay = gym.make("AMRTrack-v0", conditions=world_from_info(drawn), start_offset_px=10.0)
+    again = rollout(replay, 3, steps=300)
+    n = next((i for i, r in enumerate(first) if i and len(r) == 2), len(first))  # first episode
+    assert first[1:n] == again[1:n]
+
+
+def test_each_reset_draws_a_new_world_and_a_seed_repeats_it():
+    env = gym.make("AMRTrack-v0", conditions="randomized")
+    worlds = [env.reset(seed=0)[1]["conditions"]] + [env.reset()[1]["conditions"] for _ in range(5)]
+    assert len({json.dumps(w) for w in worlds}) == 6
+    assert env.reset(seed=0)[1]["conditions"] == worlds[0]
+
+
+def test_shifted_lies_beyond_the_drawn_member_by_the_stated_factors():
+    env = gym.make("AMRTrack-v0", conditions="shifted")
+    spec = PRESETS["shifted"]
+    for seed in range(20):
+        w = env.reset(seed=seed)[1]["conditions"]
+        member = load_ensemble()[w["member"]].robot
+        assert spec.speed_scale[0] <= w["robot"]["nominal_speed"] / member.nominal_speed
+        assert w["robot"]["nominal_speed"] / member.nominal_speed <= spec.speed_scale[1]
+        lag = w["robot"]["motor_time_constant"] / member.motor_time_constant
+        assert spec.motor_lag_scale[0] <= lag <= spec.motor_lag_scale[1]
+        assert w["robot"]["latency_frames"] == member.latency_frames + 1
+
+
+def test_asymmetric_motors_turn_at_the_closed_form_rate():
+    robot = RobotParameters()
+    plant = KinematicRobot(make_track("straight"), robot)
+    plant.reset(world=World(robot=robot, asymmetry=0.04))
+    for _ in range(5):
+        plant.step(0.0)
+    # v_r - v_l = a * k (V_nominal - dead_zone) = a * nominal_speed, from the start.
+    assert_allclose(plant.drive.turn_rate, 0.04 * robot.nominal_speed / robot.wheel_base)
+
+
+def test_battery_sag_slows_the_robot_as_the_level_says():
+    robot = RobotParameters()
+    world = World(robot=robot, battery_start=0.9, battery_sag_per_min=0.1)
+    plant = KinematicRobot(make_track("straight"), robot)
+    plant.reset(world=world)
+    k = robot.motor_gain
+    assert_allclose(plant.drive.speed, k * (0.9 * paper.V_NOMINAL - robot.dead_zone))
+    for _ in range(400):  # 20 s
+        plant.step(0.0)
+    level = world.battery_level(400 * paper.TS - paper.TS)  # the last period's level
+    assert_allclose(plant.drive.speed, k * (level * paper.V_NOMINAL - robot.dead_zone), rtol=1e-3)
+
+
+def test_late_and_dropped_frames_reach_the_controller_in_order():
+    robot = RobotParameters()
+    world = World(robot=robot, latency_jitter=0.3, frame_drop=0.2, seed=5)
+    plant = KinematicRobot(make_track("oval"), robot)
+    plant.reset(world=world)
+    poses, ages, captured = [plant.pose], [], []
+    for step in range(1, 601):
+        plant.step(0.05)
+        poses.append(plant.pose)
+        k = next(i for i in range(len(poses) - 1, -1, -1) if poses[i] == plant.frame_pose)
+        captured.append(k)
+        ages.append(step - k)
+    ages = np.array(ages[10:])
+    lat = robot.latency_frames
+    assert ages.min() == lat and np.any(ages == lat + 1) and np.any(ages > lat + 1)
+    assert np.all(np.diff(captured) >= 0)
+    new = np.mean(np.diff(captured) > 0)
+    assert abs(new - (1 - world.frame_drop)) < 0.06
+
+
+def test_identified_plant_takes_the_drawn_robot_and_rejects_the_rest():
+    cond = Conditions(robots="ensemble", measurement_noise_px=(1.0, 2.0))
+    env = gym.make("AMRTrack-v0", plant="identified", conditions=cond)
+    _, info = env.reset(seed=1)
+    assert env.unwrapped.sim.plant.robot == world_from_info(info).robot
+    with pytest.raises(ValueError, match="identified plant .* asymmetry, battery"):
+        gym.make("AMRTrack-v0", plant="identified", conditions="randomized")
+
+
+def test_checkers_and_pickle_under_randomized_conditions():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        warnings.filterwarnings("ignore", message=".*symmetric and normalized")
+        check_env(gym.make("AMRTrack-v0", conditions="randomized").unwrapped)
+    env = gym.make("AMRTrack-v0", conditions="randomized")
+    env.reset(seed=2)
+    for _ in range(30):
+        env.step(np.array([0.1], np.float32))
+    twin = pickle.loads(pickle.dumps(env))
+    for _ in range(30):
+        a = env.step(np.array([0.1], np.float32))
+        b = twin.step(np.array([0.1], np.float32))
+        assert a[0].tobytes() == b[0].tobytes() and a[1] == b[1]
+    assert env.reset()[1]["conditions"] == twin.reset()[1]["conditions"]
+
+
+_ROLLOUT = """
+import hashlib, json, sys
+import gymnasium as gym, numpy as np
+import amr_gym
+from amr_gym.baselines.classical import LeadCompensator
+env = gym.make("AMRTrack-v0", conditions=sys.argv[1], start_offset_px=5.0)
+lead, digest = LeadCompensator(), hashlib.sha256()
+obs, info = env.reset(seed=7)
+digest.update(json.dumps(info["conditions"], sort_keys=True).encode())
+for _ in range(300):
+    obs, reward, terminated, truncated, info = env.step(lead.act(obs))
+    digest.update(obs.tobytes() + np.float64(reward).tobytes())
+    if terminated or truncated:
+        obs, info = env.reset()
+        digest.update(json.dumps(info["conditions"], sort_keys=True).encode())
+print(digest.hexdigest())
+"""
+
+
+@pytest.mark.parametrize("preset", ["randomized", "shifted"])
+def test_same_seed_same_world_and_rollout_in_any_process(preset):
+    digests = set()
+    for hash_seed in ("1", "77"):
+        out = subprocess.run(
+            [sys.executable, "-c", _ROLLOUT, preset],
+            env={**os.environ, "PYTHONHASHSEED": hash_seed},
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        digests.add(out.stdout.strip())
+    assert len(digests) == 1 and len(next(iter(digests))) == 64
+    assert hashlib.sha256().hexdigest() not in digests
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(conditions="stormy"), "unknown conditions 'stormy': expected one of nominal"),
+        (dict(conditions=3), "conditions must be a preset name, a Conditions or a World"),
+        (dict(conditions="randomized", robot=RobotParameters()), "do not pass robot="),
+    ],
+)
+def test_bad_env_arguments(kwargs, match):
+    with pytest.raises((ValueError, TypeError), match=match):
+        gym.make("AMRTrack-v0", **kwargs)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(robots="random"), "unknown robots 'random': expected one of nominal, ensemble"),
+        (dict(speed_scale=(1.2, 1.1)), r"speed_scale must be a \(low, high\) tuple"),
+        (dict(motor_lag_scale=(0.0, 1.0)), "motor_lag_scale must be .* 0.2 <= low"),
+        (dict(wheel_base_scale=1.1), "wheel_base_scale must be a"),
+        (dict(extra_latency_frames=(0.5, 1)), "extra_latency_frames must be .* of integers"),
+        (dict(asymmetry=-0.1), r"asymmetry must be a number in \[0.0, 0.5\]"),
+        (dict(frame_drop=0.9), r"frame_drop must be a number in \[0.0, 0.5\]"),
+        (dict(latency_jitter=math.nan), "latency_jitter must be a number"),
+        (dict(battery_start=(0.2, 1.0)), "battery_start must be"),
+        (dict(measurement_noise_px=(1.0, math.inf)), "measurement_noise_px must be"),
+        (dict(disturbances="fog"), "unknown disturbances 'fog': expected None or one of none"),
+    ],
+)
+def test_bad_condition_values(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        Conditions(**kwargs)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(robot=None), "robot must be a RobotParameters"),
+        (dict(frame_drop=1.0), "frame_drop must be a number"),
+        (dict(seed=-1), "seed must be an integer >= 0"),
+        (dict(battery_start=1.2), "battery_start must be a number"),
+    ],
+)
+def test_bad_world_values(kwargs, match):
+    with pytest.raises((ValueError, TypeError), match=match):
+        World(**{"robot": RobotParameters(), **kwargs})
+
+
+def test_world_from_info_without_conditions_says_so():
+    with pytest.raises(ValueError, match="info has no 'conditions'"):
+        world_from_info({"centroid_px": 160.0})
