@@ -85,8 +85,8 @@ def section(rows: list[tuple[str, float, int]], steps: int, repeats: int) -> str
         lines.append(f"| {name} | {rate:.0f} | {rate / nominal:.3f} | {resets} | {target} |")
     lines += [
         "",
-        "The presets' image disturbances (`randomized`: \"paper\", `shifted`: \"strong\") "
-        "are named in `info[\"conditions\"]` but not yet drawn into the image by these "
+        'The presets\' image disturbances (`randomized`: "paper", `shifted`: "strong") '
+        'are named in `info["conditions"]` but not yet drawn into the image by these '
         "rows (see the script's docstring).",
         "",
     ]

@@ -4,7 +4,6 @@ bad values fail at construction."""
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import os
@@ -63,7 +62,7 @@ def test_a_world_without_effects_is_the_nominal_robot_bit_for_bit(asymmetry):
     # arithmetic with gains of exactly 1.0 must then be the nominal arithmetic.
     world = World(robot=RobotParameters(), asymmetry=asymmetry)
     env = gym.make("AMRTrack-v0", conditions=world, start_offset_px=15.0)
-    assert rollout(env, 2) [1:] == rollout(gym.make("AMRTrack-v0", start_offset_px=15.0), 2)[1:]
+    assert rollout(env, 2)[1:] == rollout(gym.make("AMRTrack-v0", start_offset_px=15.0), 2)[1:]
 
 
 def test_spawning_the_world_leaves_the_env_stream_alone():
@@ -147,8 +146,10 @@ def test_late_and_dropped_frames_reach_the_controller_in_order():
     lat = robot.latency_frames
     assert ages.min() == lat and np.any(ages == lat + 1) and np.any(ages > lat + 1)
     assert np.all(np.diff(captured) >= 0)
-    new = np.mean(np.diff(captured) > 0)
-    assert abs(new - (1 - world.frame_drop)) < 0.06
+    # A step brings a new frame when frame k - L arrives on time or frame k - L - 1 late.
+    on_time, late = 1 - world.frame_drop - world.latency_jitter, world.latency_jitter
+    expected = 1 - (1 - on_time) * (1 - late)
+    assert abs(np.mean(np.diff(captured) > 0) - expected) < 0.05
 
 
 def test_identified_plant_takes_the_drawn_robot_and_rejects_the_rest():
@@ -178,38 +179,40 @@ def test_checkers_and_pickle_under_randomized_conditions():
 
 
 _ROLLOUT = """
-import hashlib, json, sys
+import hashlib, json
 import gymnasium as gym, numpy as np
 import amr_gym
 from amr_gym.baselines.classical import LeadCompensator
-env = gym.make("AMRTrack-v0", conditions=sys.argv[1], start_offset_px=5.0)
-lead, digest = LeadCompensator(), hashlib.sha256()
-obs, info = env.reset(seed=7)
-digest.update(json.dumps(info["conditions"], sort_keys=True).encode())
-for _ in range(300):
-    obs, reward, terminated, truncated, info = env.step(lead.act(obs))
-    digest.update(obs.tobytes() + np.float64(reward).tobytes())
-    if terminated or truncated:
-        obs, info = env.reset()
-        digest.update(json.dumps(info["conditions"], sort_keys=True).encode())
-print(digest.hexdigest())
+for preset in ("randomized", "shifted"):
+    env = gym.make("AMRTrack-v0", conditions=preset, start_offset_px=5.0)
+    lead, digest = LeadCompensator(), hashlib.sha256()
+    obs, info = env.reset(seed=7)
+    digest.update(json.dumps(info["conditions"], sort_keys=True).encode())
+    for _ in range(300):
+        obs, reward, terminated, truncated, info = env.step(lead.act(obs))
+        digest.update(obs.tobytes() + np.float64(reward).tobytes())
+        if terminated or truncated:
+            obs, info = env.reset()
+            digest.update(json.dumps(info["conditions"], sort_keys=True).encode())
+    print(preset, digest.hexdigest())
 """
 
 
-@pytest.mark.parametrize("preset", ["randomized", "shifted"])
-def test_same_seed_same_world_and_rollout_in_any_process(preset):
-    digests = set()
+def test_same_seed_same_world_and_rollout_in_any_process():
+    outputs = set()
     for hash_seed in ("1", "77"):
         out = subprocess.run(
-            [sys.executable, "-c", _ROLLOUT, preset],
+            [sys.executable, "-c", _ROLLOUT],
             env={**os.environ, "PYTHONHASHSEED": hash_seed},
             capture_output=True,
             text=True,
             check=True,
         )
-        digests.add(out.stdout.strip())
-    assert len(digests) == 1 and len(next(iter(digests))) == 64
-    assert hashlib.sha256().hexdigest() not in digests
+        outputs.add(out.stdout.strip())
+    assert len(outputs) == 1
+    lines = next(iter(outputs)).splitlines()
+    assert [line.split()[0] for line in lines] == ["randomized", "shifted"]
+    assert len({line.split()[1] for line in lines}) == 2
 
 
 @pytest.mark.parametrize(

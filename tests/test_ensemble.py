@@ -56,7 +56,9 @@ def test_every_member_fits_g_ol_within_the_stated_band():
         q = cal.quality(member.robot, member.camera)
         assert q.crossover_db <= cal.STATED_MAX_DB + 1e-9, member.index
         assert q.crossover_deg <= cal.STATED_MAX_DEG + 1e-9, member.index
-        assert_allclose([q.crossover_db, q.crossover_deg], [member.crossover_db, member.crossover_deg])
+        assert_allclose(
+            [q.crossover_db, q.crossover_deg], [member.crossover_db, member.crossover_deg]
+        )
 
 
 def test_members_are_physically_plausible():

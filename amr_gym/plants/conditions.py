@@ -256,36 +256,6 @@ class Conditions:
         )
 
 
-#: The named conditions (module doc; the reasons for each number in results/conditions.md).
-PRESETS: dict[str, Conditions] = {
-    "nominal": Conditions(),
-    "randomized": Conditions(
-        robots="ensemble",
-        asymmetry=0.05,
-        battery_start=(0.9, 1.0),
-        battery_sag_per_min=(0.0, 0.03),
-        latency_jitter=0.1,
-        frame_drop=0.05,
-        measurement_noise_px=(0.5, 3.0),
-        disturbances="paper",
-    ),
-    "shifted": Conditions(
-        robots="ensemble",
-        speed_scale=(1.15, 1.3),
-        motor_lag_scale=(2.0, 3.0),
-        wheel_base_scale=(1.1, 1.25),
-        extra_latency_frames=(1, 1),
-        asymmetry=0.15,
-        battery_start=(0.75, 0.9),
-        battery_sag_per_min=(0.03, 0.08),
-        latency_jitter=0.25,
-        frame_drop=0.15,
-        measurement_noise_px=(3.0, 8.0),
-        disturbances="strong",
-    ),
-}
-
-
 def resolve_conditions(value) -> Conditions | World | None:
     """The env's ``conditions=`` value as a :class:`Conditions` or a fixed :class:`World`,
     or None when it is nominal (nothing to draw).
@@ -367,6 +337,36 @@ def _check_disturbances(name) -> None:
             f"unknown disturbances {name!r}: expected None or one of "
             f"{', '.join(DISTURBANCE_PRESETS)}"
         )
+
+
+#: The named conditions (module doc; the reasons for each number in results/conditions.md).
+PRESETS: dict[str, Conditions] = {
+    "nominal": Conditions(),
+    "randomized": Conditions(
+        robots="ensemble",
+        asymmetry=0.05,
+        battery_start=(0.9, 1.0),
+        battery_sag_per_min=(0.0, 0.03),
+        latency_jitter=0.1,
+        frame_drop=0.05,
+        measurement_noise_px=(0.5, 3.0),
+        disturbances="paper",
+    ),
+    "shifted": Conditions(
+        robots="ensemble",
+        speed_scale=(1.15, 1.3),
+        motor_lag_scale=(2.0, 3.0),
+        wheel_base_scale=(1.1, 1.25),
+        extra_latency_frames=(1, 1),
+        asymmetry=0.15,
+        battery_start=(0.75, 0.9),
+        battery_sag_per_min=(0.03, 0.08),
+        latency_jitter=0.25,
+        frame_drop=0.15,
+        measurement_noise_px=(3.0, 8.0),
+        disturbances="strong",
+    ),
+}
 
 
 __all__ = ["DISTURBANCE_PRESETS", "PRESETS", "Conditions", "World", "check_plant"]

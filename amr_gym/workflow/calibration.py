@@ -59,6 +59,7 @@ checks).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, replace
 
@@ -118,16 +119,22 @@ def response(sys: control.TransferFunction, w: np.ndarray, delay: float = 0.0) -
     return np.asarray(sys(1j * w)).reshape(-1) * np.exp(-1j * w * delay)
 
 
+@functools.lru_cache(maxsize=1)
+def _straight_camera() -> TrackCamera:
+    """A camera on the ``straight`` track (its per-track work, done once)."""
+    from amr_gym.world.tracks import make_track
+
+    return TrackCamera(make_track("straight"))
+
+
 def camera_sensitivities(
     camera: CameraParameters | None = None, robot: RobotParameters | None = None
 ) -> tuple[float, float]:
     """``(c_e, c_psi)``: centroid pixels per metre of leftward offset and per radian of
     leftward heading error, on a straight line (central differences of the fast path).
     """
-    from amr_gym.world.tracks import make_track
-
-    track = make_track("straight")
-    cam = TrackCamera(track, camera)
+    cam = _straight_camera().with_params(camera or CameraParameters())
+    track = cam.track
     s0 = track.start_s
 
     def centroid(lateral: float, heading: float) -> float:

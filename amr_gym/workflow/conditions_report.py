@@ -345,4 +345,3 @@ def write_report(out_dir: str | Path = "results", progress: bool = True) -> Path
         os.fsync(f.fileno())
     os.replace(tmp, path)
     return path
-

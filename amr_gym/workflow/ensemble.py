@@ -265,11 +265,14 @@ def write(data: dict, path: Path = ENSEMBLE_PATH) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
     try:
+        head = {k: v for k, v in data.items() if k != "members"}
+        text = json.dumps(head, indent=1)[:-2] + ',\n "members": [\n'
+        text += ",\n".join("  " + json.dumps(m) for m in data["members"]) + "\n ]\n}\n"
         with os.fdopen(fd, "w") as f:
-            json.dump(data, f, indent=1)
-            f.write("\n")
+            f.write(text)
             f.flush()
             os.fsync(f.fileno())
+        os.chmod(tmp, 0o644)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
