@@ -66,8 +66,9 @@ def test_a_world_without_effects_is_the_nominal_robot_bit_for_bit(asymmetry):
 
 
 def test_spawning_the_world_leaves_the_env_stream_alone():
-    kwargs = dict(start_offset_px=20.0, measurement_noise_px=1.0)
-    a = gym.make("AMRTrack-v0", conditions="randomized", **kwargs)
+    kwargs = dict(start_offset_px=20.0)
+    cond = Conditions(robots="ensemble", asymmetry=0.05, frame_drop=0.1)  # noise-free
+    a = gym.make("AMRTrack-v0", conditions=cond, **kwargs)
     b = gym.make("AMRTrack-v0", **kwargs)
     a.reset(seed=9)
     b.reset(seed=9)

@@ -275,6 +275,7 @@ class AMRTrackEnv(gym.Env):
         if isinstance(world, Conditions):
             world = world.draw(self.np_random.spawn(1)[0], self.robot, self._camera_params)
         self._noise_px = math.hypot(self.measurement_noise_px, world.measurement_noise_px)
+        self._normals: list[float] = []
         self._nominal_step_length = world.robot.nominal_speed * paper.TS
         return world
 
@@ -322,7 +323,12 @@ class AMRTrackEnv(gym.Env):
         """
         measured = true_centroid
         if self._noise_px > 0.0:
-            measured += float(self.np_random.normal(0.0, self._noise_px))
+            if self.conditions is None:
+                measured += float(self.np_random.normal(0.0, self._noise_px))
+            else:  # drawn in blocks (one numpy call per 256 steps), also from np_random
+                if not self._normals:
+                    self._normals = self.np_random.standard_normal(256).tolist()
+                measured += self._noise_px * self._normals.pop()
         measured = min(max(measured, 0.0), _IMAGE_WIDTH)
         if self.render_mode is not None:  # history for the picture only
             pose = self.sim.pose

@@ -235,8 +235,12 @@ class KinematicRobot:
         if params != self.camera.params:
             self.camera = self._base_camera.with_params(params)
         self._time = 0.0
+        self._motors_ideal, self._frames_ideal = world.motors_ideal, world.frames_ideal
+        self._level0, self._sag = world.battery_start, world.battery_sag_per_min
         self._gain_r = 1.0 + 0.5 * world.asymmetry
         self._gain_l = 1.0 - 0.5 * world.asymmetry
+        self._drop = world.frame_drop
+        self._late = world.frame_drop + world.latency_jitter
         self._step_index = 0
         self._pending: deque = deque()
         self._rng = np.random.default_rng(world.seed)
@@ -244,21 +248,24 @@ class KinematicRobot:
         self._next = 0
 
     def _wheel_targets(self, dv: float) -> tuple[float, float]:
-        """Target wheel speeds under the world's battery level and motor asymmetry."""
-        level = self._world.battery_level(self._time)
-        right = wheel_speed_target(level * (paper.V_NOMINAL + dv), self.robot) * self._gain_r
-        left = wheel_speed_target(level * (paper.V_NOMINAL - dv), self.robot) * self._gain_l
+        """Target wheel speeds under the world's battery level
+        (:meth:`World.battery_level`, the same arithmetic) and motor asymmetry.
+        """
+        level = max(self._level0 - self._sag * self._time / 60.0, 0.0)
+        robot = self.robot
+        right = wheel_speed_target(level * (paper.V_NOMINAL + dv), robot) * self._gain_r
+        left = wheel_speed_target(level * (paper.V_NOMINAL - dv), robot) * self._gain_l
         return right, left
 
     def _step_world(self, dv: float) -> None:
-        world = self._world
-        if world.motors_ideal:
+        if self._motors_ideal:
             self.drive.step(dv)
         else:
-            self.drive.step_targets(*self._wheel_targets(dv))
+            right, left = self._wheel_targets(dv)
+            self.drive.step_targets(right, left)
         self._time += self.ts
         self.local = self.track.local_coordinates(self.drive.pose, near_s=self.local.s)
-        if world.frames_ideal:
+        if self._frames_ideal:
             self._frames.append(self._frame())
             return
         # Frame k reaches the controller at step k + latency (+1 if late) unless lost;
@@ -268,9 +275,8 @@ class KinematicRobot:
             self._uniforms, self._next = self._rng.random(256).tolist(), 0
         u = self._uniforms[self._next]
         self._next += 1
-        if u >= world.frame_drop:
-            late = 1 if u < world.frame_drop + world.latency_jitter else 0
-            arrival = self._step_index + self.robot.latency_frames + late
+        if u >= self._drop:
+            arrival = self._step_index + self.robot.latency_frames + (u < self._late)
             self._pending.append((arrival, self._frame()))
         pending = self._pending
         while pending and pending[0][0] <= self._step_index:
