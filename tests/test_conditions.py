@@ -11,12 +11,13 @@ import pickle
 import subprocess
 import sys
 import warnings
+from dataclasses import astuple
 
 import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
-from numpy.testing import assert_allclose
+from numpy.testing import assert_allclose, assert_array_equal
 
 import amr_gym  # noqa: F401
 from amr_gym import paper
@@ -267,3 +268,18 @@ def test_bad_world_values(kwargs, match):
 def test_world_from_info_without_conditions_says_so():
     with pytest.raises(ValueError, match="info has no 'conditions'"):
         world_from_info({"centroid_px": 160.0})
+
+
+def test_a_camera_with_other_params_measures_like_a_fresh_one():
+    from amr_gym.world.camera import TrackCamera
+
+    track = make_track("competition")
+    member = load_ensemble()[-1].camera
+    shared, fresh = TrackCamera(track).with_params(member), TrackCamera(track, member)
+    for s in np.linspace(0.0, track.reference.length, 25, endpoint=False):
+        for lateral in (-0.05, 0.0, 0.08):
+            pose = track.reference.pose_at(s, lateral, 0.1)
+            for method in ("fast", "raster"):
+                a = shared.measure(pose, s, lateral, method)
+                b = fresh.measure(pose, s, lateral, method)
+                assert_array_equal(astuple(a), astuple(b))  # NaN rows compare equal

@@ -122,8 +122,7 @@ class AMRTrackEnv(gym.Env):
     | ``camera``             | defaults        | :class:`CameraParameters` (kinematic)        |
     | ``centroid_method``    | ``"fast"``      | ``"fast"``, ``"raster"``, ``"threshold"``    |
     | ``physics_substeps``   | ``10``          | integrator sub-steps per 0.05 s (kinematic)  |
-    | ``conditions``         | ``"nominal"``   | ``"nominal"``, ``"randomized"``, ``"shifted"``,|
-    |                        |                 | a ``Conditions`` or a ``World`` (see below)  |
+    | ``conditions``         | ``"nominal"``   | a preset, ``Conditions`` or ``World`` (below)|
 
     Conditions (:mod:`amr_gym.plants.conditions`): ``"nominal"`` is today's robot, and
     draws nothing. Any other value draws a world at every reset from a child generator of
@@ -144,6 +143,9 @@ class AMRTrackEnv(gym.Env):
       centroid, or the camera image (``obs_mode="image"``). Built-in and generated tracks.
       (Before release, v0 meant the identified plant alone, then a kinematic calibration
       at 0.4 m/s on which P completed the lap; neither was published.)
+      Opt-in, same version (the default rollouts are unchanged bit for bit): the
+      ``conditions`` keyword (robots of the calibration ensemble, motor asymmetry,
+      battery sag, latency jitter, dropped frames, noise).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": round(1 / paper.TS)}

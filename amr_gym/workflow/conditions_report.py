@@ -272,6 +272,32 @@ def _write_csv(rows: list[dict], path: Path) -> None:
         writer.writerows(rows)
 
 
+def _outcome_notes(rows: list[dict]) -> list[str]:
+    """Where P's outcome turns: the curve voltage, per latency, and the nominal robot."""
+    key = "curve dV on competition's loop [V]"
+    dv = np.array([r[key] for r in rows])
+    lost = np.array([r["P end"] != "lap" for r in rows])
+    lat = np.array([r["latency_frames"] for r in rows])
+    per_latency = ", ".join(
+        f"{n} frames: {np.mean(lost[lat == n]):.0%} of {np.sum(lat == n)}" for n in np.unique(lat)
+    )
+    nominal = RobotParameters().curvature_voltage(_tight_curvature())
+    lines = [
+        "",
+        f"Where it turns: the curve voltage. P loses the lap on "
+        f"{np.mean(lost[dv >= 0.15]):.0%} of the {np.sum(dv >= 0.15)} members whose loop "
+        f"needs dV >= 0.15 V and on {np.mean(lost[dv < 0.15]):.0%} of the "
+        f"{np.sum(dv < 0.15)} below (smallest dV at which P loses: "
+        f"{dv[lost].min() if lost.any() else float('nan'):.3f} V); the calibrated nominal "
+        f"robot needs {nominal:.3f} V, which {np.mean(dv >= nominal):.0%} of the members "
+        f"reach or exceed. P loses, per latency: {per_latency}. The shares weigh every "
+        "member alike: they are shares of the accepted draws of uniform priors over the "
+        "bounds, not probabilities the paper's data give.",
+        "",
+    ]
+    return lines
+
+
 def outcomes_section(out: Path, progress: bool = True) -> list[str]:
     """P and lead across the ensemble and under the presets, with the figure."""
     rows = ensemble_outcomes(progress)
@@ -298,6 +324,7 @@ def outcomes_section(out: Path, progress: bool = True) -> list[str]:
         f"| P: lap | {np.sum(p_lap & l_lap)} | {np.sum(p_lap & ~l_lap)} |",
         f"| P: lost | {np.sum(~p_lap & l_lap)} | {np.sum(~p_lap & ~l_lap)} |",
         "",
+        *_outcome_notes(rows),
         "![sensitivity](conditions/sensitivity.png)",
         "",
         "Per member: `conditions/ensemble_laps.csv`. Under the presets "
