@@ -131,7 +131,9 @@ class AMRTrackEnv(gym.Env):
     noise; reset's ``info["conditions"]`` then holds what was drawn, and
     ``conditions=world_from_info(info)`` replays it. With ``robots="ensemble"`` the
     robot and camera come from the ensemble: passing ``robot`` or ``camera`` too is an
-    error.
+    error. The identified plant takes the drawn robot (curvature voltage, speed, pixel
+    scale) and the noise; asymmetry, battery, jitter, drops and disturbances raise there.
+    The disturbance preset a condition names is reported, not yet drawn into the image.
 
     ## Version History
     - v0 (amr-gym 0.1): the calibrated kinematic plant is the default: differential
