@@ -141,7 +141,7 @@ def preset_section() -> list[str]:
         "threshold centroid of a real image is noisier than the ideal one (0.5-3 px). "
         "Shifted: an ensemble robot pushed outside what the fit allows: speed x1.15-1.3 "
         "(gain x1.3-1.7, beyond 2 dB), motor lag x2-3 (the audit's x2), wheel base "
-        "x1.1-1.25, one more frame of latency, and three times the other effects.",
+        "x1.1-1.25, one more frame of latency, and two to three times the other effects.",
         "",
     ]
     ens_speed = np.array([m.robot.nominal_speed for m in load_ensemble()])
