@@ -4,6 +4,8 @@
   :class:`Plant` / :class:`CameraPlant` protocols;
 - :mod:`~amr_gym.plants.identified`: the paper's ``G_ol(s)`` under zero-order hold;
 - :mod:`~amr_gym.plants.kinematic`: the differential drive with motors and the camera;
+- :mod:`~amr_gym.plants.dynamic`: the rigid-body robot in pymunk (parameters and closed
+  forms in :mod:`~amr_gym.plants.drivetrain`);
 - :mod:`~amr_gym.plants._kernels`: the compiled physics sub-steps.
 
 :data:`PLANTS` is the registry the env looks plants up in: a new plant is one module and
@@ -61,6 +63,12 @@ PLANTS: dict[str, PlantSpec] = {
             "amr_gym.plants.identified:IdentifiedRobot",
             camera=False,
             summary="the paper's G_ol(s) under zero-order hold",
+        ),
+        PlantSpec(
+            "dynamic",
+            "amr_gym.plants.dynamic:DynamicRobot",
+            camera=True,
+            summary="rigid body in pymunk: DC motors, Coulomb friction, tyres that slip",
         ),
     )
 }
