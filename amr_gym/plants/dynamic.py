@@ -47,6 +47,11 @@ Modelling choices:
   is a :class:`~amr_gym.plants.kinematic.KinematicRobot` whose drive is
   :class:`RigidBodyDrive` (same frames queue, ``latency_frames``, ``TrackCamera``).
 
+Known limitation: pickling or copying the plant (pymunk pickles its spaces) keeps every
+body's state but not the joints' cached impulses that pymunk's solver warm-starts from,
+so a copy's continuation agrees with the original's to about 1e-7, not bit for bit.
+Rollouts from a seed are bit-identical in any process.
+
 This module imports no gymnasium.
 """
 
