@@ -92,8 +92,8 @@ def test_constant_dv_skids_above_the_slip_limit():
     slide: lateral slip appears, the path leaves the no-slip circle, and the centre of
     mass's lateral acceleration is capped near ``mu g`` (what friction can give).
     """
-    dv = 0.6
-    slippery = DynamicParameters(friction=0.2)
+    dv = 1.0
+    slippery = DynamicParameters(friction=0.15)
     v, omega, lateral = steady_turn(
         slippery, WHEEL_BASE, paper.V_NOMINAL + dv, paper.V_NOMINAL - dv
     )
@@ -128,7 +128,7 @@ def test_coasts_to_a_stop_as_friction_predicts():
     assert drive.speed == pytest.approx(0.0, abs=1e-12)  # static friction holds it
 
 
-def _lap(plant, steps: int = 800):
+def _lap(plant, steps: int = 1100):
     """Arc length travelled and lateral offset under the lead compensator."""
     ctl, track = LeadCompensator(), plant.track
     ctl.reset()
@@ -146,7 +146,7 @@ def _lap(plant, steps: int = 800):
 
 def test_no_slip_limit_follows_the_kinematic_path():
     """With ``mu = 50`` the dynamic robot under lead follows the kinematic robot with the
-    motors it implies (:meth:`DynamicParameters.kinematic_equivalent`) within 8 cm of
+    motors it implies (:meth:`DynamicParameters.kinematic_equivalent`) within 4 cm of
     lateral offset at equal arc length over more than a lap of ``competition``. What is
     left: the common-mode lag, the centre of mass behind the axle and the caster's drag,
     which the kinematic robot has not.
@@ -159,7 +159,7 @@ def test_no_slip_limit_follows_the_kinematic_path():
     assert s_dyn[-1] > track.length and s_kin[-1] > track.length
     common = s_dyn < s_kin[-1]
     gap = np.abs(np.interp(s_dyn[common], s_kin, lat_kin) - lat_dyn[common])
-    assert gap.max() < 0.08
+    assert gap.max() < 0.04
 
 
 def _episode(controller, plant="dynamic", track="competition"):
@@ -278,3 +278,30 @@ def test_bad_drive_arguments_are_rejected():
         RigidBodyDrive(substeps=0)
     with pytest.raises(TypeError, match="params must be DynamicParameters, got dict"):
         RigidBodyDrive(params={"mass": 3.0})
+
+
+def test_analytic_linearisation_matches_sine_tests_of_the_simulation():
+    """``turn_gain / (tau s + 1)`` (with the centre-of-mass term) against the pymunk
+    simulation's first harmonic: within 3 % and 0.5 deg over 1-8 rad/s.
+    """
+    from amr_gym.workflow import dynamic_calibration as dcal
+
+    params, robot = DynamicParameters(), RobotParameters()
+    w = (1.0, 4.0, 8.0)
+    measured = dcal.identified_turn_response(params, robot, w)
+    analytic = np.array([complex(dcal.turn_tf(params, robot)(1j * wk)) for wk in w])
+    ratio = measured / analytic
+    assert_allclose(np.abs(ratio), 1.0, atol=0.03)
+    assert np.all(np.abs(np.degrees(np.angle(ratio))) < 0.5)
+
+
+def test_the_stated_conflict_g_ol_asks_for_an_unphysical_resistance():
+    """The calibration's claim: with the camera and two frames of latency, matching
+    ``G_ol`` within the band needs a circuit resistance below its physical bound.
+    """
+    from amr_gym.workflow import dynamic_calibration as dcal
+
+    free = dcal.fit(2, ("gear_ratio", "resistance"), bounded=False)
+    assert free.params.resistance < dcal.BOUNDS["resistance"][0]
+    physical = dcal.fit(2, ("gear_ratio", "resistance"))
+    assert physical.quality.crossover_deg > free.quality.crossover_deg + 10

@@ -72,7 +72,7 @@ class DynamicParameters:
     caster_x: float = -0.25
     wheel_radius: float = 0.05
     wheel_inertia: float = 1.0e-4
-    gear_ratio: float = 30.0
+    gear_ratio: float = 44.0
     motor_constant: float = 2.0e-3
     resistance: float = 0.25
     rotor_inertia: float = 1.5e-6
@@ -179,27 +179,41 @@ class DynamicParameters:
         return math.copysign(excess * self.speed_per_volt, v) if excess > 0 else 0.0
 
     def steering_inertia(self, wheel_base: float) -> float:
-        """Mass per wheel that a differential force accelerates with no slip, kg: the
-        wheel's spin and the chassis's yaw, ``m_w + 2 I / b^2`` (``I`` about the axle's
-        midpoint, where a pure turn pivots).
+        """Yaw inertia a differential force accelerates with no slip, about the axle's
+        midpoint (where a pure turn pivots), wheels' spin included, kg m^2:
+        ``I + m cg_x^2 + m_w b^2 / 2``.
         """
-        yaw = self.yaw_inertia + self.mass * self.cg_x**2
-        return self.wheel_mass + 2.0 * yaw / wheel_base**2
+        return self.yaw_inertia + self.mass * self.cg_x**2 + 0.5 * self.wheel_mass * wheel_base**2
+
+    def steering_damping(self, wheel_base: float, speed: float | None = None) -> float:
+        """Yaw damping with no slip at ``speed`` (default: the nominal), N m s/rad:
+        ``B b^2 / 2`` from the motors plus ``m cg_x v``: the centripetal force at a centre
+        of mass behind the axle turns the robot further into the curve (it lowers the
+        damping), one ahead of it steadies the robot.
+        """
+        v = self.steady_speed(paper.V_NOMINAL) if speed is None else speed
+        return 0.5 * self.damping * wheel_base**2 + self.mass * self.cg_x * v
+
+    def turn_gain(self, wheel_base: float, speed: float | None = None) -> float:
+        """Steady turn rate per volt of dV with no slip, rad/s/V (linearised)."""
+        return self.force_per_volt * wheel_base / self.steering_damping(wheel_base, speed)
+
+    def steering_time_constant(self, wheel_base: float, speed: float | None = None) -> float:
+        """Lag from dV to turn rate with no slip, s: inertia over damping."""
+        return self.steering_inertia(wheel_base) / self.steering_damping(wheel_base, speed)
 
     @property
     def speed_inertia(self) -> float:
         """Mass per wheel that a common force accelerates with no slip, kg."""
         return self.wheel_mass + 0.5 * self.mass
 
-    def steering_time_constant(self, wheel_base: float) -> float:
-        """Lag from dV to turn rate with no slip, s: ``steering_inertia / B``."""
-        return self.steering_inertia(wheel_base) / self.damping
-
     def kinematic_equivalent(self, robot: RobotParameters | None = None) -> RobotParameters:
         """``robot`` (wheel base, pixel scale, latency) with the kinematic plant's motor
         fields that this drivetrain implies: the same speed at ``V_nominal``, dead-zone and
-        steering lag. The kinematic plant with these follows the same path in the no-slip
-        limit (up to the common-mode lag, which dV does not excite, and the caster).
+        steering lag. The kinematic plant with these follows nearly the same path in the
+        no-slip limit: it lacks the common-mode lag (which dV does not excite), the
+        caster, and the centre of mass's effect on the turn gain (``m cg_x v`` in
+        :meth:`steering_damping`; a few per cent).
         """
         robot = robot or RobotParameters()
         return replace(

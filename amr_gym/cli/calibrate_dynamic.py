@@ -1,0 +1,44 @@
+"""``amr-gym calibrate-dynamic``: regenerate ``results/dynamic/README.md`` and
+``results/dynamic/bode.png`` (the dynamic plant's linearisation against the paper's
+``G_ol``, the fits, and P against lead on ``competition`` on this plant).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+NAME = "calibrate-dynamic"
+HELP = (
+    "Fit the dynamic (pymunk) plant's linearisation to the identified G_ol and write "
+    "results/dynamic/README.md with a Bode overlay."
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of the dynamic calibration report."""
+    parser.add_argument(
+        "--out", type=Path, default=Path("results"), help="directory of dynamic/ (default: results)"
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    """Write the report and print its path."""
+    from amr_gym.workflow.dynamic_report import write_report
+
+    print(f"wrote {write_report(args.out)}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``python -m amr_gym.cli.calibrate_dynamic``."""
+    parser = argparse.ArgumentParser(
+        prog="python -m amr_gym.cli.calibrate_dynamic", description=HELP
+    )
+    add_arguments(parser)
+    return run(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
