@@ -305,3 +305,22 @@ def test_the_stated_conflict_g_ol_asks_for_an_unphysical_resistance():
     assert free.params.resistance < dcal.BOUNDS["resistance"][0]
     physical = dcal.fit(2, ("gear_ratio", "resistance"))
     assert physical.quality.crossover_deg > free.quality.crossover_deg + 10
+
+
+def test_fast_path_is_the_public_path_bit_for_bit(monkeypatch):
+    """The sub-step loop on Chipmunk's accessors gives exactly the public API's results."""
+    import amr_gym.plants.dynamic as dynamic
+
+    def run():
+        drive = RigidBodyDrive()
+        drive.reset(Pose(0.0, 0.0, 0.0))
+        out = []
+        for k in range(60):
+            drive.step(0.8 * math.sin(0.3 * k))
+            pose = drive.pose
+            out.append((pose.x, pose.y, pose.theta, drive.turn_rate, *drive.rim_speeds))
+        return out
+
+    fast = run()
+    monkeypatch.setattr(dynamic, "FAST_PATH", False)
+    assert run() == fast

@@ -61,6 +61,11 @@ import math
 
 import pymunk
 
+try:  # pymunk's cffi library: the fast path of the sub-step loop (module doc)
+    from pymunk._chipmunk import lib as _cp
+except ImportError:  # pragma: no cover - a pymunk without it takes the public path
+    _cp = None
+
 from amr_gym import paper
 from amr_gym.plants.base import RobotParameters
 from amr_gym.plants.drivetrain import DynamicParameters
@@ -68,8 +73,11 @@ from amr_gym.plants.kinematic import DEFAULT_SUBSTEPS, KinematicRobot
 from amr_gym.world.camera import CameraParameters
 from amr_gym.world.geometry import Pose, wrap_angle
 
-#: Iterations of pymunk's solver per sub-step.
-SOLVER_ITERATIONS = 20
+#: Iterations of pymunk's solver per sub-step (10: the closed-form tests hold as well
+#: as with 20 or 100, at 3.5 us a sub-step instead of 5.5).
+SOLVER_ITERATIONS = 10
+#: Whether the sub-steps call Chipmunk's body accessors directly (same results).
+FAST_PATH = True
 #: Half-length of the grooves that hold the spin bodies, m (longer than any run).
 _GROOVE = 1.0e6
 
@@ -210,32 +218,80 @@ class RigidBodyDrive:
             None if v is None else min(max(float(v), -sat), sat) for v in (v_right, v_left)
         )
         self.voltages = volts
-        p, chassis, rail, space, dt = self.params, self.chassis, self.rail, self.space, self.dt
-        right, left = self.right.body, self.left.body
-        u_r, u_l = self._u
-        v_r, v_l = volts
-        for _ in range(self.substeps):
-            # pymunk moves the bodies before it solves the joints: the wheels are held
-            # along the heading after that move, so the two tyres' lateral constraints
-            # agree (along the heading before it, they fight).
-            heading = chassis.angle + chassis.angular_velocity * dt
-            c, s = math.cos(heading), math.sin(heading)
-            rail.angle = heading
-            right.velocity = (u_r * c, u_r * s)
-            left.velocity = (u_l * c, u_l * s)
-            f_r, f_l = p.motor_force(v_r, u_r), p.motor_force(v_l, u_l)
-            right.force = (f_r * c, f_r * s)
-            left.force = (f_l * c, f_l * s)
-            space.step(dt)
-            x, y = right.velocity
-            u_r = x * c + y * s
-            x, y = left.velocity
-            u_l = x * c + y * s
-        self._u = [u_r, u_l]
+        p = self.params
+        # The motor force is a V - b u over the period (DynamicParameters.motor_force).
+        gains = [
+            (0.0, p.motor_force(None, 1.0)) if v is None else (p.force_per_volt * v, p.damping)
+            for v in volts
+        ]
+        (a_r, b_r), (a_l, b_l) = gains
+        b_r, b_l = abs(b_r), abs(b_l)
+        if _cp is None or not FAST_PATH:
+            self._u = _substeps_public(self, a_r, b_r, a_l, b_l)
+        else:
+            self._u = _substeps_cffi(self, a_r, b_r, a_l, b_l)
 
     def step(self, dv: float) -> None:
         """Apply ``V_nominal + dv`` to the right motor and ``V_nominal - dv`` to the left."""
         self.step_voltages(paper.V_NOMINAL + dv, paper.V_NOMINAL - dv)
+
+
+def _substeps_public(drive: RigidBodyDrive, a_r, b_r, a_l, b_l) -> list[float]:
+    """The sub-step loop through pymunk's public API (the reference of the fast path)."""
+    chassis, rail, space, dt = drive.chassis, drive.rail, drive.space, drive.dt
+    right, left = drive.right.body, drive.left.body
+    u_r, u_l = drive._u
+    for _ in range(drive.substeps):
+        # pymunk moves the bodies before it solves the joints: the wheels are held along
+        # the heading after that move, so the two tyres' lateral constraints agree
+        # (along the heading before it, they fight).
+        heading = chassis.angle + chassis.angular_velocity * dt
+        c, s = math.cos(heading), math.sin(heading)
+        rail.angle = heading
+        right.velocity = (u_r * c, u_r * s)
+        left.velocity = (u_l * c, u_l * s)
+        f_r, f_l = a_r - b_r * u_r, a_l - b_l * u_l
+        right.force = (f_r * c, f_r * s)
+        left.force = (f_l * c, f_l * s)
+        space.step(dt)
+        x, y = right.velocity
+        u_r = x * c + y * s
+        x, y = left.velocity
+        u_l = x * c + y * s
+    return [u_r, u_l]
+
+
+def _substeps_cffi(drive: RigidBodyDrive, a_r, b_r, a_l, b_l) -> list[float]:
+    """:func:`_substeps_public`, the same operations in the same order, with the body
+    accessors called on pymunk's Chipmunk library directly (a pymunk property costs
+    about 2.4 us, the call it wraps 0.7 us; most of the step was those wrappers). The
+    first sub-step goes through ``Space.step`` (its checks and bookkeeping of bodies
+    added or removed); the others call ``cpSpaceStep`` itself: nothing is added, removed
+    or called back during a period.
+    """
+    lib, space, dt = _cp, drive.space, drive.dt
+    handle = space._space
+    chassis, rail = drive.chassis._body, drive.rail._body
+    right, left = drive.right.body._body, drive.left.body._body
+    u_r, u_l = drive._u
+    for k in range(drive.substeps):
+        heading = lib.cpBodyGetAngle(chassis) + lib.cpBodyGetAngularVelocity(chassis) * dt
+        c, s = math.cos(heading), math.sin(heading)
+        lib.cpBodySetAngle(rail, heading)
+        lib.cpBodySetVelocity(right, (u_r * c, u_r * s))
+        lib.cpBodySetVelocity(left, (u_l * c, u_l * s))
+        f_r, f_l = a_r - b_r * u_r, a_l - b_l * u_l
+        lib.cpBodySetForce(right, (f_r * c, f_r * s))
+        lib.cpBodySetForce(left, (f_l * c, f_l * s))
+        if k:
+            lib.cpSpaceStep(handle, dt)
+        else:
+            space.step(dt)
+        v = lib.cpBodyGetVelocity(right)
+        u_r = v.x * c + v.y * s
+        v = lib.cpBodyGetVelocity(left)
+        u_l = v.x * c + v.y * s
+    return [u_r, u_l]
 
 
 class DynamicRobot(KinematicRobot):
