@@ -324,3 +324,14 @@ def test_fast_path_is_the_public_path_bit_for_bit(monkeypatch):
     fast = run()
     monkeypatch.setattr(dynamic, "FAST_PATH", False)
     assert run() == fast
+
+
+def test_leaderboard_cli_runs_on_the_dynamic_plant(tmp_path):
+    from amr_gym.cli import main
+
+    argv = ["leaderboard", "--protocol", "tiny", "--no-builtins", "--no-progress"]
+    code = main([*argv, "--plant", "dynamic", "--out", str(tmp_path), "lead"])
+    text = (tmp_path / "leaderboard.md").read_text()
+    assert code == 0 and "dynamic" in text and "| lead |" in text
+    with pytest.raises(ValueError, match="unknown plant 'rigid'"):
+        main([*argv, "--plant", "rigid", "--out", str(tmp_path), "lead"])

@@ -35,6 +35,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--out", type=Path, default=Path("results"), help="output directory (default: results)"
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--plant",
+        default=None,
+        help="the plant the protocol runs on (default: the env's default plant)",
+    )
 
 
 def _ppo_seed_section() -> list[str]:
@@ -53,7 +58,11 @@ def run(args: argparse.Namespace) -> int:
     specs = ([] if args.no_builtins else list(DEFAULT_ENTRIES)) + list(args.entries)
     if not specs:
         raise SystemExit("no entries: give some, or drop --no-builtins")
-    protocol = protocol_by_name(args.protocol)
+    from amr_gym.plants import plant_spec
+
+    if args.plant is not None:
+        plant_spec(args.plant)  # a clear error for an unknown plant
+    protocol = protocol_by_name(args.protocol, args.plant)
     extra = _ppo_seed_section() if args.protocol == "default" else []
     result = run_leaderboard(
         specs, protocol, args.out, progress=not args.no_progress, extra_sections=extra

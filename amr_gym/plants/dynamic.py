@@ -241,6 +241,7 @@ def _substeps_public(drive: RigidBodyDrive, a_r, b_r, a_l, b_l) -> list[float]:
     chassis, rail, space, dt = drive.chassis, drive.rail, drive.space, drive.dt
     right, left = drive.right.body, drive.left.body
     u_r, u_l = drive._u
+    kick = dt / drive.params.wheel_mass
     for _ in range(drive.substeps):
         # pymunk moves the bodies before it solves the joints: the wheels are held along
         # the heading after that move, so the two tyres' lateral constraints agree
@@ -248,11 +249,12 @@ def _substeps_public(drive: RigidBodyDrive, a_r, b_r, a_l, b_l) -> list[float]:
         heading = chassis.angle + chassis.angular_velocity * dt
         c, s = math.cos(heading), math.sin(heading)
         rail.angle = heading
+        # The motor's force over the sub-step as the velocity it adds (what pymunk's
+        # velocity integration would do with it: v + f dt / m).
+        u_r += (a_r - b_r * u_r) * kick
+        u_l += (a_l - b_l * u_l) * kick
         right.velocity = (u_r * c, u_r * s)
         left.velocity = (u_l * c, u_l * s)
-        f_r, f_l = a_r - b_r * u_r, a_l - b_l * u_l
-        right.force = (f_r * c, f_r * s)
-        left.force = (f_l * c, f_l * s)
         space.step(dt)
         x, y = right.velocity
         u_r = x * c + y * s
@@ -274,15 +276,15 @@ def _substeps_cffi(drive: RigidBodyDrive, a_r, b_r, a_l, b_l) -> list[float]:
     chassis, rail = drive.chassis._body, drive.rail._body
     right, left = drive.right.body._body, drive.left.body._body
     u_r, u_l = drive._u
+    kick = dt / drive.params.wheel_mass
     for k in range(drive.substeps):
         heading = lib.cpBodyGetAngle(chassis) + lib.cpBodyGetAngularVelocity(chassis) * dt
         c, s = math.cos(heading), math.sin(heading)
         lib.cpBodySetAngle(rail, heading)
+        u_r += (a_r - b_r * u_r) * kick
+        u_l += (a_l - b_l * u_l) * kick
         lib.cpBodySetVelocity(right, (u_r * c, u_r * s))
         lib.cpBodySetVelocity(left, (u_l * c, u_l * s))
-        f_r, f_l = a_r - b_r * u_r, a_l - b_l * u_l
-        lib.cpBodySetForce(right, (f_r * c, f_r * s))
-        lib.cpBodySetForce(left, (f_l * c, f_l * s))
         if k:
             lib.cpSpaceStep(handle, dt)
         else:
