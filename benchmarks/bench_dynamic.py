@@ -17,6 +17,7 @@ import cProfile
 import os
 import pstats
 import sys
+import time
 from pathlib import Path
 
 import gymnasium as gym
@@ -88,10 +89,31 @@ def profile(steps: int) -> list[tuple[str, float]]:
     return sorted(((k, v / whole) for k, v in totals.items()), key=lambda kv: -kv[1])
 
 
+def solver_microseconds(periods: int = 2000) -> float:
+    """Time of pymunk's Chipmunk solve alone per control period (``substeps`` calls of
+    ``Space.step`` on the plant's space, nothing else), microseconds, no profiler.
+    """
+    from amr_gym.plants.dynamic import RigidBodyDrive
+    from amr_gym.world.geometry import Pose
+
+    drive = RigidBodyDrive()
+    drive.reset(Pose(0.0, 0.0, 0.0))
+    space, dt, n = drive.space, drive.dt, drive.substeps
+    best = float("inf")
+    for _ in range(3):
+        t0 = time.perf_counter()
+        for _ in range(periods):
+            for _ in range(n):
+                space.step(dt)
+        best = min(best, (time.perf_counter() - t0) / periods * 1e6)
+    return best
+
+
 def section(r: dict[str, float], shares: list[tuple[str, float]], steps: int, repeats: int):
     """The Markdown section."""
     cart = r["CartPole-v1"]
     ratio = r["dynamic"] / cart
+    solver, whole = solver_microseconds(), 1e6 / r["dynamic"]
     met = "met" if ratio >= TARGET else "NOT met"
     lines = [
         BEGIN,
@@ -112,6 +134,11 @@ def section(r: dict[str, float], shares: list[tuple[str, float]], steps: int, re
         "| part | share |",
         "|---|---|",
         *[f"| {k} | {v:.1%} |" for k, v in shares],
+        "",
+        f"Without the profiler: pymunk's solve alone (the plant's space, its sub-steps, "
+        f"`Space.step` only) takes {solver:.0f} us of a {whole:.0f} us dynamic env step "
+        f"({solver / whole:.0%}); the rest of pymunk's share is its Python accessors, "
+        "which the sub-step loop calls on Chipmunk directly (`_substeps_cffi`).",
         END,
     ]
     return "\n".join(lines)

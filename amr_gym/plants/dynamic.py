@@ -39,7 +39,7 @@ Modelling choices:
   heading, with ``max_force`` the friction force: a 1-D Coulomb friction that pymunk's
   solver applies implicitly, so a wheel whose drive force is below it stays still. The
   dead-zone comes from that, not from a formula: ``dead_zone = F_c R r / (N k)``
-  (:attr:`DynamicParameters.dead_zone`, about 0.1 V).
+  (:attr:`DynamicParameters.dead_zone`, 0.09 V with the defaults).
 - **Integration**: ``Space.step(ts / substeps)`` at a fixed rate (200 Hz by default), the
   voltages held over the control period (zero-order hold); ``SOLVER_ITERATIONS``
   iterations of pymunk's impulse solver.
@@ -277,8 +277,11 @@ def _substeps_cffi(drive: RigidBodyDrive, a_r, b_r, a_l, b_l) -> list[float]:
     right, left = drive.right.body._body, drive.left.body._body
     u_r, u_l = drive._u
     kick = dt / drive.params.wheel_mass
+    heading = lib.cpBodyGetAngle(chassis)
     for k in range(drive.substeps):
-        heading = lib.cpBodyGetAngle(chassis) + lib.cpBodyGetAngularVelocity(chassis) * dt
+        # The chassis's angle is last sub-step's heading: pymunk moved it to exactly that
+        # (``a + w dt``; no bias velocities with ``max_bias = 0``).
+        heading = heading + lib.cpBodyGetAngularVelocity(chassis) * dt
         c, s = math.cos(heading), math.sin(heading)
         lib.cpBodySetAngle(rail, heading)
         u_r += (a_r - b_r * u_r) * kick

@@ -27,7 +27,7 @@ steering inertia per wheel): the camera fixes ``k_v`` (through the gain and look
 the chassis fixes ``m_eq``, so only the resistance is left, and ``G_ol`` with two frames
 of latency asks for ``tau`` about 35 ms, i.e. ``R`` about 0.03 ohm: less than a
 screwdriver motor's winding alone. With the physical ``R`` (0.25 ohm) the phase near
-crossover is about 25 degrees short: the stated band (2 dB / 5 deg over 2-8 rad/s) is
+crossover is 25-32 degrees short: the stated band (2 dB / 5 deg over 2-8 rad/s) is
 *not* met on the dynamic plant, and we keep the physics (the report gives the numbers,
 and the fit for one frame and no frame of latency, which come closer). A robot of this
 weight on 1.5 V screwdriver motors is a slower plant than the one the paper identified;

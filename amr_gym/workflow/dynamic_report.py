@@ -124,6 +124,27 @@ def _competition_rows() -> list[str]:
     return lines
 
 
+def _leaderboard_rows(out: Path) -> list[str]:
+    """The summary table of ``leaderboard/leaderboard.md`` under ``out``, if it was run."""
+    path = out / "leaderboard" / "leaderboard.md"
+    command = "`amr-gym leaderboard --plant dynamic --out results/dynamic/leaderboard`"
+    if not path.exists():
+        return [f"Not run yet: {command}.", ""]
+    table = [line for line in path.read_text(encoding="utf-8").splitlines() if line[:1] == "|"]
+    return [
+        f"From `leaderboard/leaderboard.md` ({command}: 9 held-out tracks x 5 seeds, "
+        "1 px of noise):",
+        "",
+        *table,
+        "",
+        "PPO was trained on the kinematic plant (its zip says so; the leaderboard warns): "
+        "on this slower plant (0.8 m/s, a 0.17 s steering lag against 35 ms) its "
+        "high-gain policy does not transfer. P, lead and PID rank as on the kinematic "
+        "plant.",
+        "",
+    ]
+
+
 def write_report(out_dir: str | Path = "results") -> Path:
     """Write ``dynamic/README.md`` and ``dynamic/bode.png`` under ``out_dir``."""
     out = Path(out_dir) / "dynamic"
@@ -183,7 +204,7 @@ def write_report(out_dir: str | Path = "results") -> Path:
         "so only the circuit resistance is left. G_ol with two frames of latency asks for "
         "tau near 35 ms, i.e. R near 0.03 ohm (last row), less than the motor's winding "
         "alone; at the physical lower bound (0.15 ohm) and the estimate (0.25 ohm) the "
-        "phase near crossover is some 25-30 deg short. We keep the physics (R = 0.25 ohm, "
+        "phase near crossover is 25-32 deg short. We keep the physics (R = 0.25 ohm, "
         "the gear ratio fitted): a 3.5 kg robot on 1.5 V screwdriver motors is a slower "
         "plant than the one the paper identified, or its webcam was faster than the two "
         "frames the kinematic calibration assumed (one frame or none comes closer).",
@@ -192,7 +213,12 @@ def write_report(out_dir: str | Path = "results") -> Path:
         "",
         *_competition_rows(),
         "",
-        "Not a tuning target: nothing above was fitted to these laps.",
+        "Not a tuning target: nothing above was fitted to these laps. The paper's "
+        "outcome holds on this plant too: P loses the line entering the tight loop, "
+        "the lead completes the lap.",
         "",
+        "## Leaderboard on this plant",
+        "",
+        *_leaderboard_rows(out),
     ]
     return write_atomic(out / "README.md", "\n".join(lines))
