@@ -328,6 +328,6 @@ class DynamicRobot(KinematicRobot):
         params: DynamicParameters | None = None,
     ) -> None:
         super().__init__(track, robot, camera, ts, substeps, centroid_method)
-        self.params = params or DynamicParameters()
-        self.drive = RigidBodyDrive(self.robot, self.params, ts, substeps)
+        self.drive = RigidBodyDrive(self.robot, params, ts, substeps)
+        self.params = self.drive.params
         self.reset()
