@@ -24,6 +24,7 @@ COMMANDS: tuple[str, ...] = (
     "amr_gym.cli.record_video",
     "amr_gym.cli.calibrate",
     "amr_gym.cli.conditions",
+    "amr_gym.cli.calibrate_dynamic",
 )
 
 
