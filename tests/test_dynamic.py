@@ -335,3 +335,10 @@ def test_leaderboard_cli_runs_on_the_dynamic_plant(tmp_path):
     assert code == 0 and "dynamic" in text and "| lead |" in text
     with pytest.raises(ValueError, match="unknown plant 'rigid'"):
         main([*argv, "--plant", "rigid", "--out", str(tmp_path), "lead"])
+
+
+@pytest.mark.parametrize("conditions", ["randomized", "shifted"])
+def test_conditions_are_refused_not_silently_kinematic(conditions):
+    # The kinematic plant's worlds would replace the rigid body by the unicycle.
+    with pytest.raises(ValueError, match="plant='dynamic' takes no conditions"):
+        gym.make("AMRTrack-v0", plant="dynamic", conditions=conditions)

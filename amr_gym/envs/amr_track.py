@@ -169,6 +169,11 @@ class AMRTrackEnv(gym.Env):
     ) -> None:
         spec = plant_spec(plant)
         self.conditions = resolve_conditions(conditions)
+        if self.conditions is not None and not spec.conditions:
+            raise ValueError(
+                f"plant={plant!r} takes no conditions yet (its robot is its own parameter "
+                "set, not RobotParameters): use conditions='nominal', or plant='kinematic'"
+            )
         check_plant(self.conditions, spec.camera)
         if (
             isinstance(self.conditions, Conditions)

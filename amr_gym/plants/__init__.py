@@ -35,12 +35,16 @@ class PlantSpec:
             the options ``camera``, ``substeps`` and ``centroid_method``, and supports
             ``obs_mode="image"``.
         summary: one line for tables and error messages.
+        conditions: whether it takes the worlds of ``conditions=``
+            (:mod:`amr_gym.plants.conditions`) at reset; a plant that does not raises
+            for any conditions but ``"nominal"``.
     """
 
     name: str
     entry_point: str
     camera: bool
     summary: str
+    conditions: bool = True
 
     def load(self) -> type:
         """The plant class."""
@@ -69,6 +73,7 @@ PLANTS: dict[str, PlantSpec] = {
             "amr_gym.plants.dynamic:DynamicRobot",
             camera=True,
             summary="rigid body in pymunk: DC motors, Coulomb friction, tyres that slip",
+            conditions=False,
         ),
     )
 }
