@@ -1,4 +1,9 @@
-"""Built-in tracks and a seeded generator of smooth closed tracks.
+"""Built-in tracks, a seeded generator of smooth closed tracks, and the track families.
+
+Names :func:`make_track` accepts, exactly (no whitespace, ASCII digits, no leading zero):
+``competition``, ``oval``, ``straight``, ``generated-<seed>`` and ``<family>-<seed>`` for
+each family of :data:`FAMILIES` (:mod:`amr_gym.world.families`), ``<seed>`` an integer
+``>= 0``.
 
 ``competition`` approximates the autonomous-driving road of the Portuguese Robotics Open
 (Festival Nacional de Robótica), the paper's target competition: a figure-8 two-lane road,
@@ -20,13 +25,20 @@ import re
 
 import numpy as np
 
+from amr_gym.world.families import FAMILY_SPECS, family_track
 from amr_gym.world.geometry import Polyline, Pose, integrate_segments
 from amr_gym.world.track import SAMPLE_SPACING_M, Track
 
 #: Names accepted by :func:`make_track` besides ``"generated-<seed>"``.
 BUILTIN_TRACKS: tuple[str, ...] = ("competition", "oval", "straight")
 
-_GENERATED = re.compile(r"^generated-(\d+)$")
+#: Seeded track families (:mod:`amr_gym.world.families`): ``"<family>-<seed>"`` is a track.
+FAMILIES: tuple[str, ...] = tuple(FAMILY_SPECS)
+
+#: ``<name>-<seed>``: a lower-case name, then a seed of ASCII digits without a leading zero.
+_SEEDED = re.compile(r"([a-z0-9]+)-(0|[1-9][0-9]*)", flags=re.ASCII)
+#: Seeds are below 2**63 (NumPy's seed sequences take more; names stay short).
+_MAX_SEED = 2**63
 
 
 def competition_track(
@@ -137,11 +149,18 @@ def _radial(phi, mean_radius, a, k, p):
     return r, dr, ddr
 
 
-@functools.lru_cache(maxsize=64)
+@functools.lru_cache(maxsize=256)
 def make_track(name: str) -> Track:
-    """A track by name: one of :data:`BUILTIN_TRACKS`, or ``"generated-<seed>"``.
+    """A track by name: one of :data:`BUILTIN_TRACKS`, ``"generated-<seed>"`` or
+    ``"<family>-<seed>"`` for a family of :data:`FAMILIES` (e.g. ``"sbend-3"``).
 
-    Tracks are immutable, so the same object is shared by every caller.
+    The name must match exactly: ``<seed>`` is ASCII digits without a leading zero,
+    ``0 <= seed < 2**63``. Tracks are immutable, so the same object is shared by every
+    caller.
+
+    Raises:
+        TypeError: if ``name`` is not a str.
+        ValueError: for any other name, with the forms allowed.
     """
     if not isinstance(name, str):
         raise TypeError(f"track name must be a str, got {type(name).__name__}")
@@ -151,10 +170,21 @@ def make_track(name: str) -> Track:
         return oval_track()
     if name == "straight":
         return straight_track()
-    match = _GENERATED.match(name)
-    if match:
-        return generate_track(int(match.group(1)))
-    raise ValueError(
-        f"unknown track {name!r}: expected one of {', '.join(BUILTIN_TRACKS)} "
-        "or 'generated-<seed>' (e.g. 'generated-7')"
+    match = _SEEDED.fullmatch(name)
+    if match and int(match.group(2)) < _MAX_SEED:
+        family, seed = match.group(1), int(match.group(2))
+        if family == "generated":
+            return generate_track(seed)
+        if family in FAMILY_SPECS:
+            return family_track(family, seed)
+    raise ValueError(f"unknown track {name!r}: {allowed_names()}")
+
+
+def allowed_names() -> str:
+    """The forms of track name :func:`make_track` accepts, as one sentence."""
+    seeded = ", ".join(f"'{f}-<seed>'" for f in ("generated", *FAMILIES))
+    return (
+        f"expected one of {', '.join(BUILTIN_TRACKS)}, or one of {seeded} "
+        f"with <seed> an integer in [0, 2**63) in ASCII digits without a leading zero "
+        f"(e.g. 'generated-7', 'sbend-3')"
     )
