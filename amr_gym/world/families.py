@@ -285,7 +285,14 @@ def family_track(family: str, seed: int) -> Track:
     """The track ``"<family>-<seed>"``: the first valid draw of ``family`` for ``seed``.
 
     Raises:
-        ValueError: for an unknown family or a negative seed.
+        ValueError: for an unknown family or a seed that is not an integer >= 0.
+    """
+    return family_draw(family, seed)[0]
+
+
+def family_draw(family: str, seed: int) -> tuple[Track, Road, int]:
+    """:func:`family_track`, with the road it was built from and the attempt that gave it
+    (the sub-seed ``[seed, attempt, key]``).
     """
     if family not in FAMILY_SPECS:
         raise ValueError(f"unknown family {family!r}: expected one of {', '.join(FAMILY_SPECS)}")
@@ -299,15 +306,5 @@ def family_track(family: str, seed: int) -> Track:
             continue
         track = build(name, road)
         if not problems(track, road):
-            return track
+            return track, road, attempt
     raise RuntimeError(f"no valid draw of {name} in {MAX_ATTEMPTS} attempts")  # pragma: no cover
-
-
-def family_road(family: str, seed: int) -> tuple[Road, int]:
-    """The road behind :func:`family_track` and the attempt that gave it (for reports)."""
-    for attempt in range(MAX_ATTEMPTS):
-        rng = np.random.default_rng([int(seed), attempt, _KEYS[family]])
-        road = FAMILY_SPECS[family](rng)
-        if road is not None and not problems(build(f"{family}-{seed}", road), road):
-            return road, attempt
-    raise RuntimeError(f"no valid draw of {family}-{seed}")  # pragma: no cover

@@ -263,3 +263,44 @@ def exempt_radius(track: Track, angle: float) -> float:
     """
     reach = _reach(track)
     return reach / math.sin(angle) + reach
+
+
+#: |curvature| below which the followed line counts as straight, 1/m (for the statistics).
+STRAIGHT_KAPPA = 0.05
+
+
+def statistics(track: Track) -> dict[str, float]:
+    """Shape statistics of one lap of the followed line.
+
+    Returns:
+        ``length_m`` (the lap), ``max_abs_curvature`` (1/m), ``direction_changes`` (sign
+        changes of the curvature along the lap, straights of |curvature| below
+        :data:`STRAIGHT_KAPPA` skipped; on a loop, counted round), ``total_turning_rad``
+        (the integral of |curvature|), ``longest_straight_m`` and ``varying_share`` (the
+        share of the lap where the curvature takes three or more values within 0.5 m: a
+        clothoid or spiral, not a step between an arc and a straight).
+    """
+    line = track.reference
+    kappa = line.curvature
+    ds = np.append(line.seg_len, 0.0) if not line.closed else line.seg_len
+    signs = np.sign(kappa[np.abs(kappa) >= STRAIGHT_KAPPA])
+    changes = int(np.count_nonzero(np.diff(signs)))
+    if line.closed and len(signs) and signs[0] != signs[-1]:
+        changes += 1
+    straight = np.abs(kappa) < STRAIGHT_KAPPA
+    runs, run = [], 0.0
+    for is_straight, d in zip(straight, ds, strict=True):
+        run = run + d if is_straight else 0.0
+        runs.append(run)
+    half = max(1, round(0.25 / SAMPLE_SPACING_M))
+    padded = np.concatenate([kappa[-half:], kappa, kappa[:half]]) if line.closed else kappa
+    windows = np.lib.stride_tricks.sliding_window_view(padded, 2 * half + 1)
+    distinct = 1 + np.count_nonzero(np.diff(np.sort(windows, axis=1), axis=1) > 1e-9, axis=1)
+    return {
+        "length_m": float(track.lap_length),
+        "max_abs_curvature": float(np.max(np.abs(kappa))),
+        "direction_changes": float(changes),
+        "total_turning_rad": float(np.sum(np.abs(kappa) * ds)),
+        "longest_straight_m": float(max(runs)),
+        "varying_share": float(np.count_nonzero(distinct >= 3) / len(kappa)),
+    }
