@@ -23,6 +23,7 @@ COMMANDS: tuple[str, ...] = (
     "amr_gym.cli.paper_figures",
     "amr_gym.cli.record_video",
     "amr_gym.cli.calibrate",
+    "amr_gym.cli.tracks",
 )
 
 

@@ -6,13 +6,14 @@ per family): the same seed gives the same track in any process. A draw that brea
 validity rule (:func:`amr_gym.world.roads.problems`: closure, curvature bounds, the road
 overlapping itself) is discarded and the next ``attempt`` is drawn, so a seed always names
 one valid track. Curvatures below are those of the followed (right-hand limit) line,
-positive turning left; left turns are capped at :func:`~amr_gym.world.roads.left_turn_limit`
-(0.5 1/m), right turns at :data:`~amr_gym.world.roads.KAPPA_MAX` (0.75 1/m).
+positive turning left. Right turns are bounded by :data:`~amr_gym.world.roads.KAPPA_MAX`
+(0.75 1/m); on a left turn the followed line is the outer one, and a left turn's range is
+scaled down to end at :func:`~amr_gym.world.roads.left_turn_limit` (0.5 1/m).
 
 - ``sbend``: a loop of 3-5 corners one way with 1-3 S-bends (a counter-turn and back)
   or chicanes (a, -2a, a): left and right turns in every lap.
 - ``hairpin``: a left and a right hairpin in a row (150-180 deg at 0.55-0.75 1/m, the
-  left one capped), closed by three gentler corners.
+  left one's range scaled to its limit), closed by three gentler corners.
 - ``straights``: a polygon of 4-9 m straights and sharp corners (0.5-0.75 1/m) entered
   with no transition curve.
 - ``clothoid``: corners whose radius varies all the way through (clothoid in, a spiral
@@ -63,9 +64,11 @@ _DEG = math.pi / 180.0
 
 
 def _kappa(rng: np.random.Generator, lo: float, hi: float, sign: float) -> float:
-    """A followed-line curvature magnitude in [lo, hi], capped for left turns."""
+    """A followed-line curvature magnitude uniform in [lo, hi]; for a left turn the range
+    is scaled down to end at :func:`~amr_gym.world.roads.left_turn_limit` if it passes it.
+    """
     k = rng.uniform(lo, hi)
-    return min(k, left_turn_limit()) if sign > 0 else k
+    return k * min(1.0, left_turn_limit() / hi) if sign > 0 else k
 
 
 def _corner(rng, angle, lo, hi, clothoid_max=0.0) -> list[Piece]:
