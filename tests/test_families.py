@@ -189,7 +189,7 @@ def test_families_differ_measurably():
 
 
 def test_pro_tracks_fit_the_floor_and_start_before_the_zebra():
-    for seed in range(20):
+    for seed in range(100):  # 67 and 94 cross on the lap's last piece
         track = make_track(f"pro-{seed}")
         lines = np.vstack([track.left_line.xy, track.reference.xy])
         assert np.all(np.ptp(lines, axis=0) + track.line_width <= np.array(PRO_FLOOR_M))

@@ -11,7 +11,7 @@ positive turning left. Right turns are bounded by :data:`~amr_gym.world.roads.KA
 scaled down to end at :func:`~amr_gym.world.roads.left_turn_limit` (0.5 1/m).
 
 - ``sbend``: a loop of 3-5 corners one way with 1-3 S-bends (a counter-turn and back)
-  or chicanes (a, -2a, a): left and right turns in every lap.
+  or chicanes (-a/2, a, -a/2 within a few metres): left and right turns in every lap.
 - ``hairpin``: a left and a right hairpin in a row (150-180 deg at 0.55-0.75 1/m, the
   left one's range scaled to its limit), closed by three gentler corners.
 - ``straights``: a polygon of 4-9 m straights and sharp corners (0.5-0.75 1/m) entered
@@ -84,14 +84,14 @@ def _split(rng, total: float, n: int, floor: float) -> np.ndarray:
 
 
 def _loop(rng, turns: list[list[Piece]], straight: tuple[float, float]) -> Road | None:
-    """A loop: a straight before each turn (lengths uniform in ``straight``), closed by
-    lengthening two of them.
+    """A loop: a straight before each turn (lengths uniform in ``straight``, the first
+    one 1 m longer: the robot starts 0.2 m into it), closed by lengthening two of them.
     """
     pieces: list[Piece] = []
     straights = []
     for t in turns:
         straights.append(len(pieces))
-        pieces.append((rng.uniform(*straight), 0.0))
+        pieces.append((rng.uniform(*straight) + (0.0 if pieces else 1.0), 0.0))
         pieces += t
     closed = close_loop(pieces, straights, Pose(0.0, 0.0, 0.0), _MAX_CLOSURE_M)
     if closed is None:
@@ -123,7 +123,7 @@ def sbend(rng: np.random.Generator) -> Road | None:
 
 
 def hairpin(rng: np.random.Generator) -> Road | None:
-    """A left and a right hairpin in a row (a zigzag), closed by two to three corners."""
+    """A left and a right hairpin in a row (a zigzag), closed by three corners."""
     d = _direction(rng)
     h1, h2 = rng.uniform(150, 180, size=2) * _DEG
     turns = [_corner(rng, d * h1, 0.55, 0.75, 0.3), _corner(rng, -d * h2, 0.55, 0.75, 0.3)]
@@ -241,7 +241,12 @@ def pro(rng: np.random.Generator) -> Road | None:
     lines = np.vstack([track.left_line.xy, track.reference.xy])
     if np.any(np.ptp(lines, axis=0) + LINE_WIDTH_M > np.array(PRO_FLOOR_M)):
         return None
-    start_s = track.reference.wrap_s(road.zebra_s - 1.0)
+    # The crossing is on the first or the last piece, a straight: there arc lengths on the
+    # centre and the followed line differ by a constant (0, or the difference of lengths).
+    at = road.zebra_s
+    if at > road.pieces[0][0]:
+        at += track.reference.length - track.centre.length
+    start_s = track.reference.wrap_s(at - 1.0)
     return Road(road.pieces, True, road.start, road.crossing, road.zebra_s, start_s)
 
 
