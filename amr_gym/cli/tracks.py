@@ -154,13 +154,14 @@ def plot_samples(path: Path, per_family: int = 4) -> None:
                 ax.plot(*xy.T, color=style, lw=0.8)
             ax.plot(*track.centre.xy.T, color="0.8", lw=0.5, ls=(0, (3, 3)))
             start = track.start_pose()
-            ax.plot(start.x, start.y, "k>", ms=5)
+            tip = (start.x + 2.0 * math.cos(start.theta), start.y + 2.0 * math.sin(start.theta))
+            ax.annotate("", xy=tip, xytext=(start.x, start.y), arrowprops={"arrowstyle": "-|>"})
             ax.set_aspect("equal")
             ax.set_xticks([])
             ax.set_yticks([])
             ax.set_title(f"{track.name}: {track.length:.0f} m", fontsize=8)
-    fig.suptitle("Track families (red: the followed line; arrow: the start)")
-    fig.tight_layout()
+    fig.suptitle("Track families (red: the followed line; arrow: the start, 2 m)")
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.98))
     _save(fig, path)
 
 
