@@ -256,3 +256,16 @@ def test_family_tracks_run_in_the_env_with_the_lead(family):
         if terminated or truncated:
             break
     assert info["s_m"] >= 0.0 and info["total_progress"] > 0.0
+
+
+def test_tracks_command_writes_the_report(tmp_path, capsys):
+    from amr_gym.cli import main
+
+    args = ["--seeds", "2", "--samples", "1", "--controller-seeds", "0", "--out", str(tmp_path)]
+    assert main(["tracks", *args]) == 0
+    text = (tmp_path / "README.md").read_text()
+    for family in FAMILIES:
+        assert text.count(f"| `{family}` |") == 1  # the statistics (no laps asked for)
+    for png in ("samples.png", "curvature.png"):
+        assert (tmp_path / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not list(tmp_path.glob(".*.tmp"))  # no temp file left behind

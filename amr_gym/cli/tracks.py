@@ -43,6 +43,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--seeds", type=_positive, default=200, help="seeds per family (default: 200)"
     )
     parser.add_argument(
+        "--samples", type=_positive, default=4, help="tracks per family in samples.png"
+    )
+    parser.add_argument(
         "--controller-seeds",
         type=_non_negative,
         default=10,
@@ -144,7 +147,10 @@ def plot_samples(path: Path, per_family: int = 4) -> None:
     from amr_gym.world.tracks import FAMILIES, make_track
 
     fig, axes = plt.subplots(
-        len(FAMILIES), per_family, figsize=(3.0 * per_family, 2.6 * len(FAMILIES))
+        len(FAMILIES),
+        per_family,
+        figsize=(3.0 * per_family, 2.6 * len(FAMILIES)),
+        squeeze=False,
     )
     for row, family in zip(axes, FAMILIES, strict=True):
         for seed, ax in enumerate(row):
@@ -299,7 +305,7 @@ def run(args: argparse.Namespace) -> int:
     ref_ms = reference_ms(min(args.seeds, 50))
     names = [f"{f}-{s}" for f in FAMILIES for s in range(args.controller_seeds)]
     laps = drive(names) if names else {}
-    plot_samples(args.out / "samples.png")
+    plot_samples(args.out / "samples.png", args.samples)
     plot_curvature(args.out / "curvature.png", sampled)
     text = report(sampled, ref_ms, laps)
     path = args.out / "README.md"
