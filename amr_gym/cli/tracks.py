@@ -234,7 +234,7 @@ def report(sampled: dict[str, dict], ref_ms: float, laps: dict[str, dict]) -> st
         "## Bounds every track meets",
         "",
         f"- |curvature| of the followed (right-hand) line <= {roads.KAPPA_MAX} 1/m. The",
-        "  camera alone would allow 1.66 1/m (the line leaves the far edge of the footprint,",
+        "  camera alone would allow 1.67 1/m (the line leaves the far edge of the footprint,",
         "  0.473 m ahead and 0.256 m to the side, on a 0.60 m radius); holding a curve takes",
         "  `curvature_voltage` = 0.308 V per 1/m (0.23 V at the bound, 7 % of the 3.5 V",
         "  range), which at the paper's DC loop gain K_P = 0.0015 V/px (P and lead alike)",

@@ -16,7 +16,7 @@ The bounds (why they are what they are):
   at the floor from 0.107 m to 0.473 m ahead of the axle, 0.51 m wide at the far edge
   (``CameraParameters().footprint``). A robot exactly on a circle of radius R sees the
   line leave the image's side at the far edge when ``R - sqrt(R^2 - 0.473^2)`` reaches
-  the half width less the line's half width (0.231 m): R = 0.60 m, 1.66 1/m. That is what
+  the half width less the line's half width (0.231 m): R = 0.60 m, 1.67 1/m. That is what
   the robot could follow with a perfect controller. The paper's controllers (the P and
   the lead) share the DC gain K_P = 0.0015 V/px; holding a curve of curvature k takes
   ``dV = k b (V_nominal - dead_zone) / 2`` (``RobotParameters.curvature_voltage``,
