@@ -25,6 +25,7 @@ COMMANDS: tuple[str, ...] = (
     "amr_gym.cli.calibrate",
     "amr_gym.cli.conditions",
     "amr_gym.cli.calibrate_dynamic",
+    "amr_gym.cli.tracks",
 )
 
 
