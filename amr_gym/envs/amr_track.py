@@ -14,6 +14,7 @@ from amr_gym.plants import PLANTS as _PLANT_SPECS
 from amr_gym.plants import RobotParameters, make_plant, plant_spec
 from amr_gym.plants.kinematic import DEFAULT_SUBSTEPS
 from amr_gym.world.camera import METHODS, CameraParameters
+from amr_gym.world.disturbances import DisturbanceParameters, resolve_disturbances
 from amr_gym.world.track import LapCounter, Track
 from amr_gym.world.tracks import make_track
 
@@ -121,6 +122,19 @@ class AMRTrackEnv(gym.Env):
     | ``camera``             | defaults        | :class:`CameraParameters` (kinematic)        |
     | ``centroid_method``    | ``"fast"``      | ``"fast"``, ``"raster"``, ``"threshold"``    |
     | ``physics_substeps``   | ``10``          | integrator sub-steps per 0.05 s (kinematic)  |
+    | ``disturbances``       | ``None``        | floor disturbances: a preset name or params  |
+
+    ``disturbances`` (kinematic, opt-in): ``None`` (the nominal floor), a name of
+    :data:`~amr_gym.world.disturbances.DISTURBANCE_PRESETS` (``"none"``, ``"mild"``,
+    ``"paper"``, ``"strong"``) or a
+    :class:`~amr_gym.world.disturbances.DisturbanceParameters`: shadows, bright floor
+    flaws, worn paint, illumination and pixel noise, drawn at every ``reset`` from a
+    generator spawned from ``np_random`` and described in reset's
+    ``info["disturbances"]`` (with the ``seed`` that
+    :meth:`~amr_gym.world.disturbances.DisturbanceParameters.from_seed` recreates it from).
+    They appear in the image observation, the raster and threshold centroids and
+    ``render()``; the fast centroid does not see them, so disturbances that change the
+    image need ``centroid_method="raster"`` (or ``"threshold"``), else ``ValueError``.
 
     ## Version History
     - v0 (amr-gym 0.1): the calibrated kinematic plant is the default: differential
@@ -149,6 +163,7 @@ class AMRTrackEnv(gym.Env):
         camera: CameraParameters | None = None,
         centroid_method: str = "fast",
         physics_substeps: int = DEFAULT_SUBSTEPS,
+        disturbances: str | DisturbanceParameters | None = None,
     ) -> None:
         spec = plant_spec(plant)
         if obs_mode not in OBS_MODES:
@@ -210,7 +225,32 @@ class AMRTrackEnv(gym.Env):
         #: Arc length of one step at the nominal speed: the unit of the progress term.
         self._nominal_step_length = self.robot.nominal_speed * paper.TS
         self._renderer = None
+        self._init_disturbances(disturbances, spec.camera, centroid_method)
         self._reset_state()
+
+    def _init_disturbances(self, disturbances, has_camera: bool, centroid_method: str) -> None:
+        """Validate ``disturbances`` (see the class docstring) and keep its parameters."""
+        self.disturbances = resolve_disturbances(disturbances)
+        self._floor = None  # the floor drawn at the last reset
+        if self.disturbances is None:
+            return
+        if not has_camera:
+            raise ValueError(
+                f"disturbances need a plant with a camera, got plant={self.plant_name!r}"
+            )
+        if self.disturbances.active and centroid_method == "fast":
+            raise ValueError(
+                "disturbances are on but centroid_method='fast' does not see them (it takes "
+                "polygon moments of the painted line): use centroid_method='raster' (or "
+                "'threshold')"
+            )
+
+    def _draw_floor(self) -> None:
+        """Draw this episode's floor from a generator spawned from ``np_random`` (the
+        env's own draws stay the same) and give it to the plant.
+        """
+        self._floor = self.disturbances.draw(self.np_random.spawn(1)[0], self.track)
+        self.sim.set_floor(self._floor)
 
     def _reset_state(self) -> None:
         self.time = 0.0
@@ -221,6 +261,8 @@ class AMRTrackEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Start a new episode; see the class docstring for the starting state."""
         super().reset(seed=seed)
+        if self.disturbances is not None:
+            self._draw_floor()
         offset = 0.0
         if self.start_offset_px > 0.0:
             offset = float(self.np_random.uniform(-self.start_offset_px, self.start_offset_px))
@@ -233,6 +275,8 @@ class AMRTrackEnv(gym.Env):
         obs, info = self._observe(
             local, 0.0, terms, bool(self.sim.line_visible), self.sim.centroid_px
         )
+        if self._floor is not None:
+            info["disturbances"] = self._floor.describe()
         return obs, info
 
     def step(self, action):
@@ -324,6 +368,7 @@ class AMRTrackEnv(gym.Env):
             footprint=sim.camera.footprint_world(sim.pose),
             camera_image=sim.image(),
             camera_centroid=sim.measurement,
+            floor=self._floor,
         )
 
 

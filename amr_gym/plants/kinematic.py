@@ -171,7 +171,24 @@ class KinematicRobot:
         self.drive = DifferentialDrive(self.robot, ts, substeps)
         self.centroid_method = centroid_method
         self.ts = ts
+        self._frame_index = 0
         self.reset()
+
+    def set_floor(self, floor) -> None:
+        """The floor's disturbances (a
+        :class:`~amr_gym.world.disturbances.FloorDisturbances`, or None: the nominal floor)
+        from the next :meth:`reset` on; see :meth:`TrackCamera.set_floor`.
+
+        Raises:
+            ValueError: a floor that changes the image with ``centroid_method="fast"``,
+                which does not see it.
+        """
+        if floor is not None and not floor.empty and self.centroid_method == "fast":
+            raise ValueError(
+                "the fast centroid does not see floor disturbances: use "
+                "centroid_method='raster' or 'threshold'"
+            )
+        self.camera.set_floor(floor)
 
     def reset(self, offset_px: float = 0.0) -> None:
         """Start at the track's start line heading along it, wheels at the nominal speed,
@@ -181,6 +198,7 @@ class KinematicRobot:
         lateral = offset_px * self.robot.metres_per_pixel
         self.drive.reset(self.track.start_pose(lateral))
         self.local = self.track.local_coordinates(self.drive.pose, near_s=self.track.start_s)
+        self._frame_index = 0
         frame = self._frame()
         self._frames: deque = deque(
             [frame] * (self.robot.latency_frames + 1), maxlen=self.robot.latency_frames + 1
@@ -192,10 +210,11 @@ class KinematicRobot:
         self.local = self.track.local_coordinates(self.drive.pose, near_s=self.local.s)
         self._frames.append(self._frame())
 
-    def _frame(self) -> tuple[Pose, float, float, LineMeasurement]:
-        pose, local = self.drive.pose, self.local
-        m = self.camera.measure(pose, local.s, local.lateral, self.centroid_method)
-        return pose, local.s, local.lateral, m
+    def _frame(self) -> tuple[Pose, float, float, LineMeasurement, int]:
+        pose, local, index = self.drive.pose, self.local, self._frame_index
+        self._frame_index = index + 1
+        m = self.camera.measure(pose, local.s, local.lateral, self.centroid_method, index)
+        return pose, local.s, local.lateral, m, index
 
     @property
     def pose(self) -> Pose:
@@ -224,4 +243,5 @@ class KinematicRobot:
 
     def image(self, size: tuple[int, int] | None = None):
         """The camera image (grayscale uint8) of the frame the controller gets."""
-        return self.camera.image(self._frames[0][0], size)
+        frame = self._frames[0]
+        return self.camera.image(frame[0], size, frame[4])

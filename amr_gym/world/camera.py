@@ -41,6 +41,12 @@ of mass of every bright pixel: with it the zebra crossing and the crossing lines
 centroid away (a disturbance the real robot may have seen; an experiment, not the
 default).
 
+Disturbances (:mod:`amr_gym.world.disturbances`, opt-in): :meth:`TrackCamera.set_floor`
+puts shadows, bright flaws, worn paint, illumination and pixel noise on the floor; the
+raster and threshold centroids and the image see them (:mod:`amr_gym.world.floor`), the fast
+centroid does not (it stays the polygon moments of the painted line). Without a floor, or
+with an empty one, every path is unchanged bit for bit.
+
 This module imports no gymnasium.
 """
 
@@ -249,6 +255,28 @@ class TrackCamera:
             self.footprint_radius,
         )
         self.markings = MarkingIndex(track.markings())
+        self._floor = None  # a FloorView once a disturbed floor is set (set_floor)
+
+    def set_floor(self, floor) -> None:
+        """The floor's disturbances from now on (a
+        :class:`~amr_gym.world.disturbances.FloorDisturbances`), or None for the nominal
+        floor; an empty floor is the nominal one (every path unchanged, bit for bit).
+
+        The raster and threshold centroids and the image see the floor
+        (:mod:`amr_gym.world.floor`); the fast centroid does not (polygon moments of the
+        painted line only).
+        """
+        if floor is None or floor.empty:
+            self._floor = None
+            return
+        from amr_gym.world.floor import FloorView  # imports this module
+
+        self._floor = FloorView(self, floor)
+
+    @property
+    def floor(self):
+        """The floor's disturbances in effect (None: the nominal floor)."""
+        return None if self._floor is None else self._floor.floor
 
     # ----------------------------------------------------------------------------------
     # geometry
@@ -329,7 +357,7 @@ class TrackCamera:
     # ----------------------------------------------------------------------------------
     # the centroid
     def measure(
-        self, pose: Pose, s: float, lateral: float = 0.0, method: str = "fast"
+        self, pose: Pose, s: float, lateral: float = 0.0, method: str = "fast", frame: int = 0
     ) -> LineMeasurement:
         """The line's centroid in the frame taken at ``pose``.
 
@@ -342,6 +370,8 @@ class TrackCamera:
             method: ``"fast"`` (exact polygon moments), ``"raster"`` (draw, threshold,
                 ``cv2.moments``) or ``"threshold"`` (every bright pixel of the full camera
                 image, zebra and other lines included).
+            frame: index of the frame in the episode: picks the pixel noise of a
+                disturbed floor (:meth:`set_floor`); no effect otherwise.
 
         On an open road the followed line continues straight for
         :data:`OPEN_END_EXTENSION_M` past both ends (the camera image shows the paint as
@@ -353,9 +383,13 @@ class TrackCamera:
         if method == "fast":
             area, cu, cv = self._fast(pose, s, lateral)
         elif method == "raster":
-            area, cu, cv = self._raster(pose, s, lateral)
+            if self._floor is None:
+                area, cu, cv = self._raster(pose, s, lateral)
+            else:
+                area, cu, cv = self._floor.raster(pose, s, frame)
         elif method == "threshold":
-            _, binary = cv2.threshold(self.image(pose), THRESHOLD_GRAY, 1, cv2.THRESH_BINARY)
+            image = self.image(pose, frame=frame)
+            _, binary = cv2.threshold(image, THRESHOLD_GRAY, 1, cv2.THRESH_BINARY)
             area, cu, cv = binary_moments(binary)
         else:
             raise ValueError(f"unknown method {method!r}: expected one of {', '.join(METHODS)}")
@@ -427,13 +461,16 @@ class TrackCamera:
         """The painted polygons near the footprint (:meth:`MarkingIndex.near`)."""
         return self.markings.near(self.footprint_world(pose))
 
-    def image(self, pose: Pose, size: tuple[int, int] | None = None) -> np.ndarray:
-        """The grayscale camera image (height, width) uint8 of every marking in view.
+    def image(self, pose: Pose, size: tuple[int, int] | None = None, frame: int = 0) -> np.ndarray:
+        """The grayscale camera image (height, width) uint8 of every marking in view, on
+        the floor of :meth:`set_floor`.
 
         Args:
             pose: the robot's pose.
             size: (width, height) of the returned image; the camera's own by default.
                 Drawn directly at that size (the projection is scaled), anti-aliased.
+            frame: index of the frame in the episode (the pixel noise of a disturbed
+                floor; its standard deviation is per pixel of the drawn size).
         """
         width, height = size or (self.params.width_px, self.params.height_px)
         scale = np.array([width / self.params.width_px, height / self.params.height_px])
@@ -445,4 +482,6 @@ class TrackCamera:
             poly = clip_half_plane(poly, *front)
             if len(poly) >= 3:
                 fill_polygon(gray, apply_homography(hom, poly) * scale, PAINT_GRAY, antialias=True)
+        if self._floor is not None:
+            return self._floor.image_overlay(gray, pose, hom, tuple(scale), frame)
         return gray

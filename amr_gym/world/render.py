@@ -48,6 +48,8 @@ class TopDownRenderer:
         self.height = int(math.ceil((hi[1] - lo[1]) * self.scale))
         self.width = width
         self.robot_size = robot_size
+        self.track = track
+        self._floor_background: tuple[object, np.ndarray] | None = None
         self.background = np.full((self.height, width, 3), _FLOOR, dtype=np.uint8)
         for marking in track.markings():
             cv2.fillPoly(
@@ -55,6 +57,32 @@ class TopDownRenderer:
             )
         ref = self.to_pixels(track.reference.xy)
         cv2.polylines(self.background, [ref], track.closed, _REFERENCE, 1, cv2.LINE_AA)
+
+    def floor_background(self, floor) -> np.ndarray:
+        """A copy of the map with ``floor``'s disturbances: the paint gaps in the floor's
+        colour, the flaws brightened by their offset, the shadows darkened by their gain
+        (the light level and gradient are not shown). Cached for the last floor.
+        """
+        cached = self._floor_background
+        if cached is None or cached[0] is not floor:
+            from amr_gym.world.floor import gap_polygons
+
+            image = self.background.astype(np.float32)
+            for poly in gap_polygons(self.track, floor):
+                if len(poly) >= 3:
+                    cv2.fillPoly(image, [self.to_pixels(poly)], _FLOOR)
+            for patch in floor.flaws:
+                mask = self._mask(patch.polygon)
+                image[mask] = np.minimum(image[mask] + patch.offset, 255.0)
+            for patch in floor.shadows:
+                image[self._mask(patch.polygon)] *= patch.gain
+            self._floor_background = (floor, np.clip(image, 0, 255).astype(np.uint8))
+        return self._floor_background[1].copy()
+
+    def _mask(self, polygon: np.ndarray) -> np.ndarray:
+        mask = np.zeros(self.background.shape[:2], np.uint8)
+        cv2.fillPoly(mask, [self.to_pixels(polygon)], 1, lineType=cv2.LINE_8)
+        return mask.astype(bool)
 
     def to_pixels(self, xy: np.ndarray) -> np.ndarray:
         """World coordinates (…, 2) in metres to integer image coordinates (y down)."""
@@ -72,6 +100,7 @@ class TopDownRenderer:
         footprint: np.ndarray | None = None,
         camera_image: np.ndarray | None = None,
         camera_centroid=None,
+        floor=None,
     ) -> np.ndarray:
         """A frame: the robot at ``pose``, its ``trail`` of (x, y) points, and an inset plot
         of the recent ``centroids`` (pixels) against the reference.
@@ -85,8 +114,10 @@ class TopDownRenderer:
                 below the map with this image (the reference column and, if given, the
                 measured centroid marked) and the centroid history.
             camera_centroid: a :class:`~amr_gym.world.camera.LineMeasurement` to mark on it.
+            floor: the episode's :class:`~amr_gym.world.disturbances.FloorDisturbances`,
+                drawn on the map (:meth:`floor_background`).
         """
-        frame = self.background.copy()
+        frame = self.background.copy() if floor is None else self.floor_background(floor)
         if len(trail) > 1:
             cv2.polylines(frame, [self.to_pixels(np.asarray(trail))], False, _TRAIL, 2, cv2.LINE_AA)
         if footprint is not None:
