@@ -61,10 +61,9 @@ _PASS = THRESHOLD_GRAY + 0.5
 def line_piece(line: SampledLine, reference, a: float, b: float, cut_a: bool, cut_b: bool):
     """``line`` (a :class:`SampledLine` along ``reference``) from arc length ``a`` to
     ``b`` as a world polygon, cut on the reference line's normal at ``a`` and at ``b``
-    (where asked; else it ends at the sample beyond).
+    (where asked; else it ends at the sample at or beyond, as :meth:`SampledLine.polygon`).
     """
-    ds = line.ds
-    poly = line.polygon(a, ds, b - a + ds)
+    poly = line.polygon(a, 0.0, b - a)  # from the sample at or before a to the one after b
     for s, sign, cut in ((a, 1.0, cut_a), (b, -1.0, cut_b)):
         if cut and len(poly) >= 3:
             x, y, h, _ = reference.sample(s)
@@ -101,6 +100,8 @@ class FloorView:
         boxes = [np.r_[q.min(axis=0), q.max(axis=0)] for q in self._polygons + self.gap_polygons]
         self._boxes = np.array(boxes).reshape(-1, 4)
         self._plane = floor.illumination_plane()
+        self._camera_inverse = np.linalg.inv(camera.homography).tolist()  # pixels -> robot
+        self._grids: dict[int, np.ndarray] = {}
         self._uniform_light = floor.gradient == (0.0, 0.0)
         self._noise = None
         if floor.noise_std > 0.0:
@@ -118,12 +119,16 @@ class FloorView:
         self._bright_floor = light * FLOOR_GRAY + noise > _PASS
 
     # ----------------------------------------------------------------------------------
-    def _near(self, pose) -> tuple[list, list, list]:
-        """The shadows, flaws and gap polygons whose bounding boxes meet the footprint's."""
-        fp = self.camera.footprint_world(pose)
-        lo, hi = fp.min(axis=0), fp.max(axis=0)
+    def _near(self, pose, corners=None) -> tuple[list, list, list]:
+        """The shadows, flaws and gap polygons whose bounding boxes meet the footprint's
+        (``corners``: the footprint's world corners, from :meth:`TrackCamera.view`).
+        """
+        if corners is None:
+            corners = self.camera.view(pose)[0]
+        xs, ys = [c[0] for c in corners], [c[1] for c in corners]
         b = self._boxes
-        hit = (b[:, 0] <= hi[0]) & (b[:, 2] >= lo[0]) & (b[:, 1] <= hi[1]) & (b[:, 3] >= lo[1])
+        hit = (b[:, 0] <= max(xs)) & (b[:, 2] >= min(xs)) & (b[:, 1] <= max(ys))
+        hit &= b[:, 3] >= min(ys)
         shadows, flaws, gaps = [], [], []
         n = len(self._patches)
         for k in np.flatnonzero(hit).tolist():
@@ -155,7 +160,7 @@ class FloorView:
             offset = _coverage((h, w), to_crop, polys, values, 0)
             if offset is not None:
                 base = cv2.add(base, offset)  # saturates at 255
-        factor = self._light(to_crop, h, w)  # the light, times each shadow's gain
+        factor = self._light(pose, origin, scale, h, w)  # the light, times each shadow's gain
         for k in shadows:
             poly = clip_half_plane(self._polygons[k], *front)
             value = int(round(255.0 * self._patches[k].gain))
@@ -168,28 +173,47 @@ class FloorView:
             gray += self._noise_crop(frame, x0, y0, h, w)
         return gray
 
-    def _light(self, to_crop: np.ndarray, h: int, w: int):
-        """The illumination at the crop's pixel centres (a float32 scalar if uniform)."""
+    def _light(self, pose, origin, scale, h: int, w: int):
+        """The illumination at the pixel centres of a crop (as in :meth:`compose`), a
+        float32 scalar if uniform.
+
+        With ``(x w, y w, w)`` the world point of crop pixel ``(u, v, 1)``, the light
+        ``p x + q y + r`` is ``(a u + b v + c) / (d u + e v + f)``; the camera has no roll,
+        so ``d = 0`` and each row is linear in ``u``: one (h, 2) x (2, w) product.
+        """
         if self._uniform_light:
             return np.float32(self.floor.illumination)
-        back = np.linalg.inv(to_crop)  # crop pixel (u, v, 1) -> world (x w, y w, w)
-        a, b, c = np.array(self._plane) @ back
-        d, e, f = back[2]
-        u = np.arange(w) + 0.5
-        v = np.arange(h) + 0.5
-        if d == 0.0:  # no roll: the depth depends on the row only (always, for this camera)
-            # light = (a u + b v + c) / (e v + f): per row, linear in u; one small product.
-            den = e * v + f
-            rows = np.column_stack([a / den, (b * v + c) / den]).astype(np.float32)
-            light = rows @ np.vstack([u, np.ones(w)]).astype(np.float32)
+        p, q, r = self._plane
+        ct, st = math.cos(pose.theta), math.sin(pose.theta)
+        # The light as a plane in the robot frame, then in camera pixels, then in the crop.
+        robot = (p * ct + q * st, q * ct - p * st, p * pose.x + q * pose.y + r)
+        sx, sy, x0, y0 = scale[0], scale[1], origin[0], origin[1]
+        num = [sum(robot[i] * self._camera_inverse[i][j] for i in range(3)) for j in range(3)]
+        den = self._camera_inverse[2]
+        a, b, c = num[0] / sx, num[1] / sy, num[0] * x0 / sx + num[1] * y0 / sy + num[2]
+        d, e, f = den[0] / sx, den[1] / sy, den[0] * x0 / sx + den[1] * y0 / sy + den[2]
+        if d != 0.0:  # a camera with roll (not this one): the general ratio
+            u, v = np.arange(w) + 0.5, (np.arange(h) + 0.5)[:, None]
+            light = ((a * u + b * v + c) / (d * u + e * v + f)).astype(np.float32)
         else:
-            light = ((a * u + (b * v + c)[:, None]) / (d * u + (e * v + f)[:, None])).astype(
-                np.float32
-            )
-        corners = light[[0, 0, -1, -1], [0, -1, 0, -1]]  # the extremes (monotone in u, v)
-        if corners.min() < MIN_ILLUMINATION:
+            ones_v = self._grid(h)  # rows [1, v]
+            rows = (ones_v @ np.array([[a, c], [0.0, b]])) / (ones_v @ np.array([f, e]))[:, None]
+            light = rows.astype(np.float32) @ self._grid(w).T.astype(np.float32)[::-1]
+        extremes = [
+            (a * u + b * v + c) / (d * u + e * v + f)
+            for u in (0.5, w - 0.5)
+            for v in (0.5, h - 0.5)
+        ]  # the light is monotone in u and in v: its extremes are at the corners
+        if min(extremes) < MIN_ILLUMINATION:
             np.maximum(light, np.float32(MIN_ILLUMINATION), out=light)
         return light
+
+    def _grid(self, n: int) -> np.ndarray:
+        """``[[1, 0.5], [1, 1.5], ..., [1, n - 0.5]]`` (cached per ``n``)."""
+        grid = self._grids.get(n)
+        if grid is None:
+            grid = self._grids[n] = np.column_stack([np.ones(n), np.arange(n) + 0.5])
+        return grid
 
     def _noise_crop(self, frame: int, x0: int, y0: int, h: int, w: int) -> np.ndarray:
         oy, ox = self._offsets[(frame // NOISE_FIELDS) % NOISE_OFFSETS]
@@ -224,38 +248,48 @@ class FloorView:
         corners, planes, hom = cam.view(pose)
         lo, hi = cam.arc_window(pose, s, corners)
         bottom = planes[_BOTTOM_EDGE]
-        window = clip_half_plane(self.window.polygon(s, s - lo, hi - s), *bottom)
-        if len(window) < 3:
+        near = self._near(pose, corners)
+        # Bright pixels off the paint (a flaw near, or a floor that can pass): the crop
+        # covers the segmentation window, and only its pixels count. Else the paint is
+        # all there is, and the crop is the line's, as on the nominal floor.
+        segment = bool(near[1]) or self._bright_floor
+        outline = (self.window if segment else cam.line).polygon(s, s - lo, hi - s)
+        outline = clip_half_plane(outline, *bottom)
+        if len(outline) < 3:
             return 0.0, math.nan, math.nan
-        uv_window = apply_homography(hom, window)
+        uv_outline = apply_homography(hom, outline)
         w, h, pad = cam.params.width_px, cam.params.height_px, _RASTER_PAD
-        x0 = min(max(int(math.floor(uv_window[:, 0].min())) - 1, -pad), w)
-        x1 = min(max(int(math.ceil(uv_window[:, 0].max())) + 1, 0), w + pad)
-        y0 = min(max(int(math.floor(uv_window[:, 1].min())) - 1, -pad), h)
-        y1 = min(max(int(math.ceil(uv_window[:, 1].max())) + 1, 0), h + pad)
+        x0 = min(max(int(math.floor(uv_outline[:, 0].min())) - 1, -pad), w)
+        x1 = min(max(int(math.ceil(uv_outline[:, 0].max())) + 1, 0), w + pad)
+        y0 = min(max(int(math.floor(uv_outline[:, 1].min())) - 1, -pad), h)
+        y1 = min(max(int(math.ceil(uv_outline[:, 1].max())) + 1, 0), h + pad)
         if x1 <= max(x0, 0) or y1 <= max(y0, 0):
             return 0.0, math.nan, math.nan
         k = RASTER_SUPERSAMPLE
         canvas = np.full(((y1 - y0) * k, (x1 - x0) * k), FLOOR_GRAY, np.uint8)
-        for a, b, cut_a, cut_b in self._paint_pieces(lo, hi):
-            poly = line_piece(cam.line, cam.track.reference, a, b, cut_a, cut_b)
-            poly = clip_half_plane(poly, *bottom)
+        pieces = self._paint_pieces(lo, hi)
+        if not segment and pieces == [(lo, hi, False, False)]:
+            polys = [outline]  # no gap in view: the paint is the outline
+        else:
+            polys = [
+                clip_half_plane(line_piece(cam.line, cam.track.reference, *piece), *bottom)
+                for piece in pieces
+            ]
+        for poly in polys:
             if len(poly) >= 3:
                 uv = (apply_homography(hom, poly) - (x0, y0)) * k
-                fill_polygon(canvas, uv, PAINT_GRAY, erase_outline=True, background=FLOOR_GRAY)
+                _fill(canvas, uv, PAINT_GRAY, FLOOR_GRAY)
         if k > 1:
             canvas = cv2.resize(canvas, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA)
         cx0, cy0 = max(x0, 0), max(y0, 0)
         base = canvas[cy0 - y0 : min(y1, h) - y0, cx0 - x0 : min(x1, w) - x0]
         if base.size == 0:  # the window lies just outside the image
             return 0.0, math.nan, math.nan
-        near = self._near(pose)
         gray = self.compose(base, pose, hom, (cx0, cy0), (1.0, 1.0), frame, near)
         binary = (gray > _PASS).view(np.uint8)
-        if near[1] or self._bright_floor:
-            # Bright pixels off the paint exist: keep those of the segmentation window.
+        if segment:
             mask = np.zeros(base.shape, np.uint8)
-            fill_polygon(mask, uv_window - (cx0, cy0), 1, erase_outline=True, background=0)
+            _fill(mask, uv_outline - (cx0, cy0), 1, 0)
             binary &= mask
         area, cu, cv = _moments(binary)
         return area, cu + cx0, cv + cy0
@@ -274,6 +308,21 @@ class FloorView:
         return pieces
 
 
+def _fill(canvas: np.ndarray, uv: np.ndarray, value: int, background: int) -> None:
+    """:func:`~amr_gym.world.polygons.fill_polygon` with ``erase_outline``, without its
+    guard-band clipping when every vertex lies inside the band already (then the same
+    pixels; the common case here, a few calls a frame cheaper).
+    """
+    h, w = canvas.shape
+    lo, hi = uv.min(axis=0), uv.max(axis=0)
+    if lo[0] < -w or lo[1] < -h or hi[0] > 2 * w or hi[1] > 2 * h:
+        fill_polygon(canvas, uv, value, erase_outline=True, background=background)
+        return
+    pts = np.round((uv - 0.5) * 256.0).astype(np.int32)
+    cv2.fillPoly(canvas, [pts], int(value), cv2.LINE_8, 8)
+    cv2.polylines(canvas, [pts], True, int(background), 1, cv2.LINE_8, 8)
+
+
 def _coverage(shape, hom, polygons, values, background: int) -> np.ndarray | None:
     """A uint8 crop of ``shape``: ``background``, with the world ``polygons`` (through
     ``hom``) filled with ``values``, anti-aliased the way the raster path draws the line
@@ -288,8 +337,7 @@ def _coverage(shape, hom, polygons, values, background: int) -> np.ndarray | Non
             continue
         if canvas is None:
             canvas = np.full((h * k, w * k), background, np.uint8)
-        uv = apply_homography(hom, poly) * k
-        fill_polygon(canvas, uv, value, erase_outline=True, background=background)
+        _fill(canvas, apply_homography(hom, poly) * k, value, background)
     if canvas is None or k == 1:
         return canvas
     return cv2.resize(canvas, (w, h), interpolation=cv2.INTER_AREA)
