@@ -362,3 +362,49 @@ def test_the_fast_plant_refuses_a_floor_it_cannot_see():
         robot.set_floor(floor)
     robot.set_floor(FloorDisturbances(seed=0))  # an empty floor is fine
     assert resolve_disturbances(None) is None
+
+
+def test_the_compiled_threshold_is_the_numpy_composition_thresholded():
+    """The raster path's one-pass kernel against :meth:`FloorView.compose` (the image's
+    path), pixel for pixel, on crops of a strongly disturbed floor.
+    """
+    from amr_gym.world import floor as floor_module
+
+    track = make_track("competition")
+    params = DisturbanceParameters(
+        shadows_per_m=2.0,
+        flaws_per_m=4.0,
+        illumination=(0.9, 0.9),
+        illumination_gradient=(0.05, 0.05),
+        pixel_noise=(8.0, 8.0),
+    )
+    cam = TrackCamera(track)
+    cam.set_floor(params.draw(np.random.default_rng(2), track))
+    view = cam._floor
+    for s in (1.0, 9.0, 17.0):
+        pose = track.reference.pose_at(s, 0.03, 0.1)
+        base = TrackCamera(track).image(pose)[40:200, 60:260].copy()
+        hom = cam.view(pose)[2]
+        near = view._near(pose)
+        assert near[0] or near[1]  # something to compose
+        gray = view.compose(base, pose, hom, (60, 40), (1.0, 1.0), 7, near)
+        mask = np.zeros(base.shape, np.uint8)
+        mask[10:150, 20:180] = 1
+        expected = (gray > floor_module._PASS) & (mask > 0)
+        modulated, gains, light = view.modulation(base, pose, hom, (60, 40), (1.0, 1.0), near)
+        field, ny, nx = view._noise_field(7)
+        moments = floor_module._threshold_moments(
+            modulated,
+            floor_module._EMPTY_F64 if gains is None else gains,
+            light,
+            *floor_module._light_bounds(light, *base.shape),
+            field,
+            ny + 40,
+            nx + 60,
+            mask,
+            floor_module._PASS,
+            view._noise_max,
+        )
+        rows, cols = np.nonzero(expected)
+        assert moments == (float(len(rows)), float(cols.sum()), float(rows.sum()))
+        assert 100 < len(rows) < expected.size

@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 
 import cv2
+import numba
 import numpy as np
 
 from amr_gym.world.camera import (
@@ -56,6 +57,10 @@ NOISE_FIELDS, NOISE_OFFSETS = 2, 257
 _NOISE_PAD = 16
 #: A thresholded gray is above THRESHOLD_GRAY once rounded to uint8 (round half to even).
 _PASS = THRESHOLD_GRAY + 0.5
+#: "None" for the compiled threshold's optional arrays (one signature each).
+_EMPTY_U8 = np.zeros((0, 0), np.uint8)
+_EMPTY_F32 = np.zeros((0, 0), np.float32)
+_EMPTY_F64 = np.zeros((0, 0), np.float64)
 
 
 def line_piece(line: SampledLine, reference, a: float, b: float, cut_a: bool, cut_b: bool):
@@ -101,7 +106,8 @@ class FloorView:
         self._boxes = np.array(boxes).reshape(-1, 4)
         self._plane = floor.illumination_plane()
         self._camera_inverse = np.linalg.inv(camera.homography).tolist()  # pixels -> robot
-        self._grids: dict[int, np.ndarray] = {}
+        if self._camera_inverse[2][0] != 0.0:  # the depth varies along an image row
+            raise NotImplementedError("a camera with roll: the light is not linear in a row")
         self._uniform_light = floor.gradient == (0.0, 0.0)
         self._noise = None
         if floor.noise_std > 0.0:
@@ -115,8 +121,8 @@ class FloorView:
         #: where no flaw is near.
         reach = float(np.max(np.hypot(*(camera.track.reference.xy - floor.origin).T))) + 1.0
         light = floor.illumination * (1.0 + math.hypot(*floor.gradient) * reach)
-        noise = 0.0 if self._noise is None else float(self._noise.max())
-        self._bright_floor = light * FLOOR_GRAY + noise > _PASS
+        self._noise_max = 0.0 if self._noise is None else float(np.abs(self._noise).max())
+        self._bright_floor = light * FLOOR_GRAY + self._noise_max > _PASS
 
     # ----------------------------------------------------------------------------------
     def _near(self, pose, corners=None) -> tuple[list, list, list]:
@@ -141,16 +147,17 @@ class FloorView:
         return shadows, flaws, gaps
 
     # ----------------------------------------------------------------------------------
-    def compose(
-        self, base: np.ndarray, pose, hom: np.ndarray, origin, scale, frame: int, near=None
-    ) -> np.ndarray:
-        """The disturbed gray levels (float32, before rounding) of ``base``, a uint8 crop
-        of the image whose pixel ``(0, 0)`` is image pixel ``origin`` (at ``scale`` times
-        the camera's resolution); ``hom`` maps world floor points to camera pixels.
+    def modulation(self, base: np.ndarray, pose, hom: np.ndarray, origin, scale, near):
+        """What this floor does to ``base``, a uint8 crop of the image whose pixel
+        ``(0, 0)`` is image pixel ``origin`` (at ``scale`` times the camera's resolution;
+        ``hom`` maps world floor points to camera pixels): ``base`` with the flaws added
+        (saturating at 255), the product of the shadows' gains (float64, or None) and the
+        light's coefficients ``(a, b, c, d, e, f)``: at crop pixel centre ``(u, v)`` the
+        light is ``(a u + b v + c) / (d u + e v + f)``, at least :data:`MIN_ILLUMINATION`.
         """
         h, w = base.shape
         x0, y0 = origin
-        shadows, flaws, _ = self._near(pose) if near is None else near
+        shadows, flaws, _ = near
         to_crop = np.array([[scale[0], 0.0, -x0], [0.0, scale[1], -y0], [0.0, 0.0, 1.0]]) @ hom
         ct, st = math.cos(pose.theta), math.sin(pose.theta)
         front = plane_to_world(self.camera.near_plane, ct, st, pose.x, pose.y)
@@ -160,65 +167,60 @@ class FloorView:
             offset = _coverage((h, w), to_crop, polys, values, 0)
             if offset is not None:
                 base = cv2.add(base, offset)  # saturates at 255
-        factor = self._light(pose, origin, scale, h, w)  # the light, times each shadow's gain
+        gains = None
         for k in shadows:
             poly = clip_half_plane(self._polygons[k], *front)
             value = int(round(255.0 * self._patches[k].gain))
             gain = _coverage((h, w), to_crop, [poly], [value], 255)
             if gain is not None:
-                factor = (factor * np.float32(1.0 / 255.0)) * gain
-        gray = base.astype(np.float32)
-        gray *= factor
+                gain = gain * (1.0 / 255.0)
+                gains = gain if gains is None else gains * gain
+        return base, gains, self._light(pose, origin, scale)
+
+    def compose(self, base: np.ndarray, pose, hom: np.ndarray, origin, scale, frame, near):
+        """The disturbed gray levels (float64, before rounding) of ``base`` (see
+        :meth:`modulation`), noise of ``frame`` included: the numpy reference of the
+        compiled threshold (:func:`_threshold_moments`), and the image's path.
+        """
+        base, gains, (a, b, c, _, e, f) = self.modulation(base, pose, hom, origin, scale, near)
+        h, w = base.shape
+        v = np.arange(h) + 0.5
+        den = e * v + f
+        alpha, beta = (a / den)[:, None], ((b * v + c) / den)[:, None]  # as _row_light
+        light = np.maximum(alpha * (np.arange(w) + 0.5) + beta, MIN_ILLUMINATION)
+        gray = base * light
+        if gains is not None:
+            gray *= gains
         if self._noise is not None:
-            gray += self._noise_crop(frame, x0, y0, h, w)
+            gray += self._noise_crop(frame, origin[0], origin[1], h, w)
         return gray
 
-    def _light(self, pose, origin, scale, h: int, w: int):
-        """The illumination at the pixel centres of a crop (as in :meth:`compose`), a
-        float32 scalar if uniform.
-
-        With ``(x w, y w, w)`` the world point of crop pixel ``(u, v, 1)``, the light
-        ``p x + q y + r`` is ``(a u + b v + c) / (d u + e v + f)``; the camera has no roll,
-        so ``d = 0`` and each row is linear in ``u``: one (h, 2) x (2, w) product.
-        """
+    def _light(self, pose, origin, scale) -> tuple[float, ...]:
+        """The light's coefficients on a crop (see :meth:`modulation`)."""
         if self._uniform_light:
-            return np.float32(self.floor.illumination)
+            return 0.0, 0.0, self.floor.illumination, 0.0, 0.0, 1.0
         p, q, r = self._plane
         ct, st = math.cos(pose.theta), math.sin(pose.theta)
         # The light as a plane in the robot frame, then in camera pixels, then in the crop.
         robot = (p * ct + q * st, q * ct - p * st, p * pose.x + q * pose.y + r)
-        sx, sy, x0, y0 = scale[0], scale[1], origin[0], origin[1]
-        num = [sum(robot[i] * self._camera_inverse[i][j] for i in range(3)) for j in range(3)]
-        den = self._camera_inverse[2]
-        a, b, c = num[0] / sx, num[1] / sy, num[0] * x0 / sx + num[1] * y0 / sy + num[2]
-        d, e, f = den[0] / sx, den[1] / sy, den[0] * x0 / sx + den[1] * y0 / sy + den[2]
-        if d != 0.0:  # a camera with roll (not this one): the general ratio
-            u, v = np.arange(w) + 0.5, (np.arange(h) + 0.5)[:, None]
-            light = ((a * u + b * v + c) / (d * u + e * v + f)).astype(np.float32)
-        else:
-            ones_v = self._grid(h)  # rows [1, v]
-            rows = (ones_v @ np.array([[a, c], [0.0, b]])) / (ones_v @ np.array([f, e]))[:, None]
-            light = rows.astype(np.float32) @ self._grid(w).T.astype(np.float32)[::-1]
-        extremes = [
-            (a * u + b * v + c) / (d * u + e * v + f)
-            for u in (0.5, w - 0.5)
-            for v in (0.5, h - 0.5)
-        ]  # the light is monotone in u and in v: its extremes are at the corners
-        if min(extremes) < MIN_ILLUMINATION:
-            np.maximum(light, np.float32(MIN_ILLUMINATION), out=light)
-        return light
+        inverse = self._camera_inverse
+        num = [sum(robot[i] * inverse[i][j] for i in range(3)) for j in range(3)]
+        out = []
+        for n0, n1, n2 in (num, inverse[2]):
+            out += [n0 / scale[0], n1 / scale[1]]
+            out.append(n0 * origin[0] / scale[0] + n1 * origin[1] / scale[1] + n2)
+        return tuple(out)
 
-    def _grid(self, n: int) -> np.ndarray:
-        """``[[1, 0.5], [1, 1.5], ..., [1, n - 0.5]]`` (cached per ``n``)."""
-        grid = self._grids.get(n)
-        if grid is None:
-            grid = self._grids[n] = np.column_stack([np.ones(n), np.arange(n) + 0.5])
-        return grid
+    def _noise_field(self, frame: int) -> tuple[np.ndarray, int, int]:
+        """The noise field of ``frame`` and its offset: image pixel ``(v, u)`` gets
+        ``field[v + oy, u + ox]``.
+        """
+        oy, ox = self._offsets[(frame // NOISE_FIELDS) % NOISE_OFFSETS]
+        return self._noise[frame % NOISE_FIELDS], int(oy), int(ox)
 
     def _noise_crop(self, frame: int, x0: int, y0: int, h: int, w: int) -> np.ndarray:
-        oy, ox = self._offsets[(frame // NOISE_FIELDS) % NOISE_OFFSETS]
-        field = self._noise[frame % NOISE_FIELDS]
-        y0, x0 = y0 + int(oy), x0 + int(ox)
+        field, oy, ox = self._noise_field(frame)
+        y0, x0 = y0 + oy, x0 + ox
         if y0 + h <= field.shape[0] and x0 + w <= field.shape[1]:
             return field[y0 : y0 + h, x0 : x0 + w]
         # A crop larger than the camera's image (an image drawn above its resolution):
@@ -285,14 +287,29 @@ class FloorView:
         base = canvas[cy0 - y0 : min(y1, h) - y0, cx0 - x0 : min(x1, w) - x0]
         if base.size == 0:  # the window lies just outside the image
             return 0.0, math.nan, math.nan
-        gray = self.compose(base, pose, hom, (cx0, cy0), (1.0, 1.0), frame, near)
-        binary = (gray > _PASS).view(np.uint8)
+        base, gains, light = self.modulation(base, pose, hom, (cx0, cy0), (1.0, 1.0), near)
+        mask = _EMPTY_U8
         if segment:
             mask = np.zeros(base.shape, np.uint8)
             _fill(mask, uv_outline - (cx0, cy0), 1, 0)
-            binary &= mask
-        area, cu, cv = _moments(binary)
-        return area, cu + cx0, cv + cy0
+        noise, ny, nx = _EMPTY_F32, 0, 0
+        if self._noise is not None:
+            noise, ny, nx = self._noise_field(frame)
+        m00, m10, m01 = _threshold_moments(
+            base,
+            _EMPTY_F64 if gains is None else gains,
+            light,
+            *_light_bounds(light, *base.shape),
+            noise,
+            ny + cy0,
+            nx + cx0,
+            mask,
+            _PASS,
+            self._noise_max,
+        )
+        if m00 <= 0.0:
+            return 0.0, math.nan, math.nan
+        return m00, m10 / m00 + 0.5 + cx0, m01 / m00 + 0.5 + cy0
 
     def _paint_pieces(self, lo: float, hi: float) -> list[tuple[float, float, bool, bool]]:
         """The arc-length pieces of the followed line in ``[lo, hi]`` between the gaps:
@@ -343,16 +360,67 @@ def _coverage(shape, hom, polygons, values, background: int) -> np.ndarray | Non
     return cv2.resize(canvas, (w, h), interpolation=cv2.INTER_AREA)
 
 
-def _moments(binary: np.ndarray) -> tuple[float, float, float]:
-    """:func:`~amr_gym.world.polygons.binary_moments` from the row and column sums (the
-    same integers, so the same floats; several times cheaper than ``cv2.moments``, which
-    also takes every moment up to the third order).
+def _light_bounds(light: tuple[float, ...], h: int, w: int) -> tuple[float, float]:
+    """The dimmest and brightest light on an (h, w) crop: at its corners (the light is
+    linear along a row and monotone down a column).
     """
-    cols = cv2.reduce(binary, 0, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel()
-    area = float(cols.sum())
-    if area <= 0.0:
-        return 0.0, math.nan, math.nan
-    rows = cv2.reduce(binary, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel()
-    m10 = float(cols @ np.arange(len(cols), dtype=np.float64))
-    m01 = float(rows @ np.arange(len(rows), dtype=np.float64))
-    return area, m10 / area + 0.5, m01 / area + 0.5
+    a, b, c, _, e, f = light
+    values = []
+    for v in (0.5, h - 0.5):
+        den = e * v + f
+        values += [(a * u + b * v + c) / den for u in (0.5, w - 0.5)]
+    return min(values), max(values)
+
+
+@numba.njit(cache=True)
+def _threshold_moments(
+    base, gains, light, dimmest, brightest, noise, ny, nx, mask, threshold, noise_max
+) -> tuple[float, float, float]:
+    """Moments ``(m00, m10, m01)`` (pixel indices, not centres) of the pixels of ``base``
+    whose disturbed gray passes ``threshold``: :meth:`FloorView.compose`'s gray (float64,
+    the same operations per pixel, :func:`_row_light`) thresholded in one pass, keeping only
+    ``mask``'s pixels; an empty ``gains``, ``noise`` or ``mask`` stands for none.
+
+    ``dimmest`` and ``brightest`` bound the crop's light, ``noise_max`` the noise: a
+    pixel whose base cannot pass even at the brightest is skipped unread (most of the
+    floor), and the light is clamped to :data:`MIN_ILLUMINATION` only where it can fall
+    below.
+    """
+    h, w = base.shape
+    a, b, c, d, e, f = light
+    has_gains, has_noise, has_mask = gains.size > 0, noise.size > 0, mask.size > 0
+    clamp = dimmest < MIN_ILLUMINATION
+    darkest_passing = (threshold - noise_max) / brightest
+    m00 = m10 = m01 = 0.0
+    for i in range(h):
+        alpha, beta = _row_light(a, b, c, d, e, f, i + 0.5)
+        row = 0.0
+        count = 0
+        for j in range(w):
+            if base[i, j] <= darkest_passing or (has_mask and mask[i, j] == 0):
+                continue
+            lit = alpha * (j + 0.5) + beta
+            if clamp:
+                lit = max(lit, MIN_ILLUMINATION)
+            gray = base[i, j] * lit
+            if has_gains:
+                gray *= gains[i, j]
+            if has_noise:
+                gray += noise[i + ny, j + nx]
+            if gray > threshold:
+                count += 1
+                row += j
+        m00 += count
+        m10 += row
+        m01 += count * i
+    return m00, m10, m01
+
+
+@numba.njit(cache=True)
+def _row_light(a, b, c, d, e, f, v) -> tuple[float, float]:
+    """The light along image row ``v``, ``alpha u + beta``: exact for a camera without
+    roll (``d = 0``, the depth constant along a row); with ``d != 0`` the light is not
+    linear in ``u`` and the callers refuse it.
+    """
+    den = e * v + f
+    return a / den, (b * v + c) / den
