@@ -96,6 +96,7 @@ def main(argv: list[str] | None = None) -> int:
         episodes[name] = _mean_episode_length(preset)
         print(f"{name:40s} {results[name]:10.0f} steps/s", flush=True)
     nominal = results["raster, nominal floor"]
+    quiet = _bench_step_raster(args.out)
     lines = [
         HEADING,
         "",
@@ -105,17 +106,21 @@ def main(argv: list[str] | None = None) -> int:
         f"{platform.processor() or platform.machine()}, Python {platform.python_version()}; "
         f"load average at the end {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores. "
         "An episode end resets and draws a new floor (included); the mean episode length "
-        "(lead, seeds 0-4) says how often.",
+        "(lead, seeds 0-4) says how often. The last column scales the ratio by the "
+        "`kinematic raster` rate of `bench_step.py` in the table above "
+        f"({quiet or 'absent'} steps/s): an estimate, for when this run was disturbed.",
         "",
-        "| env | steps/s | x nominal raster | mean episode, steps | target |",
-        "|---|---|---|---|---|",
+        "| env | steps/s | x nominal raster | mean episode, steps | target | x bench_step raster |",
+        "|---|---|---|---|---|---|",
     ]
     for name, rate in results.items():
         target = ""
         if "disturbances" in name and name != "raster, disturbances='none'":
             target = f">= {TARGET:.0f} steps/s: {'met' if rate >= TARGET else 'NOT met'}"
+        scaled = f"{rate / nominal * quiet:.0f}" if quiet else ""
         lines.append(
-            f"| {name} | {rate:.0f} | {rate / nominal:.2f} | {episodes[name]:.0f} | {target} |"
+            f"| {name} | {rate:.0f} | {rate / nominal:.2f} | {episodes[name]:.0f} | {target} "
+            f"| {scaled} |"
         )
     lines += ["", "The camera alone (microseconds per call, same run):", "", "| part | us |"]
     lines.append("|---|---|")
@@ -125,6 +130,17 @@ def main(argv: list[str] | None = None) -> int:
     write_section(args.out, lines)
     print(f"wrote its section of {args.out}")
     return 0
+
+
+def _bench_step_raster(path: Path) -> int | None:
+    """The ``kinematic raster`` steps/s of ``bench_step.py``'s table in ``path``, if any."""
+    if not path.exists():
+        return None
+    for line in path.read_text().splitlines():
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        if len(cells) > 1 and cells[0] == "kinematic raster" and cells[1].isdigit():
+            return int(cells[1])
+    return None
 
 
 def _mean_episode_length(preset, seeds: int = 5, limit: int = 2000) -> float:

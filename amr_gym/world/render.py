@@ -22,6 +22,7 @@ _TRAIL = (255, 140, 0)
 _ROBOT = (255, 60, 60)
 _FOOTPRINT = (80, 255, 120)
 _CENTROID = (255, 60, 60)
+_SHADOW_OUTLINE = (110, 110, 190)
 
 
 class TopDownRenderer:
@@ -60,8 +61,8 @@ class TopDownRenderer:
 
     def floor_background(self, floor) -> np.ndarray:
         """A copy of the map with ``floor``'s disturbances: the paint gaps in the floor's
-        colour, the flaws brightened by their offset, the shadows darkened by their gain
-        (the light level and gradient are not shown). Cached for the last floor.
+        colour, the flaws brightened by their offset, the shadows darkened by their gain and
+        outlined (the light level and gradient are not shown). Cached for the last floor.
         """
         cached = self._floor_background
         if cached is None or cached[0] is not floor:
@@ -76,7 +77,11 @@ class TopDownRenderer:
                 image[mask] = np.minimum(image[mask] + patch.offset, 255.0)
             for patch in floor.shadows:
                 image[self._mask(patch.polygon)] *= patch.gain
-            self._floor_background = (floor, np.clip(image, 0, 255).astype(np.uint8))
+            image = np.clip(image, 0, 255).astype(np.uint8)
+            for patch in floor.shadows:  # a shadow on the dark floor: outlined
+                pts = self.to_pixels(patch.polygon)
+                cv2.polylines(image, [pts], True, _SHADOW_OUTLINE, 1, cv2.LINE_AA)
+            self._floor_background = (floor, image)
         return self._floor_background[1].copy()
 
     def _mask(self, polygon: np.ndarray) -> np.ndarray:
