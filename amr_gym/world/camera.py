@@ -60,8 +60,12 @@ import numpy as np
 
 from amr_gym import paper
 from amr_gym.world import _kernels
+from amr_gym.world.floor import FloorView
 from amr_gym.world.geometry import Pose
 from amr_gym.world.painted import (
+    FLOOR_GRAY,  # noqa: F401  (the gray levels, defined with the paint; re-exported)
+    PAINT_GRAY,
+    THRESHOLD_GRAY,
     MarkingIndex,
     SampledLine,
 )
@@ -78,8 +82,6 @@ from amr_gym.world.track import Track
 #: Depth along the optical axis below which floor points are cut off before projecting,
 #: metres (every point of the image lies much farther; this only keeps the maths finite).
 NEAR_DEPTH_M = 0.02
-#: Gray levels of the floor and of the paint, and the threshold between them.
-FLOOR_GRAY, PAINT_GRAY, THRESHOLD_GRAY = 40, 220, 128
 #: The raster path draws at this multiple of the camera's resolution and averages down
 #: (OpenCV fills polygons at whole-pixel precision; at 2x the drawn image's edges are
 #: within half a camera pixel, and the threshold keeps a pixel when paint covers half).
@@ -269,9 +271,7 @@ class TrackCamera:
         if floor is None or floor.empty:
             self._floor = None
             return
-        from amr_gym.world.floor import FloorView  # imports this module
-
-        self._floor = FloorView(self, floor)
+        self._floor = FloorView(self, floor, RASTER_SUPERSAMPLE, _RASTER_PAD, _BOTTOM_EDGE)
 
     @property
     def floor(self):

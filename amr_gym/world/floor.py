@@ -30,16 +30,8 @@ import cv2
 import numba
 import numpy as np
 
-from amr_gym.world.camera import (
-    _BOTTOM_EDGE,
-    _RASTER_PAD,
-    FLOOR_GRAY,
-    PAINT_GRAY,
-    RASTER_SUPERSAMPLE,
-    THRESHOLD_GRAY,
-)
 from amr_gym.world.disturbances import MIN_ILLUMINATION, FloorDisturbances
-from amr_gym.world.painted import SampledLine
+from amr_gym.world.painted import FLOOR_GRAY, PAINT_GRAY, THRESHOLD_GRAY, SampledLine
 from amr_gym.world.polygons import (
     apply_homography,
     clip_half_plane,
@@ -91,9 +83,15 @@ class FloorView:
     Args:
         camera: the camera.
         floor: the drawn floor (not empty).
+        supersample: the camera's raster supersampling (``camera.RASTER_SUPERSAMPLE``).
+        pad: pixels the raster crop may reach beyond the image (``camera._RASTER_PAD``).
+        bottom_edge: index of the footprint's near edge in its half-planes.
     """
 
-    def __init__(self, camera, floor: FloorDisturbances) -> None:
+    def __init__(
+        self, camera, floor: FloorDisturbances, supersample: int, pad: int, bottom_edge: int
+    ) -> None:
+        self._k, self._pad, self._bottom_edge = supersample, pad, bottom_edge
         self.camera = camera
         self.floor = floor
         width = camera.track.line_width
@@ -164,14 +162,14 @@ class FloorView:
         if flaws:
             polys = [clip_half_plane(self._polygons[k], *front) for k in flaws]
             values = [int(round(self._patches[k].offset)) for k in flaws]
-            offset = _coverage((h, w), to_crop, polys, values, 0)
+            offset = _coverage((h, w), self._k, to_crop, polys, values, 0)
             if offset is not None:
                 base = cv2.add(base, offset)  # saturates at 255
         gains = None
         for k in shadows:
             poly = clip_half_plane(self._polygons[k], *front)
             value = int(round(255.0 * self._patches[k].gain))
-            gain = _coverage((h, w), to_crop, [poly], [value], 255)
+            gain = _coverage((h, w), self._k, to_crop, [poly], [value], 255)
             if gain is not None:
                 gain = gain * (1.0 / 255.0)
                 gains = gain if gains is None else gains * gain
@@ -249,7 +247,7 @@ class FloorView:
         cam = self.camera
         corners, planes, hom = cam.view(pose)
         lo, hi = cam.arc_window(pose, s, corners)
-        bottom = planes[_BOTTOM_EDGE]
+        bottom = planes[self._bottom_edge]
         near = self._near(pose, corners)
         # Bright pixels off the paint (a flaw near, or a floor that can pass): the crop
         # covers the segmentation window, and only its pixels count. Else the paint is
@@ -260,14 +258,14 @@ class FloorView:
         if len(outline) < 3:
             return 0.0, math.nan, math.nan
         uv_outline = apply_homography(hom, outline)
-        w, h, pad = cam.params.width_px, cam.params.height_px, _RASTER_PAD
+        w, h, pad = cam.params.width_px, cam.params.height_px, self._pad
         x0 = min(max(int(math.floor(uv_outline[:, 0].min())) - 1, -pad), w)
         x1 = min(max(int(math.ceil(uv_outline[:, 0].max())) + 1, 0), w + pad)
         y0 = min(max(int(math.floor(uv_outline[:, 1].min())) - 1, -pad), h)
         y1 = min(max(int(math.ceil(uv_outline[:, 1].max())) + 1, 0), h + pad)
         if x1 <= max(x0, 0) or y1 <= max(y0, 0):
             return 0.0, math.nan, math.nan
-        k = RASTER_SUPERSAMPLE
+        k = self._k
         canvas = np.full(((y1 - y0) * k, (x1 - x0) * k), FLOOR_GRAY, np.uint8)
         pieces = self._paint_pieces(lo, hi)
         if not segment and pieces == [(lo, hi, False, False)]:
@@ -340,14 +338,13 @@ def _fill(canvas: np.ndarray, uv: np.ndarray, value: int, background: int) -> No
     cv2.polylines(canvas, [pts], True, int(background), 1, cv2.LINE_8, 8)
 
 
-def _coverage(shape, hom, polygons, values, background: int) -> np.ndarray | None:
+def _coverage(shape, k: int, hom, polygons, values, background: int) -> np.ndarray | None:
     """A uint8 crop of ``shape``: ``background``, with the world ``polygons`` (through
     ``hom``) filled with ``values``, anti-aliased the way the raster path draws the line
-    (at :data:`RASTER_SUPERSAMPLE` times the resolution, pixels whose centres are inside,
+    (at ``k`` times the resolution, pixels whose centres are inside,
     averaged down); None if no polygon reaches the crop.
     """
     h, w = shape
-    k = RASTER_SUPERSAMPLE
     canvas = None
     for poly, value in zip(polygons, values, strict=True):
         if len(poly) < 3:

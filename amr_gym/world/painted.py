@@ -20,6 +20,9 @@ LINE_SAMPLE_SPACING_M = 0.05
 OPEN_END_EXTENSION_M = 2.0
 #: Grid cell of the spatial index of the painted markings, metres.
 GRID_CELL_M = 1.0
+#: Gray levels of the floor and of the paint in the camera image, and the threshold
+#: between them (the camera's segmentation).
+FLOOR_GRAY, PAINT_GRAY, THRESHOLD_GRAY = 40, 220, 128
 
 
 def sample_line(line, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
