@@ -8,6 +8,7 @@ the image (the fast path's arithmetic, not the raster's drawing), and the thresh
 arithmetic ``220 (1 - darkness) > 128``.
 """
 
+import json
 import math
 import os
 import subprocess
@@ -253,6 +254,7 @@ def test_the_env_draws_a_world_per_reset_without_changing_its_other_draws():
     state = plain.unwrapped.np_random.bit_generator.state
     assert disturbed.unwrapped.np_random.bit_generator.state == state
     world = info["disturbances"]
+    assert json.loads(json.dumps(world)) == world  # JSON-able
     assert "disturbances" not in info0
     recreated = DISTURBANCE_PRESETS["paper"].from_seed(world["seed"], plain.unwrapped.track)
     assert recreated.describe() == world

@@ -177,7 +177,9 @@ class KinematicRobot:
     def set_floor(self, floor) -> None:
         """The floor's disturbances (a
         :class:`~amr_gym.world.disturbances.FloorDisturbances`, or None: the nominal floor)
-        from the next :meth:`reset` on; see :meth:`TrackCamera.set_floor`.
+        from now on; call it before :meth:`reset`, so that every frame of an episode
+        (their pixel noise counts frames from the reset) sees the same floor. See
+        :meth:`TrackCamera.set_floor`.
 
         Raises:
             ValueError: a floor that changes the image with ``centroid_method="fast"``,

@@ -3,11 +3,16 @@ pixels: what :class:`~amr_gym.world.camera.TrackCamera` uses once a floor is set
 
 - The raster centroid (:meth:`FloorView.raster`): the followed line is drawn as in the
   nominal raster path, but in pieces between the paint gaps (each cut exactly at the gap's
-  ends, on the line's normal); flaws, shadows, illumination and noise are composed on the
-  same crop (:meth:`FloorView.compose`); the thresholded pixels are kept inside the
-  *segmentation window*, the followed line widened by :data:`SEGMENTATION_MARGIN_M` on each
-  side over the same arc-length window: a bright flaw there passes and pulls the centroid,
-  one farther away does not (as the other markings do not).
+  ends, on the line's normal); flaws and shadows are drawn on the same crop the way the
+  line is (twice the resolution, averaged down: their edges are as sharp as the line's);
+  the light, the noise, the threshold and the moments are one compiled pass
+  (:func:`_threshold_moments`, the same operations per pixel as the numpy
+  :meth:`FloorView.compose`; a test checks them pixel for pixel). When a bright flaw is
+  near (or the light and noise can lift the bare floor over the threshold), only the
+  pixels of the *segmentation window* count: the followed line widened by
+  :data:`SEGMENTATION_MARGIN_M` on each side over the same arc-length window, so a flaw
+  there passes and pulls the centroid, one farther away does not (as the other markings
+  do not).
 - The camera image (:meth:`FloorView.image_overlay`): every marking as before, the gaps
   painted over in the floor's gray, then the same composition over the whole image.
 - Pixel noise: per frame, from fields drawn once per episode from the floor's
@@ -366,7 +371,7 @@ def _light_bounds(light: tuple[float, ...], h: int, w: int) -> tuple[float, floa
     for v in (0.5, h - 0.5):
         den = e * v + f
         values += [(a * u + b * v + c) / den for u in (0.5, w - 0.5)]
-    return min(values), max(values)
+    return min(values), max(max(values), MIN_ILLUMINATION)  # as clamped
 
 
 @numba.njit(cache=True)
