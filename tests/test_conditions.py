@@ -283,3 +283,26 @@ def test_a_camera_with_other_params_measures_like_a_fresh_one():
                 a = shared.measure(pose, s, lateral, method)
                 b = fresh.measure(pose, s, lateral, method)
                 assert_array_equal(astuple(a), astuple(b))  # NaN rows compare equal
+
+
+def test_randomized_draws_its_disturbance_preset_into_the_floor():
+    # The preset named by the world is drawn from its disturbance seed: reset reports the
+    # floor, the raster centroid sees it, and the same seed repeats the episode.
+    from amr_gym.world.disturbances import resolve_disturbances
+
+    env = gym.make("AMRTrack-v0", conditions="randomized", centroid_method="raster")
+    _, info = env.reset(seed=5)
+    world = info["conditions"]
+    floor = resolve_disturbances(world["disturbances"]).from_seed(
+        world["disturbance_seed"], env.unwrapped.track
+    )
+    assert info["disturbances"] == floor.describe()
+    assert env.unwrapped.sim.camera.floor is not None
+    first = rollout(env, 5, steps=200)
+    assert first == rollout(env, 5, steps=200)
+    nominal_floor = gym.make(
+        "AMRTrack-v0",
+        conditions=world_from_info(world | {"disturbances": None}),
+        centroid_method="raster",
+    )
+    assert rollout(nominal_floor, 5, steps=200) != first

@@ -15,6 +15,7 @@ from amr_gym.plants import RobotParameters, make_plant, plant_spec
 from amr_gym.plants.conditions import Conditions, World, check_plant, resolve_conditions
 from amr_gym.plants.kinematic import DEFAULT_SUBSTEPS
 from amr_gym.world.camera import METHODS, CameraParameters
+from amr_gym.world.disturbances import DisturbanceParameters, resolve_disturbances
 from amr_gym.world.track import LapCounter, Track
 from amr_gym.world.tracks import make_track
 
@@ -133,7 +134,23 @@ class AMRTrackEnv(gym.Env):
     robot and camera come from the ensemble: passing ``robot`` or ``camera`` too is an
     error. The identified plant takes the drawn robot (curvature voltage, speed, pixel
     scale) and the noise; asymmetry, battery, jitter, drops and disturbances raise there.
-    The disturbance preset a condition names is reported, not yet drawn into the image.
+    A condition's disturbance preset (``randomized``: ``"paper"``, ``shifted``:
+    ``"strong"``) is drawn into the floor from the world's ``disturbance_seed``: the image
+    observation, the raster and threshold centroids and ``render()`` see it; the fast
+    centroid does not (then only ``obs_mode="image"`` and ``render()`` show them).
+    | ``disturbances``       | ``None``        | floor disturbances: a preset name or params  |
+
+    ``disturbances`` (kinematic, opt-in): ``None`` (the nominal floor), a name of
+    :data:`~amr_gym.world.disturbances.DISTURBANCE_PRESETS` (``"none"``, ``"mild"``,
+    ``"paper"``, ``"strong"``) or a
+    :class:`~amr_gym.world.disturbances.DisturbanceParameters`: shadows, bright floor
+    flaws, worn paint, illumination and pixel noise, drawn at every ``reset`` from a
+    generator spawned from ``np_random`` and described in reset's
+    ``info["disturbances"]`` (with the ``seed`` that
+    :meth:`~amr_gym.world.disturbances.DisturbanceParameters.from_seed` recreates it from).
+    They appear in the image observation, the raster and threshold centroids and
+    ``render()``; the fast centroid does not see them, so disturbances that change the
+    image need ``centroid_method="raster"`` (or ``"threshold"``), else ``ValueError``.
 
     ## Version History
     - v0 (amr-gym 0.1): the calibrated kinematic plant is the default: differential
@@ -166,6 +183,7 @@ class AMRTrackEnv(gym.Env):
         centroid_method: str = "fast",
         physics_substeps: int = DEFAULT_SUBSTEPS,
         conditions: str | Conditions | World = "nominal",
+        disturbances: str | DisturbanceParameters | None = None,
     ) -> None:
         spec = plant_spec(plant)
         self.conditions = resolve_conditions(conditions)
@@ -245,7 +263,32 @@ class AMRTrackEnv(gym.Env):
         #: Arc length of one step at the nominal speed: the unit of the progress term.
         self._nominal_step_length = self.robot.nominal_speed * paper.TS
         self._renderer = None
+        self._init_disturbances(disturbances, spec.camera, centroid_method)
         self._reset_state()
+
+    def _init_disturbances(self, disturbances, has_camera: bool, centroid_method: str) -> None:
+        """Validate ``disturbances`` (see the class docstring) and keep its parameters."""
+        self.disturbances = resolve_disturbances(disturbances)
+        self._floor = None  # the floor drawn at the last reset
+        if self.disturbances is None:
+            return
+        if not has_camera:
+            raise ValueError(
+                f"disturbances need a plant with a camera, got plant={self.plant_name!r}"
+            )
+        if self.disturbances.active and centroid_method == "fast":
+            raise ValueError(
+                "disturbances are on but centroid_method='fast' does not see them (it takes "
+                "polygon moments of the painted line): use centroid_method='raster' (or "
+                "'threshold')"
+            )
+
+    def _draw_floor(self) -> None:
+        """Draw this episode's floor from a generator spawned from ``np_random`` (the
+        env's own draws stay the same) and give it to the plant.
+        """
+        self._floor = self.disturbances.draw(self.np_random.spawn(1)[0], self.track)
+        self.sim.set_floor(self._floor)
 
     def _reset_state(self) -> None:
         self.time = 0.0
@@ -256,6 +299,8 @@ class AMRTrackEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Start a new episode; see the class docstring for the starting state."""
         super().reset(seed=seed)
+        if self.disturbances is not None:
+            self._draw_floor()
         offset = 0.0
         if self.start_offset_px > 0.0:
             offset = float(self.np_random.uniform(-self.start_offset_px, self.start_offset_px))
@@ -263,6 +308,7 @@ class AMRTrackEnv(gym.Env):
         if world is None:
             self.sim.reset(offset)
         else:
+            self._floor_from_world(world)
             self.sim.reset(offset, world)
         self.lap_counter.reset()
         self._reset_state()
@@ -274,7 +320,19 @@ class AMRTrackEnv(gym.Env):
         )
         if world is not None:
             info["conditions"] = world.to_info()
+        if self._floor is not None:
+            info["disturbances"] = self._floor.describe()
         return obs, info
+
+    def _floor_from_world(self, world: World) -> None:
+        """The floor of a drawn world's disturbance preset, recreated from its seed (an
+        explicit ``disturbances=`` keyword takes precedence).
+        """
+        if self.disturbances is not None or world.disturbances in (None, "none"):
+            return
+        params = resolve_disturbances(world.disturbances)
+        self._floor = params.from_seed(world.disturbance_seed, self.track)
+        self.sim.set_floor(self._floor, centroid_blind=True)
 
     def _draw_world(self) -> World | None:
         """This episode's world (None when nominal), its noise and progress unit."""
@@ -382,6 +440,7 @@ class AMRTrackEnv(gym.Env):
             footprint=sim.camera.footprint_world(sim.pose),
             camera_image=sim.image(),
             camera_centroid=sim.measurement,
+            floor=self._floor,
         )
 
 

@@ -184,7 +184,32 @@ class KinematicRobot:
         self.drive = DifferentialDrive(self.robot, ts, substeps)
         self.centroid_method = centroid_method
         self.ts = ts
+        self._frame_index = 0
+        self._floor = None
         self.reset()
+
+    def set_floor(self, floor, *, centroid_blind: bool = False) -> None:
+        """The floor's disturbances (a
+        :class:`~amr_gym.world.disturbances.FloorDisturbances`, or None: the nominal floor)
+        from now on; call it before :meth:`reset`, so that every frame of an episode
+        (their pixel noise counts frames from the reset) sees the same floor. See
+        :meth:`TrackCamera.set_floor`.
+
+        ``centroid_blind=True`` accepts a floor the fast centroid does not see (a drawn
+        condition's disturbances: the image and the rendering still show it).
+
+        Raises:
+            ValueError: a floor that changes the image with ``centroid_method="fast"``,
+                which does not see it (unless ``centroid_blind``).
+        """
+        blind = self.centroid_method == "fast"
+        if floor is not None and not floor.empty and blind and not centroid_blind:
+            raise ValueError(
+                "the fast centroid does not see floor disturbances: use "
+                "centroid_method='raster' or 'threshold'"
+            )
+        self._floor = floor
+        self.camera.set_floor(floor)
 
     def reset(self, offset_px: float = 0.0, world: World | None = None) -> None:
         """Start at the track's start line heading along it, wheels at the nominal speed,
@@ -195,6 +220,7 @@ class KinematicRobot:
         effects; None is the robot this plant was made with.
         """
         self._world = world
+        camera = self.camera
         if world is not None:
             self._enter_world(world)
         else:
@@ -202,12 +228,15 @@ class KinematicRobot:
             if self.robot is not self._base_robot:
                 self.robot = self._base_robot
                 self.drive = DifferentialDrive(self.robot, self.ts, self.drive.substeps)
+        if self.camera is not camera:  # a drawn camera: the episode's floor goes with it
+            self.camera.set_floor(self._floor)
         lateral = offset_px * self.robot.metres_per_pixel
         self.drive.reset(self.track.start_pose(lateral))
         if world is not None and not world.motors_ideal:
             v_r, v_l = self._wheel_targets(0.0)
             self.drive.reset(self.track.start_pose(lateral), v_r, v_l)
         self.local = self.track.local_coordinates(self.drive.pose, near_s=self.track.start_s)
+        self._frame_index = 0
         frame = self._frame()
         self._frames: deque = deque(
             [frame] * (self.robot.latency_frames + 1), maxlen=self.robot.latency_frames + 1
@@ -282,10 +311,11 @@ class KinematicRobot:
         while pending and pending[0][0] <= self._step_index:
             self._frames.append(pending.popleft()[1])
 
-    def _frame(self) -> tuple[Pose, float, float, LineMeasurement]:
-        pose, local = self.drive.pose, self.local
-        m = self.camera.measure(pose, local.s, local.lateral, self.centroid_method)
-        return pose, local.s, local.lateral, m
+    def _frame(self) -> tuple[Pose, float, float, LineMeasurement, int]:
+        pose, local, index = self.drive.pose, self.local, self._frame_index
+        self._frame_index = index + 1
+        m = self.camera.measure(pose, local.s, local.lateral, self.centroid_method, index)
+        return pose, local.s, local.lateral, m, index
 
     @property
     def pose(self) -> Pose:
@@ -314,4 +344,5 @@ class KinematicRobot:
 
     def image(self, size: tuple[int, int] | None = None):
         """The camera image (grayscale uint8) of the frame the controller gets."""
-        return self.camera.image(self._frames[0][0], size)
+        frame = self._frames[0]
+        return self.camera.image(frame[0], size, frame[4])
