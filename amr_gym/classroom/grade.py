@@ -1,64 +1,36 @@
-"""Autograder of the classroom assignments.
+"""Autograder of the classroom assignments (command line and :func:`grade`).
 
 Usage (from the repository root)::
 
     python -m amr_gym.classroom.grade assignments/beat_lead/student.py
-    python -m amr_gym.classroom.grade assignments/reidentify_noise/student.py
-    python -m amr_gym.classroom.grade my_file.py --assignment beat_lead
+    python -m amr_gym.classroom.grade my_file.py --assignment beat_lead --secret-file ~/s.txt
+    python -m amr_gym.classroom.grade --batch submissions/ --assignment beat_lead --out out/
 
-The assignment is the name of the folder the student file sits in, unless
-``--assignment`` says otherwise. The grader prints a table and one line
-``VERDICT: PASS`` or ``VERDICT: FAIL`` with the reason; the exit code is 0 for a pass, 1
-for a fail, 2 when the student's code could not be loaded or raised.
+The student's file runs in a sandboxed process (:mod:`~amr_gym.classroom.sandbox`); the
+episodes, the robot and the logged data come from the instructor's secret
+(:mod:`~amr_gym.classroom.secret`; ``--secret-file`` or ``$AMR_GYM_GRADER_SECRET``);
+without a secret the grader runs in *practice mode* on public tracks and says so in its
+verdict. The bar: :mod:`~amr_gym.classroom.criteria` (``beat_lead``) and
+:mod:`~amr_gym.classroom.reidentify` (``reidentify_noise``).
 
-Assignments:
-
-- ``beat_lead``: ``make_controller()`` returns a controller (``reset()``, ``act(obs)``).
-  It is scored with the project's standard evaluation, :mod:`amr_gym.bench.protocol`'s
-  held-out tracks, seeds and noise, through :func:`amr_gym.bench.evaluation.evaluate`, next to
-  the paper's lead compensator. PASS: it completes at least as many episodes as the lead
-  and its mean RMS tracking error is lower.
-- ``reidentify_noise``: ``identify(data)`` receives an
-  :class:`amr_gym.workflow.identification.ExperimentData` of the paper's P-loop experiment with
-  ``NOISE_PX`` of camera noise and returns ``G_ol(s)`` (a python-control transfer function
-  or ``(num, den)``). Scored on a fresh validation experiment (a seed the student does
-  not see): the closed loop ``K ZOH(G_ol)`` must predict the measured centroid within
-  ``FIT_SLACK`` points of the NRMSE fit the reference pipeline
-  (:func:`amr_gym.workflow.identification.identify`) reaches on the same data; on the
-  ``identified`` plant, whose true model is the paper's ``G_ol(s)``, the frequency
-  response must also be within ``MAX_MAG_DB`` / ``MAX_PHASE_DEG`` of the truth between 1
-  and 8 rad/s (the crossover band).
+The verdict line is ``VERDICT: PASS|FAIL (<assignment>, graded|practice): <reasons>``;
+the exit code 0 for a pass, 1 for a fail, 2 when the student's code could not be loaded,
+crashed, hung or answered garbage (a FAIL too: it never passes).
 """
 
 from __future__ import annotations
 
 import argparse
-import functools
-import importlib.util
 import sys
-import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import ModuleType
 
-import numpy as np
-
-from amr_gym.bench.protocol import CONDITIONS
-
-#: Camera noise of the re-identification assignment, pixels: the protocol's (1 px).
-NOISE_PX = CONDITIONS["measurement_noise_px"]
-#: Seeds of the re-identification experiments: training data, hidden validation data.
-TRAIN_SEED, VALIDATION_SEED = 7, 1007
-#: Allowed shortfall of the student's validation fit behind the reference pipeline's.
-FIT_SLACK = 5.0
-#: Largest frequency-response errors on the identified plant (1-8 rad/s).
-MAX_MAG_DB, MAX_PHASE_DEG = 1.0, 5.0
+from amr_gym.classroom import criteria as crit
+from amr_gym.classroom import reidentify as reid
+from amr_gym.classroom import secret as hidden
+from amr_gym.classroom.sandbox import Limits, Sandbox, StudentError
 
 ASSIGNMENTS = ("beat_lead", "reidentify_noise")
-#: Plant of the re-identification assignment: the identified one, whose true model is the
-#: paper's G_ol and has the paper's structure (the kinematic plant's loop adds 100 ms of
-#: webcam latency and a motor pole; ``grade(..., plant="kinematic")`` grades on it).
-REIDENTIFY_PLANT = "identified"
 
 
 @dataclass
@@ -70,230 +42,179 @@ class Verdict:
     reason: str
     scores: dict = field(default_factory=dict)
     error: bool = False
+    mode: str = "graded"
+    reasons: list[str] = field(default_factory=list)
+    traces: dict = field(default_factory=dict, repr=False)
 
     @property
     def exit_code(self) -> int:
         """0 pass, 1 fail, 2 error in the student's code."""
         return 2 if self.error else (0 if self.passed else 1)
 
+    @property
+    def word(self) -> str:
+        """PASS or FAIL (a broken submission is a FAIL, with ``error`` set)."""
+        return "PASS" if self.passed else "FAIL"
+
     def line(self) -> str:
         """The verdict line."""
-        word = "ERROR" if self.error else ("PASS" if self.passed else "FAIL")
-        return f"VERDICT: {word} ({self.assignment}): {self.reason}"
+        return f"VERDICT: {self.word} ({self.assignment}, {self.mode}): {self.reason}"
 
 
-def load_student(path: str | Path) -> ModuleType:
-    """Import the student's file as a module."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"no student file at {path}")
-    spec = importlib.util.spec_from_file_location(f"student_{path.stem}", path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # so that a student's dataclasses work
-    try:
-        spec.loader.exec_module(module)
-    except BaseException:
-        del sys.modules[spec.name]
-        raise
-    return module
+def _verdict(assignment: str, mode: str, outcome: crit.Outcome, passed_reason: str) -> Verdict:
+    if outcome.error is not None:
+        reason = outcome.reasons[0]
+        return Verdict(assignment, False, reason, outcome.scores, True, mode, outcome.reasons)
+    if outcome.reasons:
+        reason = "; ".join(outcome.reasons)
+        return Verdict(assignment, False, reason, outcome.scores, False, mode, outcome.reasons)
+    if mode == "practice":
+        passed_reason += " (practice mode, public data: not a grade)"
+    return Verdict(assignment, True, passed_reason, outcome.scores, False, mode, [])
 
 
-def _student_error(assignment: str, what: str, exc: BaseException) -> Verdict:
-    tb = "".join(traceback.format_exception_only(type(exc), exc)).strip()
-    return Verdict(assignment, False, f"{what} raised {tb}", error=True)
-
-
-# --------------------------------------------------------------------------- beat_lead
-
-
-def grade_beat_lead(module: ModuleType, *, protocol=None) -> Verdict:
-    """Score ``module.make_controller()`` against the lead on the standard protocol."""
-    from amr_gym.baselines.classical import LeadCompensator
-    from amr_gym.bench import protocol as proto
-    from amr_gym.bench import scoring
-    from amr_gym.bench.evaluation import PolicyError, evaluate
-
-    name = "beat_lead"
-    protocol = protocol or proto.default_protocol()
-    if not hasattr(module, "make_controller"):
-        return Verdict(name, False, "the file defines no make_controller()", error=True)
-    try:
-        controller = module.make_controller()
-    except Exception as exc:  # student code may raise anything
-        return _student_error(name, "make_controller()", exc)
-    kwargs = {"tracks": protocol.tracks, "seeds": protocol.seeds, "env_kwargs": protocol.env_kwargs}
-    try:
-        student = scoring.aggregate(evaluate(controller, name="student", **kwargs))
-    except PolicyError as exc:
-        return _student_error(name, "the controller", exc)
-    lead = scoring.aggregate(evaluate(LeadCompensator(), name="lead", **kwargs))
-    scores = {
-        "student": student,
-        "lead": lead,
-        "episodes": len(protocol.episodes),
-        "plant": protocol.plant,
-    }
-    if student["completed"] < lead["completed"]:
-        return Verdict(
-            name,
-            False,
-            f"completes {student['completed']:.0%} of the episodes, "
-            f"the lead {lead['completed']:.0%}",
-            scores,
-        )
-    if not student["rms_error_px"] < lead["rms_error_px"]:
-        return Verdict(
-            name,
-            False,
-            f"RMS error {student['rms_error_px']:.2f} px is not "
-            f"below the lead's {lead['rms_error_px']:.2f} px",
-            scores,
-        )
-    return Verdict(
-        name,
-        True,
-        f"RMS error {student['rms_error_px']:.2f} px < lead's "
-        f"{lead['rms_error_px']:.2f} px, completing {student['completed']:.0%} "
-        f"(lead {lead['completed']:.0%}) of {len(protocol.episodes)} held-out "
-        "episodes",
-        scores,
+def grade_beat_lead(
+    path,
+    secret: hidden.Secret | None,
+    *,
+    n_tracks: int = 6,
+    n_seeds: int = 2,
+    max_steps: int | None = None,
+    criteria: crit.Criteria | None = None,
+    limits: Limits | None = None,
+) -> Verdict:
+    """Grade a ``make_controller()`` file on the hidden (or practice) episodes."""
+    criteria, limits = criteria or crit.Criteria(), limits or Limits()
+    episodes = crit.beat_lead_episodes(secret, n_tracks, n_seeds)
+    outcome = crit.grade_beat_lead(
+        path, episodes, criteria=criteria, limits=limits, max_steps=max_steps
     )
+    mode = "graded" if secret is not None else "practice"
+    s = outcome.scores
+    ok = ""
+    if s:
+        ok = (
+            f"RMS error {s['student_rms_error_px']:.2f} px < lead's "
+            f"{s['lead_rms_error_px']:.2f} px on {len(episodes)} {_where(mode)} episodes, "
+            f"effort {s['effort_ratio']:.2f} x lead, smoothness {s['smoothness_ratio']:.2f} x"
+        )
+    verdict = _verdict("beat_lead", mode, outcome, ok)
+    verdict.traces = outcome.traces
+    return verdict
 
 
-# --------------------------------------------------------------------------- reidentify
+def _where(mode: str) -> str:
+    return "hidden" if mode == "graded" else "public practice"
 
 
-def _as_tf(model):
-    import control as ct
-
-    if isinstance(model, ct.TransferFunction):
-        g = model
+def grade_reidentify(
+    path,
+    secret: hidden.Secret | None,
+    *,
+    criteria: crit.Criteria | None = None,
+    limits: Limits | None = None,
+    with_reference: bool = True,
+) -> Verdict:
+    """Grade an ``identify(data)`` file against the hidden robot's true ``G_ol``."""
+    criteria, limits = criteria or crit.Criteria(), limits or Limits()
+    mode = "graded" if secret is not None else "practice"
+    plant = reid.hidden_plant(secret)
+    truth = plant.transfer_function()
+    if with_reference:
+        data, ref_db, ref_deg = reid.reference(plant)
     else:
-        num, den = model
-        g = ct.tf(list(np.atleast_1d(num)), list(np.atleast_1d(den)))
-    if not g.isctime(strict=True):
-        raise TypeError("identify() must return a continuous-time G_ol(s) (dt = 0)")
-    return g
-
-
-def _validation_fit(g, valid) -> float:
-    """NRMSE fit of the P loop closed around ``g`` on the validation run (-inf if that
-    loop is unstable).
-    """
-    import control as ct
-
-    from amr_gym import paper
-    from amr_gym.workflow import identification as idn
-
-    loop = ct.feedback(valid.gain * ct.c2d(g, paper.TS, "zoh"), 1)
-    if np.any(np.abs(loop.poles()) >= 1.0):
-        return -np.inf
-    return idn.fit_percent(valid.y, idn.simulate(loop, valid.r))
-
-
-@functools.lru_cache(maxsize=4)
-def _reidentify_reference(plant: str):
-    """Training and validation runs, and the reference pipeline's validation fit (the
-    same for every student, so computed once per plant).
-    """
-    from amr_gym.workflow import identification as idn
-
-    train = idn.run_experiment(
-        plant=plant, track="straight", seed=TRAIN_SEED, measurement_noise_px=NOISE_PX
-    )
-    valid = idn.run_experiment(
-        plant=plant, track="straight", seed=VALIDATION_SEED, measurement_noise_px=NOISE_PX
-    )
-    return train, valid, _validation_fit(idn.identify(train).g_ol, valid)
-
-
-def grade_reidentify_noise(module: ModuleType, *, plant: str | None = None) -> Verdict:
-    """Score ``module.identify(data)`` on hidden validation data (see the module doc)."""
-    from amr_gym.workflow import identification as idn
-
-    name = "reidentify_noise"
-    plant = plant or REIDENTIFY_PLANT
-    if not hasattr(module, "identify"):
-        return Verdict(name, False, "the file defines no identify(data)", error=True)
-    train, valid, fit_ref = _reidentify_reference(plant)
+        data, ref_db, ref_deg = reid.run_experiment(plant), float("nan"), float("nan")
+    scores = {"reference_db": ref_db, "reference_deg": ref_deg}
     try:
-        g_student = _as_tf(module.identify(train))
-    except Exception as exc:  # student code may raise anything
-        return _student_error(name, "identify(data)", exc)
-    fit = _validation_fit(g_student, valid)
-    scores = {
-        "plant": plant,
-        "fit_percent": fit,
-        "reference_fit_percent": fit_ref,
-        "student_poles": np.sort_complex(g_student.poles()).tolist(),
-    }
-    if not fit >= fit_ref - FIT_SLACK:
-        why = (
-            "the P loop closed around your model is unstable"
-            if fit == -np.inf
-            else f"validation fit {fit:.1f} % is more than {FIT_SLACK:g} points below "
-            f"the reference pipeline's {fit_ref:.1f} %"
-        )
-        return Verdict(name, False, why, scores)
-    if plant == "identified":
-        from amr_gym.workflow.design import paper_plant
-
-        mag, ph = idn.frequency_mismatch(g_student, paper_plant(), np.linspace(1.0, 8.0, 50))
-        scores["max_mag_err_db"] = float(np.max(np.abs(mag)))
-        scores["max_phase_err_deg"] = float(np.max(np.abs(ph)))
-        if scores["max_mag_err_db"] > MAX_MAG_DB or scores["max_phase_err_deg"] > MAX_PHASE_DEG:
-            return Verdict(
-                name,
-                False,
-                f"frequency response off the true plant by "
-                f"{scores['max_mag_err_db']:.2f} dB / "
-                f"{scores['max_phase_err_deg']:.1f} deg near crossover (allowed "
-                f"{MAX_MAG_DB:g} dB / {MAX_PHASE_DEG:g} deg)",
-                scores,
+        with Sandbox(path, "reidentify_noise", limits) as box:
+            answer = box.request(
+                {"op": "identify", "data": reid.data_message(data)},
+                limits.identify_s,
+                "identify(data)",
             )
-    return Verdict(name, True, f"validation fit {fit:.1f} % (reference {fit_ref:.1f} %)", scores)
+        g = reid.as_model(answer)
+    except (StudentError, ValueError) as exc:
+        outcome = crit.Outcome([str(exc)], scores, error=str(exc))
+        return _verdict("reidentify_noise", mode, outcome, "")
+    db, deg = reid.model_errors(g, truth)
+    scores.update(model_db=db, model_deg=deg, student_poles=[complex(p) for p in g.poles()])
+    reasons = []
+    if not (db <= criteria.max_model_db and deg <= criteria.max_model_deg):
+        ref = "" if not with_reference else f"; the reference pipeline: {ref_db:.2f} dB"
+        reasons.append(
+            f"model error vs the robot's true linearisation {db:.1f} dB / {deg:.1f} deg > "
+            f"{criteria.max_model_db:g} dB / {criteria.max_model_deg:g} deg allowed "
+            f"over {reid.BAND[0]:g}-{reid.BAND[-1]:g} rad/s{ref}"
+        )
+    ok = (
+        f"model within {db:.2f} dB / {deg:.1f} deg of the {_where(mode)} robot's true "
+        f"G_ol over {reid.BAND[0]:g}-{reid.BAND[-1]:g} rad/s"
+    )
+    verdict = _verdict("reidentify_noise", mode, crit.Outcome(reasons, scores), ok)
+    verdict.traces = {"truth": truth, "model": g}
+    return verdict
 
 
-# --------------------------------------------------------------------------- entry point
+def grade(
+    path: str | Path,
+    assignment: str | None = None,
+    *,
+    secret: hidden.Secret | None = None,
+    **options,
+) -> Verdict:
+    """Grade the student file at ``path`` (assignment: its folder's name by default).
 
-
-def grade(path: str | Path, assignment: str | None = None, **options) -> Verdict:
-    """Grade the student file at ``path`` (assignment: its folder's name by default)."""
+    ``options`` go to :func:`grade_beat_lead` or :func:`grade_reidentify`.
+    """
     assignment = assignment or Path(path).resolve().parent.name
     if assignment not in ASSIGNMENTS:
         raise ValueError(
             f"unknown assignment {assignment!r}: expected one of "
             f"{', '.join(ASSIGNMENTS)} (pass --assignment)"
         )
-    try:
-        module = load_student(path)
-    except Exception as exc:  # a student's file may fail to import in any way
-        return _student_error(assignment, f"loading {path}", exc)
+    if not Path(path).is_file():
+        raise FileNotFoundError(f"no student file at {path}")
     if assignment == "beat_lead":
-        return grade_beat_lead(module, **options)
-    return grade_reidentify_noise(module, **options)
+        return grade_beat_lead(path, secret, **options)
+    return grade_reidentify(path, secret, **options)
 
 
-def _print_scores(verdict: Verdict) -> None:
-    s = verdict.scores
-    if verdict.assignment == "beat_lead" and s:
-        print(f"{s['episodes']} episodes on the held-out tracks, plant {s['plant']!r}")
-        print(f"{'metric':<16}{'student':>12}{'lead':>12}")
-        for key in ("completed", "completion", "rms_error_px", "max_error_px", "rms_dv"):
-            print(f"{key:<16}{s['student'][key]:>12.3f}{s['lead'][key]:>12.3f}")
-    elif s:
-        for key, value in s.items():
-            print(f"{key:<24}{value}")
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description="Grade amr-gym assignments.")
+    p.add_argument("student", nargs="?", help="path to the student's .py file")
+    p.add_argument("--assignment", choices=ASSIGNMENTS, default=None)
+    p.add_argument("--secret-file", default=None, help=f"else ${hidden.SECRET_ENV}")
+    p.add_argument("--batch", default=None, help="grade every submission in this folder")
+    p.add_argument("--out", default="results/grades", help="batch: CSV and reports here")
+    p.add_argument("--workers", type=int, default=2, help="batch: parallel graders")
+    p.add_argument("--tracks", type=int, default=6, help="beat_lead: hidden tracks")
+    p.add_argument("--seeds", type=int, default=2, help="beat_lead: seeds per track")
+    return p
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Command line: grade one file, print the scores and the verdict."""
-    parser = argparse.ArgumentParser(description="Grade an amr-gym assignment.")
-    parser.add_argument("student", help="path to the student's .py file")
-    parser.add_argument("--assignment", choices=ASSIGNMENTS, default=None)
-    args = parser.parse_args(argv)
-    verdict = grade(args.student, args.assignment)
-    _print_scores(verdict)
+    """Command line: grade one file (print scores and verdict) or a folder."""
+    from amr_gym.classroom import batch, report
+    from amr_gym.classroom.sandbox import harden_grader_process
+
+    args = _parser().parse_args(argv)
+    if (args.student is None) == (args.batch is None):
+        print("give either a student file or --batch FOLDER", file=sys.stderr)
+        return 2
+    harden_grader_process()
+    secret = hidden.load_secret(args.secret_file)
+    if secret is None:
+        print(
+            f"PRACTICE MODE: no secret (--secret-file or ${hidden.SECRET_ENV}); grading on "
+            "public tracks and a public robot, not a grade"
+        )
+    options = {"n_tracks": args.tracks, "n_seeds": args.seeds}
+    if args.batch is not None:
+        return batch.main(args, secret, options)
+    assignment = args.assignment or Path(args.student).resolve().parent.name
+    opts = options if assignment == "beat_lead" else {}
+    verdict = grade(args.student, args.assignment, secret=secret, **opts)
+    print(report.score_table(verdict))
     print(verdict.line())
     return verdict.exit_code
 

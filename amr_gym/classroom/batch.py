@@ -1,0 +1,108 @@
+"""Grade a folder of submissions in parallel: ``grade --batch submissions/``.
+
+A submission is ``submissions/<student>.py`` or ``submissions/<student>/student.py``. Each
+is graded in a worker process (at most ``--workers``, default 2: the shared machine has 2
+cores), which starts the student's sandbox; the lead's reference runs and the hidden
+robot's reference identification are computed once per worker (cached). Writes
+``<out>/grades.csv`` (one row per student) and ``<out>/<student>.md`` with its figure.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import multiprocessing
+from pathlib import Path
+
+from amr_gym.classroom import report
+
+
+def submissions(folder: str | Path) -> dict[str, Path]:
+    """Student name -> file, sorted by name.
+
+    Raises:
+        FileNotFoundError: if ``folder`` is not a directory or holds no submission.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise FileNotFoundError(f"no submissions folder at {folder}")
+    found = {p.stem: p for p in folder.glob("*.py") if not p.name.startswith("_")}
+    found.update({p.parent.name: p for p in folder.glob("*/student.py")})
+    if not found:
+        raise FileNotFoundError(
+            f"{folder} holds no submission (<student>.py or <student>/student.py)"
+        )
+    return dict(sorted(found.items()))
+
+
+def _init_worker() -> None:
+    from amr_gym.classroom.sandbox import harden_grader_process
+
+    harden_grader_process()
+
+
+def _grade_one(student: str, path: str, assignment: str, secret, options: dict, out: str):
+    from amr_gym.classroom.grade import grade
+
+    verdict = grade(path, assignment, secret=secret, **options)
+    report.write_student_report(out, student, verdict)
+    return report.csv_row(student, verdict)
+
+
+def grade_folder(
+    folder: str | Path,
+    assignment: str,
+    secret,
+    out: str | Path,
+    *,
+    workers: int = 2,
+    options: dict | None = None,
+) -> list[dict]:
+    """Grade every submission in ``folder``; write the CSV and reports; the rows."""
+    from tqdm.auto import tqdm
+
+    if not 1 <= workers <= 8:
+        raise ValueError(f"workers must be in [1, 8], got {workers!r}")
+    found = submissions(folder)
+    options = dict(options or {})
+    if assignment != "beat_lead":
+        options = {}
+    Path(out).mkdir(parents=True, exist_ok=True)
+    ctx = multiprocessing.get_context("spawn")  # workers start clean, not as forks
+    rows: dict[str, dict] = {}
+    with cf.ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker) as pool:
+        futures = {
+            pool.submit(_grade_one, name, str(p), assignment, secret, options, str(out)): name
+            for name, p in found.items()
+        }
+        for fut in tqdm(cf.as_completed(futures), total=len(futures), desc="grading"):
+            name = futures[fut]
+            try:
+                rows[name] = fut.result()
+            except Exception as exc:  # a grader fault for one student must not stop all
+                rows[name] = {
+                    "student": name,
+                    "assignment": assignment,
+                    "verdict": "FAIL",
+                    "error": 1,
+                    "reason": f"grader error: {type(exc).__name__}: {exc}",
+                }
+    ordered = [rows[name] for name in found]
+    report.write_csv(Path(out) / "grades.csv", ordered)
+    return ordered
+
+
+def main(args, secret, options: dict) -> int:
+    """The ``--batch`` branch of the command line."""
+    assignment = args.assignment or Path(args.batch).resolve().name
+    from amr_gym.classroom.grade import ASSIGNMENTS
+
+    if assignment not in ASSIGNMENTS:
+        print(f"pass --assignment (one of {', '.join(ASSIGNMENTS)}) for {args.batch}")
+        return 2
+    rows = grade_folder(
+        args.batch, assignment, secret, args.out, workers=args.workers, options=options
+    )
+    for row in rows:
+        print(f"{row['student']:<24}{row['verdict']:<6}{row['reason']}")
+    print(f"wrote {Path(args.out) / 'grades.csv'} and {len(rows)} reports")
+    return 0

@@ -1,0 +1,177 @@
+"""Hidden evaluation: what the grade is measured on, drawn from an instructor's secret.
+
+Every hidden draw is a seed derived by HMAC-SHA-256 of the secret with a label
+(``assignment/purpose/index``): :func:`derive_seed`. Without the secret nobody can tell
+which tracks, seeds, noise levels and robot the grader uses, and every secret gives
+other ones; with the same secret the grader is deterministic (a regrade gives the same
+verdict). The secret comes from ``--secret-file`` or the environment variable
+:data:`SECRET_ENV` (:func:`load_secret`) and never enters the repository; without one
+the grader runs in *practice mode* on the public test tracks (:data:`PRACTICE_TRACKS`).
+
+The draws today use what exists:
+
+- tracks: ``generated-<seed>`` with secret-derived seeds beyond every public split
+  (:data:`HIDDEN_SEED_BASE`);
+- conditions: the episode's reset seed (hence its start offset and camera noise sample),
+  a camera-noise level in :data:`NOISE_RANGE_PX`;
+- the robot: :class:`~amr_gym.plants.base.RobotParameters` and
+  :class:`~amr_gym.world.camera.CameraParameters` perturbed within :data:`ROBOT_BOUNDS`
+  (``scale`` shrinks them for the controller assignment).
+
+TODO(lead): point :func:`hidden_tracks` at the track families (``amr_gym.world.families``,
+e.g. ``sbend-<seed>``) and :func:`hidden_robot` at the calibration ensemble /
+``conditions=`` once they land; these two functions are the only places to change.
+
+This module imports no gymnasium.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import os
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from amr_gym.plants.base import RobotParameters
+from amr_gym.world.camera import CameraParameters
+
+#: Environment variable that may hold the instructor's secret.
+SECRET_ENV = "AMR_GYM_GRADER_SECRET"
+#: Fewest characters of a secret (a short one could be guessed from the verdicts).
+MIN_SECRET_CHARS = 16
+#: Hidden generated tracks are ``generated-<HIDDEN_SEED_BASE + n>``, n < 2**40: beyond
+#: every public split (train 0-199, validation 500-503, test 1000-1007).
+HIDDEN_SEED_BASE = 10**6
+#: Practice mode: the public held-out tracks (the leaderboard's first two).
+PRACTICE_TRACKS: tuple[str, ...] = ("competition", "generated-1000")
+#: Range of the hidden camera-noise standard deviation, pixels (the protocol's 1 px
+#: within a factor 1.5: a webcam in a lit or dim room).
+NOISE_RANGE_PX: tuple[float, float] = (0.7, 1.5)
+
+#: Plausible bounds of the hidden robot, as (low, high) factors of the default, or
+#: absolute ranges where marked. The defaults are estimates or calibrated values
+#: (:class:`RobotParameters`): a wheel base measured within 10 %, a speed that varies
+#: with the battery by 5 %, a motor lag within a factor 1.4, a dead-zone between 0.05
+#: and 0.15 V, a webcam mounted 2 cm higher or lower and tilted by up to 2 degrees.
+ROBOT_BOUNDS: dict[str, tuple[float, float]] = {
+    "wheel_base": (0.9, 1.1),
+    "nominal_speed": (0.95, 1.05),
+    "motor_time_constant": (0.7, 1.4),
+    "dead_zone": (0.05, 0.15),  # volts, absolute
+    "camera_height": (0.95, 1.05),
+    "camera_tilt": (-0.035, 0.035),  # radians, added
+}
+
+
+@dataclass(frozen=True)
+class Secret:
+    """The instructor's secret (its text never appears in a report or a repr)."""
+
+    key: bytes
+
+    def __repr__(self) -> str:
+        return "Secret(<hidden>)"
+
+
+def load_secret(path: str | os.PathLike | None = None) -> Secret | None:
+    """The secret from ``path`` (stripped text), else from :data:`SECRET_ENV`, else None.
+
+    Raises:
+        ValueError: if the secret is shorter than :data:`MIN_SECRET_CHARS`.
+        FileNotFoundError: if ``path`` is given and does not exist.
+    """
+    if path is not None:
+        text = Path(path).read_text(encoding="utf-8").strip()
+        source = f"secret file {path}"
+    else:
+        text = os.environ.get(SECRET_ENV, "").strip()
+        source = f"${SECRET_ENV}"
+        if not text:
+            return None
+    if len(text) < MIN_SECRET_CHARS:
+        raise ValueError(
+            f"the {source} holds {len(text)} characters: use at least {MIN_SECRET_CHARS} "
+            "(e.g. python -c 'import secrets; print(secrets.token_hex(16))')"
+        )
+    return Secret(text.encode("utf-8"))
+
+
+def derive_seed(secret: Secret, label: str) -> int:
+    """A 63-bit seed from HMAC-SHA-256(secret, label).
+
+    >>> s = Secret(b"a test secret, not a real one")
+    >>> derive_seed(s, "beat_lead/track/0") == derive_seed(s, "beat_lead/track/0")
+    True
+    >>> derive_seed(s, "beat_lead/track/0") == derive_seed(s, "beat_lead/track/1")
+    False
+    """
+    digest = hmac.new(secret.key, label.encode("utf-8"), hashlib.sha256).digest()
+    return int.from_bytes(digest[:8], "big") >> 1
+
+
+def rng(secret: Secret, label: str) -> np.random.Generator:
+    """A generator seeded by :func:`derive_seed`."""
+    return np.random.default_rng(derive_seed(secret, label))
+
+
+def hidden_tracks(secret: Secret, assignment: str, n: int) -> tuple[str, ...]:
+    """``n`` hidden track names (today ``generated-<seed>``; see the module's TODO)."""
+    return tuple(
+        f"generated-{HIDDEN_SEED_BASE + derive_seed(secret, f'{assignment}/track/{i}') % 2**40}"
+        for i in range(n)
+    )
+
+
+def hidden_seeds(secret: Secret, assignment: str, n: int) -> tuple[int, ...]:
+    """``n`` reset seeds of the env (start offset, noise samples)."""
+    return tuple(derive_seed(secret, f"{assignment}/seed/{i}") % 2**32 for i in range(n))
+
+
+def hidden_noise_px(secret: Secret, assignment: str, index: int) -> float:
+    """The camera-noise level of hidden episode ``index``, in :data:`NOISE_RANGE_PX`."""
+    return float(rng(secret, f"{assignment}/noise/{index}").uniform(*NOISE_RANGE_PX))
+
+
+def perturbed_robot(
+    generator: np.random.Generator, scale: float = 1.0
+) -> tuple[RobotParameters, CameraParameters]:
+    """A robot drawn uniformly within :data:`ROBOT_BOUNDS` shrunk by ``scale`` about the
+    defaults (``scale = 0`` is the default robot).
+    """
+    if not 0.0 <= scale <= 1.0:
+        raise ValueError(f"scale must be in [0, 1], got {scale!r}")
+    robot, camera = RobotParameters(), CameraParameters()
+
+    def factor(key: str) -> float:
+        lo, hi = ROBOT_BOUNDS[key]
+        return 1.0 + scale * (generator.uniform(lo, hi) - 1.0)
+
+    def absolute(key: str, default: float) -> float:
+        lo, hi = ROBOT_BOUNDS[key]
+        return default + scale * (generator.uniform(lo, hi) - default)
+
+    robot = replace(
+        robot,
+        wheel_base=robot.wheel_base * factor("wheel_base"),
+        nominal_speed=robot.nominal_speed * factor("nominal_speed"),
+        motor_time_constant=robot.motor_time_constant * factor("motor_time_constant"),
+        dead_zone=absolute("dead_zone", robot.dead_zone),
+    )
+    camera = replace(
+        camera,
+        height=camera.height * factor("camera_height"),
+        tilt=absolute("camera_tilt", 0.0) + camera.tilt,
+    )
+    return robot, camera
+
+
+def hidden_robot(
+    secret: Secret, assignment: str, scale: float = 1.0, attempt: int = 0
+) -> tuple[RobotParameters, CameraParameters]:
+    """The hidden robot of ``assignment`` (``attempt`` > 0: the next draw, for a caller
+    that rejects one; see :func:`amr_gym.classroom.criteria.reidentify_truth`).
+    """
+    return perturbed_robot(rng(secret, f"{assignment}/robot/{attempt}"), scale)
