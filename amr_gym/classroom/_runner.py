@@ -72,6 +72,8 @@ def _load(path: str):
 def _action(out) -> dict:
     import numpy as np
 
+    if out is None:
+        return {"error": "act() returned None, expected np.array([dV])"}
     try:
         arr = np.asarray(out, dtype=np.float64)
     except (TypeError, ValueError):

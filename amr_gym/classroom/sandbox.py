@@ -18,7 +18,8 @@ controller never fails by chance:
 - a hard cap per request, ``hang_s`` (5 s): no answer by then is a hang;
 - a wall-clock cap per episode, ``episode_s``, and on loading and identification;
 - in the student's process, ``RLIMIT_CPU`` (CPU seconds, a backstop for busy loops that
-  spawn nothing) and ``RLIMIT_FSIZE`` (output it may write).
+  spawn nothing) and ``RLIMIT_FSIZE`` (output it may write: beyond it, a write raises
+  ``OSError: File too large``, Python ignoring ``SIGXFSZ``).
 
 Every failure of the student's side (a crash, a hang, garbage or oversized frames,
 ``sys.exit``, a non-finite or wrongly shaped action) raises :class:`StudentError` with a
@@ -26,7 +27,8 @@ reason for the verdict; it never passes and never takes the grader down.
 
 :func:`harden_grader_process` makes the grader's own process non-dumpable (Linux): a
 process of the same user then cannot read its ``/proc/<pid>/environ`` or memory, nor
-attach a debugger to it. The sandbox is not an OS security boundary: the student's code
+attach a debugger to it (root can still: never grade as root). The sandbox is not an OS
+security boundary: the student's code
 runs as the grading user and can read that user's files (see the README's classroom
 section for how to keep the secret out of reach).
 """
@@ -188,7 +190,14 @@ class Sandbox:
         """The student's dV for the centroid ``obs``, checked here (finite float)."""
         timeout = min(self.limits.hang_s, max(deadline - time.monotonic(), 0.0))
         t0 = time.perf_counter()
-        answer = self.request({"op": "act", "obs": [float(obs)]}, timeout, "act()")
+        try:
+            answer = self.request({"op": "act", "obs": [float(obs)]}, timeout, "act()")
+        except StudentError:
+            if time.monotonic() >= deadline:
+                raise StudentError(
+                    f"the episode took longer than {self.limits.episode_s:g} s of wall clock"
+                ) from None
+            raise
         self.response_times.append(time.perf_counter() - t0)
         value = answer.get("action")
         if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -284,7 +293,7 @@ class Sandbox:
     def _timeout_label(self, what: str) -> str:
         lim = self.limits
         seconds = {"loading the file": lim.load_s, "identify(data)": lim.identify_s}
-        return f"{seconds.get(what, lim.hang_s):g} s (or the episode's {lim.episode_s:g} s)"
+        return f"{seconds.get(what, lim.hang_s):g} s"
 
     def _died(self, what: str) -> str:
         try:
