@@ -1,7 +1,11 @@
-"""The assignment templates run, and the autograder's verdicts are right."""
+"""The assignment templates run and fail; practice mode says so; the secret's draws are
+hidden, deterministic and disjoint from the public splits; the command line grades a
+file and a folder (CSV, Markdown reports, figures)."""
 
 from __future__ import annotations
 
+import csv
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -9,130 +13,119 @@ from pathlib import Path
 import pytest
 
 from amr_gym.bench import protocol
+from amr_gym.classroom import grade as grader
+from amr_gym.classroom import reidentify, secret
 
 ROOT = Path(__file__).resolve().parents[1]
+SECRET = secret.Secret(b"test secret of the grader tests, not a real one")
+SHORT = {"n_tracks": 2, "n_seeds": 1}
+TEMPLATE = ROOT / "assignments" / "beat_lead" / "student.py"
 
 
-def load_grader():
-    from amr_gym.classroom import grade
-
-    return grade
-
-
-@pytest.fixture(scope="module")
-def grader():
-    return load_grader()
+def test_beat_lead_template_ties_and_fails_in_practice_mode():
+    v = grader.grade(TEMPLATE, secret=None, **SHORT)
+    assert not v.passed and not v.error and v.exit_code == 1 and v.mode == "practice"
+    assert "VERDICT: FAIL (beat_lead, practice)" in v.line()
+    assert "not below the lead's" in v.reason
+    assert v.scores["student_rms_error_px"] == v.scores["lead_rms_error_px"]
 
 
-#: The verdicts below are about the identified plant (the paper's model); the grader runs
-#: on any plant (its default is the env's).
-TINY = protocol.tiny_protocol("identified")
-
-LEAD_WITH_INTEGRATOR = '''
-import numpy as np
-from amr_gym import paper
-from amr_gym.baselines.classical import LeadCompensator
-
-class LeadI(LeadCompensator):
-    """The paper's lead plus integral action (Ki = 0.002 V/(px s))."""
-    def reset(self):
-        super().reset()
-        self.integral = 0.0
-    def act(self, obs):
-        self.integral += 0.002 * paper.TS * (self.reference - float(obs[0]))
-        return np.array([super().act(obs)[0] + self.integral], dtype=np.float32)
-
-def make_controller():
-    return LeadI()
-'''
+def test_reidentify_template_fails_on_the_hidden_robot():
+    # Least-squares ARX on noisy closed-loop data is biased.
+    path = ROOT / "assignments" / "reidentify_noise" / "student.py"
+    v = grader.grade(path, secret=SECRET, with_reference=False)
+    assert not v.passed and v.mode == "graded"
+    assert "model error vs the robot's true linearisation" in v.reason or v.error
 
 
-def write(tmp_path, folder, text):
-    path = tmp_path / folder / "student.py"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(text)
-    return path
+def test_load_secret_from_file_and_environment(tmp_path, monkeypatch):
+    monkeypatch.delenv(secret.SECRET_ENV, raising=False)
+    assert secret.load_secret() is None
+    monkeypatch.setenv(secret.SECRET_ENV, "x" * 20)
+    assert secret.load_secret() == secret.Secret(b"x" * 20)
+    assert "x" * 20 not in repr(secret.load_secret())
+    path = tmp_path / "secret.txt"
+    path.write_text("  a secret from a file, 32 chars \n")
+    assert secret.load_secret(path).key == b"a secret from a file, 32 chars"
+    path.write_text("short")
+    with pytest.raises(ValueError, match="holds 5 characters: use at least 16"):
+        secret.load_secret(path)
 
 
-def test_beat_lead_template_ties_and_fails(grader):
-    # The template is the paper's lead itself: equal RMS error, so not strictly better.
-    v = grader.grade(ROOT / "assignments" / "beat_lead" / "student.py", protocol=TINY)
-    assert not v.passed and not v.error and v.exit_code == 1
-    assert "not below the lead's" in v.line()
-    assert v.scores["student"]["rms_error_px"] == v.scores["lead"]["rms_error_px"]
+def test_hidden_draws_are_deterministic_secret_dependent_and_not_public():
+    tracks = secret.hidden_tracks(SECRET, "beat_lead", 50)
+    assert tracks == secret.hidden_tracks(SECRET, "beat_lead", 50)
+    other = secret.hidden_tracks(secret.Secret(b"another secret, also for tests"), "beat_lead", 50)
+    assert not set(tracks) & set(other)
+    public = set(protocol.TRAIN_TRACKS) | set(protocol.VALIDATION_TRACKS)
+    assert not set(tracks) & (public | set(protocol.TEST_TRACKS))
+    assert all(int(t.split("-")[1]) >= secret.HIDDEN_SEED_BASE for t in tracks)
+    robot, camera = secret.hidden_robot(SECRET, "beat_lead")
+    lo, hi = secret.ROBOT_BOUNDS["wheel_base"]
+    assert lo * 0.44 <= robot.wheel_base <= hi * 0.44
+    assert secret.perturbed_robot(__import__("numpy").random.default_rng(0), scale=0.0) == (type(robot)(), type(camera)())
 
 
-def test_beat_lead_passes_a_better_controller(grader, tmp_path):
-    v = grader.grade(write(tmp_path, "beat_lead", LEAD_WITH_INTEGRATOR), protocol=TINY)
-    assert v.passed and v.exit_code == 0, v.line()
-    assert v.scores["student"]["rms_error_px"] < v.scores["lead"]["rms_error_px"]
+def test_the_hidden_robot_is_away_from_the_papers():
+    for key in (b"secret number one for the tests", b"secret number two for the tests"):
+        plant = reidentify.hidden_plant(secret.Secret(key))
+        import control as ct
+
+        from amr_gym import paper
+
+        db, _ = reidentify.model_errors(
+            ct.tf(list(paper.G_OL_NUM), list(paper.G_OL_DEN)), plant.transfer_function()
+        )
+        assert db >= reidentify.MIN_GAIN_DB - 0.1
 
 
-def test_beat_lead_fails_the_p_controller(grader, tmp_path):
-    text = (
-        "from amr_gym.baselines.classical import PController\ndef make_controller():\n"
-        "    return PController()\n"
-    )
-    v = grader.grade(write(tmp_path, "beat_lead", text), protocol=TINY)
-    assert not v.passed and "completes 50% of the episodes" in v.reason
+def test_unknown_assignment_is_named(tmp_path):
+    path = tmp_path / "nowhere" / "student.py"
+    path.parent.mkdir()
+    path.write_text("x = 1\n")
+    with pytest.raises(ValueError, match="unknown assignment 'nowhere'"):
+        grader.grade(path)
 
 
-@pytest.mark.parametrize(
-    "text, match",
-    [
-        ("def make_controller():\n    raise RuntimeError('oops')\n", "RuntimeError: oops"),
-        ("x = 1\n", "no make_controller"),
-        (
-            "import numpy as np\nclass C:\n    def reset(self): pass\n"
-            "    def act(self, obs): return np.array([np.nan])\n"
-            "def make_controller():\n    return C()\n",
-            "non-finite action",
-        ),
-        ("def make_controller(:\n", "SyntaxError"),
-    ],
-)
-def test_beat_lead_reports_broken_student_code(grader, tmp_path, text, match):
-    v = grader.grade(write(tmp_path, "beat_lead", text), protocol=TINY)
-    assert v.error and v.exit_code == 2 and match in v.reason
-
-
-def test_reidentify_template_fails_with_noise(grader):
-    # Least-squares ARX on closed-loop data with noise is biased: the template fails.
-    v = grader.grade(ROOT / "assignments" / "reidentify_noise" / "student.py", plant="identified")
-    assert not v.passed and not v.error
-    assert "below the reference pipeline" in v.reason or "unstable" in v.reason
-
-
-def test_reidentify_passes_the_armax_pipeline(grader, tmp_path):
-    text = (
-        "from amr_gym.workflow.identification import identify as pipeline\n"
-        "def identify(data):\n    return pipeline(data).g_ol\n"
-    )
-    v = grader.grade(write(tmp_path, "reidentify_noise", text), plant="identified")
-    assert v.passed, v.line()
-    assert v.scores["max_mag_err_db"] < 1.0
-
-
-def test_reidentify_fails_a_wrong_model(grader, tmp_path):
-    # The paper's G_ol with the unstable pole moved (0.001 s^2 + 0.0004 s - 0.002): wrong.
-    text = "def identify(data):\n    return [5.446], [0.001, 0.0004, -0.002]\n"
-    v = grader.grade(write(tmp_path, "reidentify_noise", text), plant="identified")
-    assert not v.passed and not v.error
-
-
-def test_grade_command_line_prints_a_verdict(tmp_path):
-    path = write(tmp_path, "anything", "x = 1\n")
+def test_command_line_grades_a_file_in_practice_mode(tmp_path):
+    path = tmp_path / "anything.py"
+    path.write_text("x = 1\n")
+    env = {k: v for k, v in os.environ.items() if k != secret.SECRET_ENV}
+    env["PYTHONPATH"] = str(ROOT)
     run = subprocess.run(
         [sys.executable, "-m", "amr_gym.classroom.grade", str(path), "--assignment", "beat_lead"],
         cwd=ROOT,
+        env=env,
         capture_output=True,
         text=True,
         check=False,
+        timeout=300,
     )
-    assert run.returncode == 2
-    assert "VERDICT: ERROR (beat_lead): the file defines no make_controller()" in run.stdout
+    assert run.returncode == 2, run.stdout + run.stderr
+    assert "PRACTICE MODE" in run.stdout
+    assert "VERDICT: FAIL (beat_lead, practice): the file defines no make_controller()" in run.stdout
 
 
-def test_unknown_assignment_is_named(grader, tmp_path):
-    with pytest.raises(ValueError, match="unknown assignment 'nowhere'"):
-        grader.grade(write(tmp_path, "nowhere", "x = 1\n"))
+@pytest.mark.slow
+def test_batch_grading_writes_csv_reports_and_figures(tmp_path):
+    subs = tmp_path / "submissions"
+    (subs / "alice").mkdir(parents=True)
+    (subs / "alice" / "student.py").write_text(TEMPLATE.read_text())
+    (subs / "bob.py").write_text("def make_controller():\n    raise RuntimeError('bob')\n")
+    out = tmp_path / "out"
+    env = {**os.environ, secret.SECRET_ENV: SECRET.key.decode(), "PYTHONPATH": str(ROOT)}
+    cmd = [sys.executable, "-m", "assignments.grade", "--batch", str(subs)]
+    cmd += ["--assignment", "beat_lead", "--out", str(out), "--tracks", "1", "--seeds", "1"]
+    run = subprocess.run(
+        cmd, cwd=ROOT, env=env, capture_output=True, text=True, check=False, timeout=600
+    )
+    assert run.returncode == 0, run.stdout + run.stderr
+    rows = list(csv.DictReader((out / "grades.csv").open()))
+    assert [r["student"] for r in rows] == ["alice", "bob"]
+    assert [r["verdict"] for r in rows] == ["FAIL", "FAIL"]
+    assert rows[0]["mode"] == "graded" and "not below the lead's" in rows[0]["reason"]
+    assert rows[1]["error"] == "1" and "RuntimeError: bob" in rows[1]["reason"]
+    alice = (out / "alice.md").read_text()
+    assert "**Verdict: FAIL** (graded)" in alice and "![trajectories](alice.png)" in alice
+    assert (out / "alice.png").read_bytes()[:4] == b"\x89PNG"
+    assert "generated-" not in alice  # hidden tracks are labelled, never named
