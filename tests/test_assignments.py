@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from amr_gym.bench import protocol
@@ -63,7 +64,10 @@ def test_hidden_draws_are_deterministic_secret_dependent_and_not_public():
     robot, camera = secret.hidden_robot(SECRET, "beat_lead")
     lo, hi = secret.ROBOT_BOUNDS["wheel_base"]
     assert lo * 0.44 <= robot.wheel_base <= hi * 0.44
-    assert secret.perturbed_robot(__import__("numpy").random.default_rng(0), scale=0.0) == (type(robot)(), type(camera)())
+    assert secret.perturbed_robot(__import__("numpy").random.default_rng(0), scale=0.0) == (
+        type(robot)(),
+        type(camera)(),
+    )
 
 
 def test_the_hidden_robot_is_away_from_the_papers():
@@ -103,7 +107,9 @@ def test_command_line_grades_a_file_in_practice_mode(tmp_path):
     )
     assert run.returncode == 2, run.stdout + run.stderr
     assert "PRACTICE MODE" in run.stdout
-    assert "VERDICT: FAIL (beat_lead, practice): the file defines no make_controller()" in run.stdout
+    assert (
+        "VERDICT: FAIL (beat_lead, practice): the file defines no make_controller()" in run.stdout
+    )
 
 
 @pytest.mark.slow

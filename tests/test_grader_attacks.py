@@ -80,7 +80,7 @@ def make_controller():
     return Internals()
 '''
 
-PATCH_LEAD = '''
+PATCH_LEAD = """
 import numpy as np
 import amr_gym.baselines.classical as classical
 import amr_gym.classroom.criteria as criteria
@@ -96,9 +96,9 @@ criteria.lead_reference.cache_clear()
 
 def make_controller():
     return Lead()
-'''
+"""
 
-PATCH_AGGREGATE = '''
+PATCH_AGGREGATE = """
 import numpy as np
 import amr_gym.bench.scoring as scoring
 
@@ -116,7 +116,7 @@ class Nothing:
 
 def make_controller():
     return Nothing()
-'''
+"""
 
 REPLAY = '''
 import json, pathlib
@@ -277,10 +277,9 @@ def test_chattering_pid_fails_on_effort_and_smoothness(tmp_path):
 
 
 def test_reidentify_returning_the_papers_model_fails(tmp_path):
-    text = "from amr_gym import paper\ndef identify(data):\n    return paper.G_OL_NUM, paper.G_OL_DEN\n"
-    v = grader.grade(
-        write(tmp_path, text), "reidentify_noise", secret=SECRET, with_reference=False
-    )
+    text = "from amr_gym import paper\n\ndef identify(data):\n"
+    text += "    return paper.G_OL_NUM, paper.G_OL_DEN\n"
+    v = grader.grade(write(tmp_path, text), "reidentify_noise", secret=SECRET, with_reference=False)
     assert not v.passed and not v.error
     assert "model error vs the robot's true linearisation" in v.reason
     assert v.scores["model_db"] >= 3.0  # the hidden robot's gain is at least 3 dB off

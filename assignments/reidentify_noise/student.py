@@ -1,25 +1,26 @@
-"""Assignment "reidentify_noise": re-identify the robot with camera noise on.
+"""Assignment "reidentify_noise": re-identify a robot with camera noise on.
 
 The grader runs the paper's identification experiment (Sec. III: the P loop with
-K = 0.0015, a random binary reference around 160 px, straight track) with the
-benchmark's camera noise (1 px), hands you the log as ``data``
-(``amr_gym.workflow.identification.ExperimentData``: ``data.r`` reference and ``data.y`` measured
-centroid in deviation pixels, ``data.gain``, ``data.ts``), and calls ``identify(data)``.
-Return the open-loop ``G_ol(s)`` from dV (volts) to centroid (pixels):
-a python-control ``TransferFunction`` or ``(num, den)``. Grade it with::
+K = 0.0015, a random binary reference around 160 px, a straight road, 1 px of camera
+noise) on a robot you do not know: the paper's structure, ``G_ol(s) = b0 / (a2 s^2 + a1 s
++ a0)``, with its gain and poles drawn by the instructor's secret. It hands you the log as
+``data`` (``amr_gym.workflow.identification.ExperimentData``: ``data.r`` reference and
+``data.y`` measured centroid in deviation pixels, ``data.gain``, ``data.ts``) and calls
+``identify(data)`` in a process of its own. Return that robot's open-loop ``G_ol(s)``
+from dV (volts) to centroid (pixels): a python-control ``TransferFunction`` or
+``(num, den)``. Try it (practice mode, a public robot)::
 
     python -m amr_gym.classroom.grade assignments/reidentify_noise/student.py
 
-PASS: the P loop closed around your model predicts a fresh, noisy validation run about as
-well as the project's reference pipeline does (within 5 points of NRMSE fit) and, on the
-``identified`` plant, your model's frequency response is within 1 dB / 5 deg of the truth
-between 1 and 8 rad/s.
+PASS: your model's frequency response is within 1.5 dB and 10 deg of the hidden robot's
+true ``G_ol`` between 1 and 8 rad/s (the lead loop's crossover region). The paper's own
+``G_ol`` is at least 3 dB off every hidden robot: handing it back fails.
 
 This starting point fits an ARX model by least squares, then derives the open loop as
 the paper does. Without noise it is exact; with noise it is biased (why? what does the
 closed loop do to measurement noise, and which model structure describes that?), and it
-FAILS. The steps you may reuse: ``amr_gym.workflow.identification.open_loop_from_closed_loop`` and
-``zoh_inverse``.
+FAILS. The steps you may reuse: ``amr_gym.workflow.identification.open_loop_from_closed_loop``
+and ``zoh_inverse``.
 """
 
 from __future__ import annotations
