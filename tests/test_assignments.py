@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from amr_gym.bench import protocol
@@ -63,10 +64,8 @@ def test_hidden_draws_are_deterministic_secret_dependent_and_not_public():
     robot, camera = secret.hidden_robot(SECRET, "beat_lead")
     lo, hi = secret.ROBOT_BOUNDS["wheel_base"]
     assert lo * 0.44 <= robot.wheel_base <= hi * 0.44
-    assert secret.perturbed_robot(__import__("numpy").random.default_rng(0), scale=0.0) == (
-        type(robot)(),
-        type(camera)(),
-    )
+    default = secret.perturbed_robot(np.random.default_rng(0), scale=0.0)
+    assert default == (type(robot)(), type(camera)())
 
 
 def test_the_hidden_robot_is_away_from_the_papers():
