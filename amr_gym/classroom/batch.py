@@ -40,15 +40,14 @@ def _init_worker() -> None:
     harden_grader_process()
 
 
-def _grade_one(student: str, path: str, assignment: str, secret, options: dict, out: str):
-    from amr_gym.classroom.grade import grade
-
+def _grade_one(grade, student: str, path: str, assignment: str, secret, options: dict, out: str):
     verdict = grade(path, assignment, secret=secret, **options)
     report.write_student_report(out, student, verdict)
     return report.csv_row(student, verdict)
 
 
 def grade_folder(
+    grade,
     folder: str | Path,
     assignment: str,
     secret,
@@ -57,7 +56,9 @@ def grade_folder(
     workers: int = 2,
     options: dict | None = None,
 ) -> list[dict]:
-    """Grade every submission in ``folder``; write the CSV and reports; the rows."""
+    """Grade every submission in ``folder`` with ``grade`` (a module-level function, as
+    :func:`amr_gym.classroom.grade.grade`); write the CSV and reports; return the rows.
+    """
     from tqdm.auto import tqdm
 
     if not 1 <= workers <= 8:
@@ -71,7 +72,9 @@ def grade_folder(
     rows: dict[str, dict] = {}
     with cf.ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker) as pool:
         futures = {
-            pool.submit(_grade_one, name, str(p), assignment, secret, options, str(out)): name
+            pool.submit(
+                _grade_one, grade, name, str(p), assignment, secret, options, str(out)
+            ): name
             for name, p in found.items()
         }
         for fut in tqdm(cf.as_completed(futures), total=len(futures), desc="grading"):
@@ -89,20 +92,3 @@ def grade_folder(
     ordered = [rows[name] for name in found]
     report.write_csv(Path(out) / "grades.csv", ordered)
     return ordered
-
-
-def main(args, secret, options: dict) -> int:
-    """The ``--batch`` branch of the command line."""
-    assignment = args.assignment or Path(args.batch).resolve().name
-    from amr_gym.classroom.grade import ASSIGNMENTS
-
-    if assignment not in ASSIGNMENTS:
-        print(f"pass --assignment (one of {', '.join(ASSIGNMENTS)}) for {args.batch}")
-        return 2
-    rows = grade_folder(
-        args.batch, assignment, secret, args.out, workers=args.workers, options=options
-    )
-    for row in rows:
-        print(f"{row['student']:<24}{row['verdict']:<6}{row['reason']}")
-    print(f"wrote {Path(args.out) / 'grades.csv'} and {len(rows)} reports")
-    return 0

@@ -210,7 +210,19 @@ def main(argv: list[str] | None = None) -> int:
         )
     options = {"n_tracks": args.tracks, "n_seeds": args.seeds}
     if args.batch is not None:
-        return batch.main(args, secret, options)
+        assignment = args.assignment or Path(args.batch).resolve().name
+        if assignment not in ASSIGNMENTS:
+            print(f"pass --assignment (one of {', '.join(ASSIGNMENTS)}) for {args.batch}")
+            return 2
+        from amr_gym.classroom.grade import grade as by_name  # picklable even from __main__
+
+        rows = batch.grade_folder(
+            by_name, args.batch, assignment, secret, args.out, workers=args.workers, options=options
+        )
+        for row in rows:
+            print(f"{row['student']:<24}{row['verdict']:<6}{row['reason']}")
+        print(f"wrote {Path(args.out) / 'grades.csv'} and {len(rows)} reports")
+        return 0
     assignment = args.assignment or Path(args.student).resolve().parent.name
     opts = options if assignment == "beat_lead" else {}
     verdict = grade(args.student, args.assignment, secret=secret, **opts)
