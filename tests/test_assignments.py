@@ -16,6 +16,8 @@ import pytest
 from amr_gym.bench import protocol
 from amr_gym.classroom import grade as grader
 from amr_gym.classroom import reidentify, secret
+from amr_gym.plants.ensemble import load_ensemble
+from amr_gym.world.tracks import FAMILIES
 
 ROOT = Path(__file__).resolve().parents[1]
 SECRET = secret.Secret(b"test secret of the grader tests, not a real one")
@@ -61,9 +63,10 @@ def test_hidden_draws_are_deterministic_secret_dependent_and_not_public():
     public = set(protocol.TRAIN_TRACKS) | set(protocol.VALIDATION_TRACKS)
     assert not set(tracks) & (public | set(protocol.TEST_TRACKS))
     assert all(int(t.split("-")[1]) >= secret.HIDDEN_SEED_BASE for t in tracks)
+    assert {t.rsplit("-", 1)[0] for t in tracks} == set(FAMILIES)  # 50 draws: every family
     robot, camera = secret.hidden_robot(SECRET, "beat_lead")
-    lo, hi = secret.ROBOT_BOUNDS["wheel_base"]
-    assert lo * 0.44 <= robot.wheel_base <= hi * 0.44
+    assert (robot, camera) in {(m.robot, m.camera) for m in load_ensemble()}
+    assert (robot, camera) != (type(robot)(), type(camera)())
     default = secret.perturbed_robot(np.random.default_rng(0), scale=0.0)
     assert default == (type(robot)(), type(camera)())
 

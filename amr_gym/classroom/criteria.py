@@ -71,12 +71,6 @@ class HiddenEpisode:
     camera: CameraParameters = field(default_factory=CameraParameters)
 
 
-#: How far the controller assignment's hidden robot strays, as a fraction of
-#: :data:`~amr_gym.classroom.secret.ROBOT_BOUNDS` (a controller must be robust to a
-#: robot that is not quite the model, not re-tuned to another one).
-BEAT_LEAD_ROBOT_SCALE = 0.5
-
-
 def beat_lead_episodes(
     secret: hidden.Secret | None, n_tracks: int = 6, n_seeds: int = 2
 ) -> tuple[HiddenEpisode, ...]:
@@ -95,7 +89,7 @@ def beat_lead_episodes(
     name = "beat_lead"
     tracks = hidden.hidden_tracks(secret, name, n_tracks)
     seeds = hidden.hidden_seeds(secret, name, n_tracks * n_seeds)
-    robot, camera = hidden.hidden_robot(secret, name, BEAT_LEAD_ROBOT_SCALE)
+    robot, camera = hidden.hidden_robot(secret, name)
     episodes = []
     for i, track in enumerate(tracks):
         for j in range(n_seeds):

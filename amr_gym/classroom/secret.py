@@ -8,19 +8,18 @@ verdict). The secret comes from ``--secret-file`` or the environment variable
 :data:`SECRET_ENV` (:func:`load_secret`) and never enters the repository; without one
 the grader runs in *practice mode* on the public test tracks (:data:`PRACTICE_TRACKS`).
 
-The draws today use what exists:
+The draws:
 
-- tracks: ``generated-<seed>`` with secret-derived seeds beyond every public split
-  (:data:`HIDDEN_SEED_BASE`);
+- tracks: a track family of :data:`amr_gym.world.tracks.FAMILIES` and a seed, both
+  secret-derived, the seed beyond every public split (:data:`HIDDEN_SEED_BASE`): S-bends,
+  hairpins, straights into sharp corners, clothoids, figure-8s, open roads, PRO-style
+  roads, none of which the public protocol tracks are;
 - conditions: the episode's reset seed (hence its start offset and camera noise sample),
   a camera-noise level in :data:`NOISE_RANGE_PX`;
-- the robot: :class:`~amr_gym.plants.base.RobotParameters` and
-  :class:`~amr_gym.world.camera.CameraParameters` perturbed within :data:`ROBOT_BOUNDS`
-  (``scale`` shrinks them for the controller assignment).
-
-TODO(lead): point :func:`hidden_tracks` at the track families (``amr_gym.world.families``,
-e.g. ``sbend-<seed>``) and :func:`hidden_robot` at the calibration ensemble /
-``conditions=`` once they land; these two functions are the only places to change.
+- the robot: a member of the calibration ensemble (:mod:`amr_gym.plants.ensemble`): a
+  physically plausible robot whose linearisation fits the paper's ``G_ol``, not the
+  default one (:func:`perturbed_robot`, within :data:`ROBOT_BOUNDS`, stays for callers
+  that want a nearby robot).
 
 This module imports no gymnasium.
 """
@@ -36,7 +35,9 @@ from pathlib import Path
 import numpy as np
 
 from amr_gym.plants.base import RobotParameters
+from amr_gym.plants.ensemble import load_ensemble
 from amr_gym.world.camera import CameraParameters
+from amr_gym.world.tracks import FAMILIES
 
 #: Environment variable that may hold the instructor's secret.
 SECRET_ENV = "AMR_GYM_GRADER_SECRET"
@@ -118,11 +119,13 @@ def rng(secret: Secret, label: str) -> np.random.Generator:
 
 
 def hidden_tracks(secret: Secret, assignment: str, n: int) -> tuple[str, ...]:
-    """``n`` hidden track names (today ``generated-<seed>``; see the module's TODO)."""
-    return tuple(
-        f"generated-{HIDDEN_SEED_BASE + derive_seed(secret, f'{assignment}/track/{i}') % 2**40}"
-        for i in range(n)
-    )
+    """``n`` hidden track names, ``<family>-<seed>``: family and seed secret-derived."""
+    names = []
+    for i in range(n):
+        family = FAMILIES[derive_seed(secret, f"{assignment}/family/{i}") % len(FAMILIES)]
+        seed = HIDDEN_SEED_BASE + derive_seed(secret, f"{assignment}/track/{i}") % 2**40
+        names.append(f"{family}-{seed}")
+    return tuple(names)
 
 
 def hidden_seeds(secret: Secret, assignment: str, n: int) -> tuple[int, ...]:
@@ -169,9 +172,11 @@ def perturbed_robot(
 
 
 def hidden_robot(
-    secret: Secret, assignment: str, scale: float = 1.0, attempt: int = 0
+    secret: Secret, assignment: str, attempt: int = 0
 ) -> tuple[RobotParameters, CameraParameters]:
-    """The hidden robot of ``assignment`` (``attempt`` > 0: the next draw, for a caller
-    that rejects one; see :func:`amr_gym.classroom.criteria.reidentify_truth`).
+    """The hidden robot of ``assignment``: a secret-chosen member of the calibration
+    ensemble (``attempt`` > 0: the next draw, for a caller that rejects one).
     """
-    return perturbed_robot(rng(secret, f"{assignment}/robot/{attempt}"), scale)
+    members = load_ensemble()
+    member = members[derive_seed(secret, f"{assignment}/robot/{attempt}") % len(members)]
+    return member.robot, member.camera
