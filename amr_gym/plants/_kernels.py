@@ -5,7 +5,7 @@
 call. It does the same floating-point operations in the same order as the plain Python
 it replaced (no fast-math), so its results are the same bit for bit;
 ``tests/test_kernels.py`` spells that Python out and checks it. Compiled on first call,
-cached like :mod:`amr_gym.world._kernels`.
+cached like :mod:`amr_gym.world._kernels` (with its fallback where numba can cache nowhere).
 
 This module imports no gymnasium.
 """
@@ -14,10 +14,10 @@ from __future__ import annotations
 
 import math
 
-import numba
+from amr_gym.world._kernels import njit
 
 
-@numba.njit(cache=True)
+@njit
 def drive_substeps(
     x: float,
     y: float,

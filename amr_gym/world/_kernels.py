@@ -27,6 +27,9 @@ number to a Python float first, so that each kernel is compiled for one signatur
 Compilation: the first call of each kernel in a process compiles it (about 2 s for all of
 them); ``cache=True`` keeps the machine code in ``__pycache__`` (or ``NUMBA_CACHE_DIR``),
 from where a new process loads it in about 0.1 s. Importing this module compiles nothing.
+Where numba finds no writable cache directory (a read-only install with no writable
+``__pycache__``, user cache directory or ``NUMBA_CACHE_DIR``), :func:`njit` compiles without
+caching instead of failing: every new process then compiles again.
 
 This module imports no gymnasium.
 """
@@ -46,21 +49,39 @@ SEGMENT_X, SEGMENT_Y, SEGMENT_DX, SEGMENT_DY, SEGMENT_LENGTH = 0, 1, 2, 3, 4
 _TWO_PI = 2.0 * math.pi
 
 
+def njit(func):
+    """``numba.njit(cache=True)(func)``, or ``numba.njit(func)`` where numba can cache
+    nowhere.
+
+    numba looks for a cache directory when the function is decorated: ``NUMBA_CACHE_DIR``,
+    then ``__pycache__`` beside the module, then the user's cache directory, each tried by
+    creating a file in it; if none works it raises ``RuntimeError("cannot cache function
+    ...: no locator available ...")``. That is a read-only install, not a reason to fail:
+    the kernel is then compiled in each process (about 2 s for all of them).
+    """
+    try:
+        return numba.njit(cache=True)(func)
+    except RuntimeError as exc:
+        if "no locator available" not in str(exc):
+            raise
+        return numba.njit(func)
+
+
 # ----------------------------------------------------------------------------------------
 # scalar helpers, with Python's semantics
-@numba.njit(cache=True)
+@njit
 def _py_max(a: float, b: float) -> float:
     """``max(a, b)`` as Python's builtin does it (``a`` unless ``b > a``, NaN included)."""
     return b if b > a else a
 
 
-@numba.njit(cache=True)
+@njit
 def _py_min(a: float, b: float) -> float:
     """``min(a, b)`` as Python's builtin does it (``a`` unless ``b < a``, NaN included)."""
     return b if b < a else a
 
 
-@numba.njit(cache=True)
+@njit
 def _wrap_angle(angle: float) -> float:
     """:func:`amr_gym.world.geometry.wrap_angle` (numba's float ``%`` is Python's)."""
     return (angle + math.pi) % _TWO_PI - math.pi
@@ -68,7 +89,7 @@ def _wrap_angle(angle: float) -> float:
 
 # ----------------------------------------------------------------------------------------
 # polylines
-@numba.njit(cache=True)
+@njit
 def _wrap_s(s: float, length: float, closed: bool) -> float:
     """:meth:`Polyline.wrap_s`."""
     if closed:
@@ -76,7 +97,7 @@ def _wrap_s(s: float, length: float, closed: bool) -> float:
     return _py_min(_py_max(s, 0.0), length)
 
 
-@numba.njit(cache=True)
+@njit
 def _segment_at(vertices: np.ndarray, n_segments: int, s: float) -> int:
     """Index of the segment holding arc length ``s`` (``bisect_right`` over the vertices'
     arc lengths, clipped to the segments).
@@ -94,7 +115,7 @@ def _segment_at(vertices: np.ndarray, n_segments: int, s: float) -> int:
     return n_segments - 1 if i > n_segments - 1 else i
 
 
-@numba.njit(cache=True)
+@njit
 def polyline_sample(
     vertices: np.ndarray, segments: np.ndarray, closed: bool, length: float, s: float
 ) -> tuple[float, float, float, float]:
@@ -121,7 +142,7 @@ def polyline_sample(
     return x, y, heading, curvature
 
 
-@numba.njit(cache=True)
+@njit
 def _foot(segments: np.ndarray, i: int, px: float, py: float) -> tuple[float, float]:
     """Squared distance from ``(px, py)`` to segment ``i`` and the foot's arc length
     along it (metres from the segment's start).
@@ -134,7 +155,7 @@ def _foot(segments: np.ndarray, i: int, px: float, py: float) -> tuple[float, fl
     return ex * ex + ey * ey, u
 
 
-@numba.njit(cache=True)
+@njit
 def polyline_project(
     vertices: np.ndarray,
     segments: np.ndarray,
@@ -185,7 +206,7 @@ def polyline_project(
     return s, lateral, heading_error, seg
 
 
-@numba.njit(cache=True)
+@njit
 def polyline_foot(
     vertices: np.ndarray,
     segments: np.ndarray,
@@ -213,7 +234,7 @@ def polyline_foot(
 
 # ----------------------------------------------------------------------------------------
 # the camera
-@numba.njit(cache=True)
+@njit
 def _clip(poly: np.ndarray, m: int, a: float, b: float, c: float) -> tuple[np.ndarray, int]:
     """Sutherland-Hodgman on the first ``m`` vertices of ``poly``: the part where
     ``a x + b y + c >= 0``, as :func:`amr_gym.world.camera.clip_half_plane` (the same vertices,
@@ -237,7 +258,7 @@ def _clip(poly: np.ndarray, m: int, a: float, b: float, c: float) -> tuple[np.nd
     return out, k
 
 
-@numba.njit(cache=True)
+@njit
 def line_centroid(
     edges: np.ndarray,
     frames: np.ndarray,
