@@ -104,6 +104,8 @@ def test_pickled_env_continues_identically():
         b = clone.step(np.array([-0.02], np.float32))
         assert_array_equal(a[0], b[0])
         assert a[1:4] == b[1:4]
+        if a[2]:  # the line is lost (step 54): stepping on would need a reset
+            break
 
 
 @pytest.mark.parametrize("track", [*BUILTIN_TRACKS, "generated-2"])

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections import deque
 from typing import Any
 
 import gymnasium as gym
@@ -10,6 +11,7 @@ import numpy as np
 from gymnasium import spaces
 
 from amr_gym import paper
+from amr_gym.envs import _validation as check
 from amr_gym.plants import PLANTS as _PLANT_SPECS
 from amr_gym.plants import RobotParameters, make_plant, plant_spec
 from amr_gym.plants.kinematic import DEFAULT_SUBSTEPS
@@ -31,6 +33,14 @@ IMAGE_OBS_SIZE: tuple[int, int] = (80, 60)
 FAILURE_REWARD = -10.0
 #: Weight of the squared, DV_MAX-normalised action in the reward.
 EFFORT_WEIGHT = 0.1
+#: Steps of history the rendered frame draws (the trail and the centroid plot): the last
+#: 120 s at 20 Hz, more than three laps of ``competition``. Older points are dropped, so a
+#: frame costs the same and the history the same memory however long the episode.
+RENDER_HISTORY = 2400
+#: Largest ``physics_substeps`` (a step of 10^9 sub-steps would run for minutes).
+MAX_SUBSTEPS = 1000
+#: Keys ``reset(options=...)`` accepts: none yet.
+RESET_OPTIONS: frozenset[str] = frozenset()
 
 _HALF_WIDTH = paper.IMAGE_WIDTH_PX / 2
 _IMAGE_WIDTH = float(paper.IMAGE_WIDTH_PX)
@@ -143,12 +153,12 @@ class AMRTrackEnv(gym.Env):
         laps: int = 1,
         start_offset_px: float = 0.0,
         measurement_noise_px: float = 0.0,
-        robot: RobotParameters | None = None,
+        robot: RobotParameters | dict | None = None,
         render_mode: str | None = None,
         obs_mode: str = "centroid",
-        camera: CameraParameters | None = None,
-        centroid_method: str = "fast",
-        physics_substeps: int = DEFAULT_SUBSTEPS,
+        camera: CameraParameters | dict | None = None,
+        centroid_method: str | None = None,
+        physics_substeps: int | None = None,
     ) -> None:
         spec = plant_spec(plant)
         if obs_mode not in OBS_MODES:
@@ -157,24 +167,19 @@ class AMRTrackEnv(gym.Env):
             )
         if obs_mode == "image" and not spec.camera:
             raise ValueError(f"obs_mode='image' needs a plant with a camera, got plant={plant!r}")
-        if centroid_method not in METHODS:
-            raise ValueError(
-                f"unknown centroid_method {centroid_method!r}: expected one of {', '.join(METHODS)}"
-            )
-        if (
-            isinstance(physics_substeps, bool)
-            or not isinstance(physics_substeps, int)
-            or physics_substeps < 1
-        ):
-            raise ValueError(f"physics_substeps must be an integer >= 1, got {physics_substeps!r}")
+        options = _plant_options(spec, camera, centroid_method, physics_substeps)
         if isinstance(track, str):
             track = make_track(track)
         elif not isinstance(track, Track):
             raise TypeError(f"track must be a name or a Track, got {type(track).__name__}")
-        if isinstance(laps, bool) or not isinstance(laps, (int, np.integer)) or laps < 1:
-            raise ValueError(f"laps must be an integer >= 1, got {laps!r}")
-        _check_range("start_offset_px", start_offset_px, 0.0, _HALF_WIDTH, upper_open=True)
-        _check_range("measurement_noise_px", measurement_noise_px, 0.0, math.inf)
+        laps = check.check_integer("laps", laps, 1)
+        if laps > 1 and not track.closed:
+            raise ValueError(
+                f"laps={laps} on the open track {track.name!r}: an open road is driven once, "
+                "so laps must be 1"
+            )
+        check.check_range("start_offset_px", start_offset_px, 0.0, _HALF_WIDTH, upper_open=True)
+        check.check_range("measurement_noise_px", measurement_noise_px, 0.0, math.inf)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"unknown render_mode {render_mode!r}: expected None or "
@@ -182,10 +187,10 @@ class AMRTrackEnv(gym.Env):
             )
         self.plant_name = plant
         self.track = track
-        self.laps = int(laps)
+        self.laps = laps
         self.start_offset_px = float(start_offset_px)
         self.measurement_noise_px = float(measurement_noise_px)
-        self.robot = robot or RobotParameters()
+        self.robot = check.parameters("robot", robot, RobotParameters) or RobotParameters()
         self.render_mode = render_mode
         self.obs_mode = obs_mode
 
@@ -199,27 +204,30 @@ class AMRTrackEnv(gym.Env):
             )
         # The plant behind its interface (amr_gym.plants.base.Plant): the env uses nothing
         # else of it.
-        options = {}
-        if spec.camera:
-            options = dict(
-                camera=camera, substeps=physics_substeps, centroid_method=centroid_method
-            )
         self._has_camera = spec.camera
         self.sim = make_plant(plant, track, self.robot, paper.TS, **options)
         self.lap_counter = LapCounter(track, self.laps)
         #: Arc length of one step at the nominal speed: the unit of the progress term.
         self._nominal_step_length = self.robot.nominal_speed * paper.TS
         self._renderer = None
+        #: Lifecycle: "new" (before the first reset), "running", "ended" (terminated),
+        #: "closed". Only "running" steps.
+        self._phase = "new"
         self._reset_state()
 
     def _reset_state(self) -> None:
+        self._steps = 0
         self.time = 0.0
         self._s = self.track.start_s
-        self._trail: list[tuple[float, float]] = []
-        self._centroids: list[float] = []
+        self._trail: deque[tuple[float, float]] = deque(maxlen=RENDER_HISTORY)
+        self._centroids: deque[float] = deque(maxlen=RENDER_HISTORY)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        """Start a new episode; see the class docstring for the starting state."""
+        """Start a new episode; see the class docstring for the starting state.
+
+        ``options`` must be None or a dict of the keys in :data:`RESET_OPTIONS` (none yet).
+        """
+        check.check_reset_options(options, RESET_OPTIONS)
         super().reset(seed=seed)
         offset = 0.0
         if self.start_offset_px > 0.0:
@@ -227,6 +235,7 @@ class AMRTrackEnv(gym.Env):
         self.sim.reset(offset)
         self.lap_counter.reset()
         self._reset_state()
+        self._phase = "running"
         local = self.sim.local
         self._s = local.s
         terms = {"progress": 0.0, "tracking": 0.0, "effort": 0.0, "failure": 0.0}
@@ -237,10 +246,14 @@ class AMRTrackEnv(gym.Env):
 
     def step(self, action):
         """Apply ``dV = action[0]`` volts for one period of 0.05 s."""
+        if self._phase != "running":
+            self._refuse("step")
         dv = self._validate_action(action)
         sim = self.sim
         sim.step(dv)
-        self.time += paper.TS
+        self._steps += 1
+        # From the step count, so that lap times carry no accumulated rounding.
+        self.time = round(self._steps * paper.TS, 9)
         local = sim.local
         self._s = local.s
         advance = self.lap_counter.update(local.s, self.time)
@@ -255,19 +268,31 @@ class AMRTrackEnv(gym.Env):
         terms = {"progress": progress, "tracking": tracking, "effort": effort, "failure": failure}
         obs, info = self._observe(local, dv, terms, visible, centroid)
         terminated = self.lap_counter.done or not visible
+        if terminated:
+            self._phase = "ended"
         return obs, progress + tracking + effort + failure, terminated, False, info
 
+    def _refuse(self, what: str) -> None:
+        """Raise the error of calling ``what`` outside a running episode."""
+        if self._phase == "closed":
+            raise gym.error.ClosedEnvironmentError(
+                f"{what}() on a closed AMRTrackEnv: call reset() to start a new episode"
+            )
+        if self._phase == "new":
+            raise gym.error.ResetNeeded(f"{what}() before reset(): call reset() first")
+        raise gym.error.ResetNeeded(
+            f"{what}() after the episode terminated (lap count reached or line lost): "
+            "call reset() to start a new episode"
+        )
+
     def _validate_action(self, action) -> float:
-        if type(action) is np.ndarray and action.shape == (1,):  # the common case, fast
+        if (
+            type(action) is np.ndarray and action.shape == (1,) and action.dtype.kind in "fiu"
+        ):  # the common case, fast
             dv = float(action.item())
             if math.isfinite(dv):
                 return min(max(dv, -DV_MAX), DV_MAX)
-        arr = np.asarray(action, dtype=np.float64)
-        if arr.shape not in ((1,), ()):
-            raise ValueError(f"action must have shape (1,) (dV in volts), got shape {arr.shape}")
-        dv = float(arr.reshape(()))
-        if not math.isfinite(dv):
-            raise ValueError(f"action must be finite, got {dv!r}")
+        dv = check.action_to_dv(action)
         return min(max(dv, -DV_MAX), DV_MAX)
 
     def _observe(
@@ -300,14 +325,18 @@ class AMRTrackEnv(gym.Env):
             "lap_progress": laps.lap_progress,
             "total_progress": laps.total_progress,
             "laps_completed": len(laps.lap_times),
-            "lap_times": tuple(laps.lap_times),
+            "lap_times": tuple(round(t, 9) for t in laps.lap_times),
             "dv": dv,
             "reward_terms": terms,
         }
         return obs, info
 
     def render(self):
-        """An RGB top-down frame (``render_mode="rgb_array"``), else None."""
+        """An RGB top-down frame (``render_mode="rgb_array"``), else None. Works after the
+        episode ended (for the last frame), not before the first reset nor after close.
+        """
+        if self._phase in ("new", "closed"):
+            self._refuse("render")
         if self.render_mode != "rgb_array":
             return None
         if self._renderer is None:
@@ -326,11 +355,47 @@ class AMRTrackEnv(gym.Env):
             camera_centroid=sim.measurement,
         )
 
+    def close(self) -> None:
+        """Release the renderer; ``step`` and ``render`` then raise until ``reset()``."""
+        self._renderer = None
+        self._phase = "closed"
+        super().close()
 
-def _check_range(name: str, value, lo: float, hi: float, upper_open: bool = False) -> None:
-    ok = isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool)
-    ok = ok and math.isfinite(float(value)) and lo <= float(value)
-    ok = ok and (float(value) < hi if upper_open else float(value) <= hi)
-    if not ok:
-        bracket = ")" if upper_open else "]"
-        raise ValueError(f"{name} must be a number in [{lo}, {hi}{bracket}, got {value!r}")
+
+def _plant_options(spec, camera, centroid_method, physics_substeps) -> dict[str, Any]:
+    """The plant's constructor options from the env's camera arguments (``None``: the
+    plant's default); a plant without a camera takes none of them.
+    """
+    given = {
+        name: value
+        for name, value in (
+            ("camera", camera),
+            ("centroid_method", centroid_method),
+            ("physics_substeps", physics_substeps),
+        )
+        if value is not None
+    }
+    if not spec.camera:
+        if given:
+            names = ", ".join(f"{name}={value!r}" for name, value in given.items())
+            raise ValueError(
+                f"plant={spec.name!r} has no camera and no physics sub-steps: it takes none "
+                f"of camera, centroid_method, physics_substeps (got {names})"
+            )
+        return {}
+    method = "fast" if centroid_method is None else centroid_method
+    if not isinstance(method, str) or method not in METHODS:
+        raise ValueError(
+            f"unknown centroid_method {method!r}: expected one of {', '.join(METHODS)}"
+        )
+    substeps = DEFAULT_SUBSTEPS
+    if physics_substeps is not None:
+        substeps = check.check_integer("physics_substeps", physics_substeps, 1, MAX_SUBSTEPS)
+    camera = check.parameters("camera", camera, CameraParameters)
+    if camera is not None and camera.width_px != paper.IMAGE_WIDTH_PX:
+        raise ValueError(
+            f"camera width_px must be the paper's {paper.IMAGE_WIDTH_PX} (the observation "
+            f"space is [0, {paper.IMAGE_WIDTH_PX}] px and the reference "
+            f"{paper.REFERENCE_PX:g} px), got {camera.width_px}"
+        )
+    return dict(camera=camera, substeps=substeps, centroid_method=method)

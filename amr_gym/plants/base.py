@@ -22,6 +22,30 @@ from amr_gym.world.geometry import LocalCoordinates, Pose
 from amr_gym.world.track import Track
 
 
+#: Largest ``latency_frames``: 5 s of frames (the robot's is 2).
+MAX_LATENCY_FRAMES = 100
+#: Upper bounds of the positive parameters, far beyond a small robot's (a bound keeps a
+#: typo such as 1e30 from overflowing the first step instead of failing here).
+_ROBOT_BOUNDS = (
+    ("wheel_base", 10.0, "m"),
+    ("nominal_speed", 100.0, "m/s"),
+    ("metres_per_pixel", 1.0, "m"),
+    ("motor_time_constant", 10.0, "s"),
+)
+
+
+def _is_real(value) -> bool:
+    """A Python or numpy int or float, not a bool."""
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+        value, (bool, np.bool_)
+    )
+
+
+def _is_int(value) -> bool:
+    """A Python or numpy integer, not a bool."""
+    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+
+
 @dataclass(frozen=True)
 class RobotParameters:
     """Physical parameters of the paper's robot (Rasteirinho, Sec. II).
@@ -50,7 +74,11 @@ class RobotParameters:
             the controller: 2 (100 ms), a USB webcam under Windows XP and Simulink (the
             frame is exposed and transferred during one period, processed during the
             next). Fixed from the hardware, not fitted: the fit cannot tell latency from
-            motor lag (see :mod:`amr_gym.workflow.calibration`).
+            motor lag (see :mod:`amr_gym.workflow.calibration`). At most
+            :data:`MAX_LATENCY_FRAMES`.
+
+    Numbers may be Python or numpy ints and floats (stored as ``float``; ``latency_frames``
+    as ``int``), never ``bool``.
 
     Only the kinematic plant (:mod:`amr_gym.plants.kinematic`) uses the motor fields; the identified
     plant's dynamics are the paper's ``G_ol`` whatever they are.
@@ -64,19 +92,28 @@ class RobotParameters:
     latency_frames: int = 2
 
     def __post_init__(self) -> None:
-        for name in ("wheel_base", "nominal_speed", "metres_per_pixel", "motor_time_constant"):
+        for name, hi, unit in _ROBOT_BOUNDS:
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+            if not (_is_real(value) and math.isfinite(value) and 0 < value <= hi):
+                raise ValueError(
+                    f"{name} must be a positive finite number, at most {hi:g} {unit}, "
+                    f"got {value!r}"
+                )
+            object.__setattr__(self, name, float(value))
         dz = self.dead_zone
-        if not (isinstance(dz, (int, float)) and math.isfinite(dz) and 0 <= dz < paper.V_NOMINAL):
+        if not (_is_real(dz) and math.isfinite(dz) and 0 <= dz < paper.V_NOMINAL):
             raise ValueError(
                 f"dead_zone must be a number in [0, {paper.V_NOMINAL}) V (below V_nominal), "
                 f"got {dz!r}"
             )
+        object.__setattr__(self, "dead_zone", float(dz))
         lat = self.latency_frames
-        if isinstance(lat, bool) or not isinstance(lat, int) or lat < 0:
-            raise ValueError(f"latency_frames must be an integer >= 0, got {lat!r}")
+        if not (_is_int(lat) and 0 <= lat <= MAX_LATENCY_FRAMES):
+            raise ValueError(
+                f"latency_frames must be an integer in [0, {MAX_LATENCY_FRAMES}] "
+                f"(at most {MAX_LATENCY_FRAMES * paper.TS:g} s), got {lat!r}"
+            )
+        object.__setattr__(self, "latency_frames", int(lat))
 
     @property
     def motor_gain(self) -> float:

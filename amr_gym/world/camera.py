@@ -86,6 +86,30 @@ _BOTTOM_EDGE = 2
 METHODS: tuple[str, ...] = ("fast", "raster", "threshold")
 
 
+#: Largest image side, pixels.
+MAX_IMAGE_SIZE_PX = 4096
+#: Ranges of the camera's real parameters: a lens 1 cm to 10 m above the floor, at most
+#: 1 m ahead of or behind the axle (on the robot), a focal length from 1 px (a field of
+#: view near 180 degrees) to 100,000 px (a telescope).
+_CAMERA_BOUNDS = (
+    ("height", 0.01, 10.0, "m"),
+    ("mount_x", -1.0, 1.0, "m"),
+    ("focal_px", 1.0, 1e5, "px"),
+)
+
+
+def _is_real(value) -> bool:
+    """A Python or numpy int or float, not a bool."""
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+        value, (bool, np.bool_)
+    )
+
+
+def _is_int(value) -> bool:
+    """A Python or numpy integer, not a bool."""
+    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+
+
 @dataclass(frozen=True)
 class CameraParameters:
     """The robot's webcam (Sec. I: "low cost web cameras") looking down at the floor.
@@ -107,6 +131,13 @@ class CameraParameters:
         height_px: image height, pixels (a 4:3 webcam mode).
         min_line_pixels: line area below which the line counts as out of view, pixels
             (a few stray pixels at a corner are not the line).
+
+    Each is checked: ``height`` in [0.01, 10] m, ``mount_x`` in [-1, 1] m, ``focal_px`` in
+    [1, 1e5] px, the image sides integers in [16, 4096], ``min_line_pixels`` positive and
+    below the image's area, ``tilt`` such that the whole image sees the floor, and the
+    image's far edge on the floor ahead of the axle (a camera that sees only the floor
+    behind the robot cannot follow a line). Numbers may be Python or numpy ints and floats (stored
+    as ``float``, the sides as ``int``), never ``bool``.
     """
 
     height: float = 0.40
@@ -118,20 +149,42 @@ class CameraParameters:
     min_line_pixels: float = 20.0
 
     def __post_init__(self) -> None:
-        for name in ("height", "focal_px", "min_line_pixels"):
+        for name, lo, hi, unit in _CAMERA_BOUNDS:
             value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-        if not math.isfinite(self.mount_x):
-            raise ValueError(f"mount_x must be finite, got {self.mount_x!r}")
+            if not (_is_real(value) and math.isfinite(value) and lo <= value <= hi):
+                kind = "a positive finite" if lo > 0 else "a finite"
+                raise ValueError(
+                    f"{name} must be {kind} number in [{lo:g}, {hi:g}] {unit}, got {value!r}"
+                )
+            object.__setattr__(self, name, float(value))
         for name in ("width_px", "height_px"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 16:
-                raise ValueError(f"{name} must be an integer >= 16, got {value!r}")
-        if not (0.5 * self.vfov < self.tilt < 0.5 * math.pi):
+            if not (_is_int(value) and 16 <= value <= MAX_IMAGE_SIZE_PX):
+                raise ValueError(
+                    f"{name} must be an integer >= 16 and <= {MAX_IMAGE_SIZE_PX}, got {value!r}"
+                )
+            object.__setattr__(self, name, int(value))
+        area = self.width_px * self.height_px
+        mlp = self.min_line_pixels
+        if not (_is_real(mlp) and math.isfinite(mlp) and 0 < mlp < area):
+            raise ValueError(
+                f"min_line_pixels must be a positive finite number below the image's area "
+                f"({self.width_px} x {self.height_px} = {area} px), got {mlp!r}"
+            )
+        object.__setattr__(self, "min_line_pixels", float(mlp))
+        tilt = self.tilt
+        if not (_is_real(tilt) and 0.5 * self.vfov < tilt < 0.5 * math.pi):
             raise ValueError(
                 f"tilt must lie in ({0.5 * self.vfov:.4f}, {0.5 * math.pi:.4f}) rad so that "
-                f"the whole image sees the floor, got {self.tilt!r}"
+                f"the whole image sees the floor, got {tilt!r}"
+            )
+        object.__setattr__(self, "tilt", float(tilt))
+        farthest = float(np.max(self.footprint[:, 0]))
+        if not farthest > 0.0:
+            raise ValueError(
+                f"the camera must see the floor ahead of the wheel axle; with "
+                f"mount_x={self.mount_x!r}, height={self.height!r} and tilt={self.tilt!r} the "
+                f"image's far edge is at {farthest:.3f} m: move the camera forward or tilt it up"
             )
 
     @property

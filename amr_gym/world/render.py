@@ -1,5 +1,9 @@
 """Top-down pictures of a track, the robot, its trail and the centroid history (OpenCV).
 
+Frames have an even width and height: H.264 video in yuv420p, the pixel format browsers,
+QuickTime and hardware decoders play, halves the chroma resolution in both directions, and
+video writers (moviepy, behind Gymnasium's ``RecordVideo``) pick it only for even sizes.
+
 This module imports no gymnasium.
 """
 
@@ -29,7 +33,8 @@ class TopDownRenderer:
 
     Args:
         track: the track.
-        width: frame width in pixels; the height follows the track's aspect ratio.
+        width: frame width in pixels, even; the height follows the track's aspect ratio
+            (rounded up to an even number).
         margin: floor shown around the track, metres.
         robot_size: (length, width) of the robot's drawn body, metres.
     """
@@ -41,11 +46,16 @@ class TopDownRenderer:
         margin: float = 0.5,
         robot_size: tuple[float, float] = (0.4, 0.35),
     ) -> None:
+        if isinstance(width, bool) or not isinstance(width, (int, np.integer)) or width < 64:
+            raise ValueError(f"width must be an integer >= 64, got {width!r}")
+        if width % 2:
+            raise ValueError(f"width must be even (yuv420p video needs even sizes), got {width}")
+        width = int(width)
         pts = np.vstack([track.left_line.xy, track.reference.xy])
         lo, hi = pts.min(axis=0) - margin, pts.max(axis=0) + margin
         self.scale = width / float(hi[0] - lo[0])
         self.origin = lo
-        self.height = int(math.ceil((hi[1] - lo[1]) * self.scale))
+        self.height = _even(math.ceil((hi[1] - lo[1]) * self.scale))
         self.width = width
         self.robot_size = robot_size
         self.background = np.full((self.height, width, 3), _FLOOR, dtype=np.uint8)
@@ -104,7 +114,7 @@ class TopDownRenderer:
         """
         cam_h, cam_w = image.shape[:2]
         w = min(cam_w // 2, self.width // 3)
-        h = max(int(round(w * cam_h / cam_w)), 1)
+        h = max(_even(round(w * cam_h / cam_w)), 2)  # the strip is h + 16 rows: even
         strip = np.full((h + 16, self.width, 3), _FLOOR, dtype=np.uint8)
         strip[8 : 8 + h, 8 : 8 + w] = self._camera_panel(image, measurement, w, h)
         if self.width - w - 24 > 16:
@@ -150,7 +160,7 @@ class TopDownRenderer:
         panel[:] = (45, 45, 45)
         ref_v = int(round(h * (1 - paper.REFERENCE_PX / paper.IMAGE_WIDTH_PX)))
         cv2.line(panel, (0, ref_v), (w - 1, ref_v), _REFERENCE, 1)
-        recent = np.asarray(centroids[-samples:], dtype=np.float64)
+        recent = np.asarray(centroids, dtype=np.float64)[-samples:]
         if recent.size > 1:
             u = np.linspace(0, w - 1, samples)[-recent.size :]
             v = h * (1 - np.clip(recent, 0, paper.IMAGE_WIDTH_PX) / paper.IMAGE_WIDTH_PX)
@@ -160,3 +170,9 @@ class TopDownRenderer:
             panel, "centroid [px]", (4, 12), cv2.FONT_HERSHEY_SIMPLEX, 0.35, _PAINT, 1, cv2.LINE_AA
         )
         cv2.rectangle(panel, (0, 0), (w - 1, h - 1), _PAINT, 1)
+
+
+def _even(n: float) -> int:
+    """``n`` as an int, rounded up to an even number."""
+    n = int(n)
+    return n + n % 2
