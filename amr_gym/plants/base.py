@@ -21,7 +21,6 @@ from amr_gym import paper
 from amr_gym.world.geometry import LocalCoordinates, Pose
 from amr_gym.world.track import Track
 
-
 #: Largest ``latency_frames``: 5 s of frames (the robot's is 2).
 MAX_LATENCY_FRAMES = 100
 #: Upper bounds of the positive parameters, far beyond a small robot's (a bound keeps a
@@ -96,8 +95,7 @@ class RobotParameters:
             value = getattr(self, name)
             if not (_is_real(value) and math.isfinite(value) and 0 < value <= hi):
                 raise ValueError(
-                    f"{name} must be a positive finite number, at most {hi:g} {unit}, "
-                    f"got {value!r}"
+                    f"{name} must be a positive finite number, at most {hi:g} {unit}, got {value!r}"
                 )
             object.__setattr__(self, name, float(value))
         dz = self.dead_zone

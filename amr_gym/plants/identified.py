@@ -153,7 +153,20 @@ class IdentifiedRobot:
         return self._sample
 
     def step(self, dv: float) -> None:
-        """Apply ``dv`` volts for one control period."""
+        """Apply ``dv`` volts for one control period.
+
+        Raises:
+            RuntimeError: the line has left the image. The model was identified with the
+                line in view; beyond it the linear response grows without bound (the
+                centroid passes 1e150 px within a few hundred steps), so the episode is
+                over: :meth:`reset` first.
+        """
+        if not self.line_visible:
+            raise RuntimeError(
+                f"the line has left the image (centroid {self.centroid_px:.1f} px, outside "
+                f"[0, {paper.IMAGE_WIDTH_PX}]): the identified plant cannot be stepped on; "
+                "call reset()"
+            )
         before = self.plant.output
         after = self.plant.step(dv, self._line_sample()[3])
         advance = self.robot.nominal_speed * self.ts
