@@ -71,8 +71,10 @@ class AMRTrackEnv(gym.Env):
     ``Box(-3.5, 3.5, (1,), float32)``: ``dV`` in volts. ``3.5 = V_max - V_nominal`` is the
     largest ``|dV|`` for which both ``V_nominal + dV`` and ``V_nominal - dV`` stay within
     ``[-V_max, V_max]``. Actions outside the box are clipped to it (the clipped value is
-    ``info["dv"]``); a NaN or infinite action, or one of another shape, raises
-    ``ValueError``.
+    ``info["dv"]``). An action is a real number: a Python or numpy int or float, or an
+    array (list, tuple) of shape ``(1,)`` or ``()`` of an integer or floating dtype.
+    Anything else (None, str, bytes, bool, complex, datetime, object or masked arrays,
+    ``range``) raises ``TypeError``; another shape, NaN or infinity raises ``ValueError``.
 
     >>> env = AMRTrackEnv()
     >>> env.action_space
@@ -115,7 +117,13 @@ class AMRTrackEnv(gym.Env):
     ``CameraParameters.min_line_pixels`` of the line are in the frame. Truncation: only by
     the time limit of the registration, ``max_episode_steps=6000`` (300 s, nine nominal
     laps of the ``competition`` track; pass ``max_episode_steps`` to ``gym.make`` for
-    more).
+    more). After termination, ``step`` raises ``gymnasium.error.ResetNeeded`` until
+    ``reset()`` (``render`` still draws the last frame); so do ``step`` and ``render``
+    before the first ``reset()``, and ``ClosedEnvironmentError`` after ``close()``.
+    ``reset(options=...)`` takes None or a dict of the keys in :data:`RESET_OPTIONS`
+    (none yet). The rendered trail and centroid plot show the last
+    :data:`RENDER_HISTORY` steps. ``info["lap_times"]`` are whole control periods,
+    rounded to 1e-9 s.
 
     ## Arguments
     | argument               | default         | meaning                                      |
@@ -125,12 +133,23 @@ class AMRTrackEnv(gym.Env):
     | ``laps``               | ``1``           | laps that complete the episode               |
     | ``start_offset_px``    | ``0.0``         | half-width of the uniform start offset, px   |
     | ``measurement_noise_px``| ``0.0``        | std of Gaussian noise on the centroid, px    |
-    | ``robot``              | defaults        | :class:`RobotParameters`                     |
+    | ``robot``              | ``None``        | :class:`RobotParameters` or a dict of its    |
+    |                        |                 | fields; ``None``: the defaults               |
     | ``render_mode``        | ``None``        | ``None`` or ``"rgb_array"``                  |
     | ``obs_mode``           | ``"centroid"``  | ``"centroid"`` or ``"image"`` (kinematic)    |
-    | ``camera``             | defaults        | :class:`CameraParameters` (kinematic)        |
-    | ``centroid_method``    | ``"fast"``      | ``"fast"``, ``"raster"``, ``"threshold"``    |
-    | ``physics_substeps``   | ``10``          | integrator sub-steps per 0.05 s (kinematic)  |
+    | ``camera``             | ``None``        | :class:`CameraParameters` or a dict of its   |
+    |                        |                 | fields, ``width_px`` 320 (kinematic)         |
+    | ``centroid_method``    | ``None``        | ``"fast"`` (if None), ``"raster"``,          |
+    |                        |                 | ``"threshold"`` (kinematic)                  |
+    | ``physics_substeps``   | ``None``        | integrator sub-steps per 0.05 s, 1 to 1000,  |
+    |                        |                 | 10 if None (kinematic)                       |
+
+    ``None`` for the last three means the plant's default; a plant without a camera
+    (``"identified"``) refuses them. ``laps > 1`` needs a closed track. Integers may be
+    Python or numpy integers, never ``bool``. ``camera.width_px`` must be the paper's 320:
+    the observation space ``[0, 320]`` and the reference 160 are the paper's, and a
+    policy for this benchmark sees that image (a wider camera would need another space
+    and another reference, i.e. another env).
 
     ## Version History
     - v0 (amr-gym 0.1): the calibrated kinematic plant is the default: differential
