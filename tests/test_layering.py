@@ -261,4 +261,7 @@ def test_a_third_plant_is_one_registry_line(monkeypatch):
         ra = a.step([0.2])
         rb = b.step([0.2])
         assert ra[0] == rb[0] and ra[1] == rb[1]
+        assert ra[2] == rb[2]
+        if ra[2]:  # the line is lost at step 12: a new episode, the same again
+            assert a.reset(seed=2)[0] == b.reset(seed=2)[0]
     assert isinstance(a.unwrapped.sim, plants.Plant)

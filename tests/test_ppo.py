@@ -56,8 +56,10 @@ def test_track_sampling_is_seeded():
         name = env.unwrapped.current.track.name
         out = [obs]
         for _ in range(30):
-            obs, *_ = env.step(np.array([0.1], dtype=np.float32))
+            obs, _, terminated, truncated, _ = env.step(np.array([0.1], dtype=np.float32))
             out.append(obs)
+            if terminated or truncated:  # stepping on would need a reset
+                break
         return name, np.array(out)
 
     (n1, a), (n2, b) = rollout(3), rollout(3)

@@ -44,6 +44,8 @@ RESET_OPTIONS: frozenset[str] = frozenset()
 
 _HALF_WIDTH = paper.IMAGE_WIDTH_PX / 2
 _IMAGE_WIDTH = float(paper.IMAGE_WIDTH_PX)
+_TS = paper.TS
+_FLOAT32 = np.dtype(np.float32)
 
 
 class AMRTrackEnv(gym.Env):
@@ -237,6 +239,7 @@ class AMRTrackEnv(gym.Env):
     def _reset_state(self) -> None:
         self._steps = 0
         self.time = 0.0
+        self._lap_times_seen: tuple[float, ...] = ()
         self._s = self.track.start_s
         self._trail: deque[tuple[float, float]] = deque(maxlen=RENDER_HISTORY)
         self._centroids: deque[float] = deque(maxlen=RENDER_HISTORY)
@@ -271,8 +274,8 @@ class AMRTrackEnv(gym.Env):
         sim = self.sim
         sim.step(dv)
         self._steps += 1
-        # From the step count, so that lap times carry no accumulated rounding.
-        self.time = round(self._steps * paper.TS, 9)
+        # From the step count, not a running sum, so that no rounding accumulates.
+        self.time = self._steps * _TS
         local = sim.local
         self._s = local.s
         advance = self.lap_counter.update(local.s, self.time)
@@ -306,8 +309,10 @@ class AMRTrackEnv(gym.Env):
 
     def _validate_action(self, action) -> float:
         if (
-            type(action) is np.ndarray and action.shape == (1,) and action.dtype.kind in "fiu"
-        ):  # the common case, fast
+            type(action) is np.ndarray
+            and action.shape == (1,)
+            and (action.dtype is _FLOAT32 or action.dtype.kind in "fiu")
+        ):  # the common case (a float32 array from the action space or a policy), fast
             dv = float(action.item())
             if math.isfinite(dv):
                 return min(max(dv, -DV_MAX), DV_MAX)
@@ -344,11 +349,20 @@ class AMRTrackEnv(gym.Env):
             "lap_progress": laps.lap_progress,
             "total_progress": laps.total_progress,
             "laps_completed": len(laps.lap_times),
-            "lap_times": tuple(round(t, 9) for t in laps.lap_times),
+            "lap_times": self._lap_times(),
             "dv": dv,
             "reward_terms": terms,
         }
         return obs, info
+
+    def _lap_times(self) -> tuple[float, ...]:
+        """The lap times so far, rounded to 1e-9 s: whole control periods, printed as such
+        (``33.9``, not the ``33.90000000000021`` of a difference of sums).
+        """
+        times = self.lap_counter.lap_times
+        if len(times) != len(self._lap_times_seen):
+            self._lap_times_seen = tuple(round(t, 9) for t in times)
+        return self._lap_times_seen
 
     def render(self):
         """An RGB top-down frame (``render_mode="rgb_array"``), else None. Works after the

@@ -29,6 +29,9 @@ from amr_gym import paper
 from amr_gym.plants.base import RobotParameters
 from amr_gym.world.geometry import pose_beside
 
+#: The plant's output ``y = centroid - reference`` while the line is in the image.
+_LOW, _HIGH = -paper.REFERENCE_PX, paper.IMAGE_WIDTH_PX - paper.REFERENCE_PX
+
 
 def identified_state_space(ts: float = paper.TS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """G_ol(s) as x = [y, dy/dt] sampled by ZOH at ``ts``: returns (A, B, C)."""
@@ -161,7 +164,7 @@ class IdentifiedRobot:
                 centroid passes 1e150 px within a few hundred steps), so the episode is
                 over: :meth:`reset` first.
         """
-        if not self.line_visible:
+        if not _LOW <= self.plant._y <= _HIGH:  # line_visible, inline: once a step
             raise RuntimeError(
                 f"the line has left the image (centroid {self.centroid_px:.1f} px, outside "
                 f"[0, {paper.IMAGE_WIDTH_PX}]): the identified plant cannot be stepped on; "
