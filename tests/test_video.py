@@ -45,7 +45,7 @@ def test_record_video_writes_yuv420p(tmp_path):
     pytest.importorskip("moviepy")
     from amr_gym.cli.record_video import record
 
-    path, info = record("lead", "competition", out=tmp_path, max_steps=12)
+    path, info = record("lead", "competition", out=tmp_path / "videos", max_steps=12)
     assert path.is_file() and path.stat().st_size > 0
     assert _pixel_format(path).startswith("yuv420p")
 
@@ -55,12 +55,12 @@ def test_record_video_writes_yuv420p(tmp_path):
 def test_record_video_wrapper_writes_yuv420p(tmp_path, plant):
     pytest.importorskip("moviepy")
     env = gym.make("AMRTrack-v0", plant=plant, render_mode="rgb_array", max_episode_steps=8)
-    env = gym.wrappers.RecordVideo(env, str(tmp_path), name_prefix=plant)
+    env = gym.wrappers.RecordVideo(env, str(tmp_path / "videos"), name_prefix=plant)
     env.reset(seed=0)
     done = False
     while not done:
         _, _, terminated, truncated, _ = env.step(np.array([0.0], np.float32))
         done = terminated or truncated
     env.close()
-    (path,) = tmp_path.glob("*.mp4")
+    (path,) = (tmp_path / "videos").glob("*.mp4")
     assert _pixel_format(path).startswith("yuv420p")
