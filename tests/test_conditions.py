@@ -169,14 +169,17 @@ def test_checkers_and_pickle_under_randomized_conditions():
         warnings.filterwarnings("ignore", message=".*symmetric and normalized")
         check_env(gym.make("AMRTrack-v0", conditions="randomized").unwrapped)
     env = gym.make("AMRTrack-v0", conditions="randomized")
-    env.reset(seed=2)
+    obs, _ = env.reset(seed=2)
+    lead = LeadCompensator()
     for _ in range(30):
-        env.step(np.array([0.1], np.float32))
-    twin = pickle.loads(pickle.dumps(env))
-    for _ in range(30):
-        a = env.step(np.array([0.1], np.float32))
-        b = twin.step(np.array([0.1], np.float32))
-        assert a[0].tobytes() == b[0].tobytes() and a[1] == b[1]
+        obs = env.step(lead.act(obs))[0]
+    twin, twin_lead = pickle.loads(pickle.dumps((env, lead)))
+    twin_obs = obs
+    for _ in range(30):  # the lead keeps the line: no step after the end
+        a = env.step(lead.act(obs))
+        b = twin.step(twin_lead.act(twin_obs))
+        obs, twin_obs = a[0], b[0]
+        assert a[0].tobytes() == b[0].tobytes() and a[1] == b[1] and not a[2]
     assert env.reset()[1]["conditions"] == twin.reset()[1]["conditions"]
 
 
