@@ -20,20 +20,21 @@ PACKAGE = ROOT / "amr_gym"
 ALLOWED: dict[str, set[str]] = {
     "paper": set(),
     "_compat": set(),
-    "world": {"paper"},
-    "plants": {"paper", "world"},
-    "envs": {"paper", "world", "plants"},
-    "baselines": {"paper", "world", "plants"},
-    "bench": {"paper", "world", "plants", "envs", "baselines"},
-    "workflow": {"paper", "world", "plants", "envs", "baselines", "bench"},
-    "train": {"paper", "world", "plants", "envs", "baselines", "bench"},
-    "classroom": {"paper", "world", "plants", "envs", "baselines", "bench", "workflow"},
+    "utils": set(),
+    "world": {"paper", "utils"},
+    "plants": {"paper", "world", "utils"},
+    "envs": {"paper", "world", "plants", "utils"},
+    "baselines": {"paper", "world", "plants", "utils"},
+    "bench": {"paper", "world", "plants", "envs", "baselines", "utils"},
+    "workflow": {"paper", "world", "plants", "envs", "baselines", "bench", "utils"},
+    "train": {"paper", "world", "plants", "envs", "baselines", "bench", "utils"},
+    "classroom": {"paper", "world", "plants", "envs", "baselines", "bench", "workflow"} | {"utils"},
     "cli": {"paper", "world", "plants", "envs", "baselines", "bench", "workflow", "train"}
-    | {"classroom"},
+    | {"classroom", "utils"},
 }
 #: Layers that import no gymnasium (STYLE: the parts without Gymnasium).
 PLAIN = ("paper", "world", "plants", "workflow.identification", "workflow.design")
-PLAIN += ("workflow.calibration", "bench.scoring")
+PLAIN += ("workflow.calibration", "bench.scoring", "utils")
 
 
 def _module_name(path: Path) -> str:

@@ -9,7 +9,8 @@ observation (the centroid in pixels) and return dV in volts as a float32 array o
 - :mod:`~amr_gym.baselines.ppo`: the shipped PPO policy (weights in ``weights/``);
 - :mod:`~amr_gym.baselines.loader`: entries from names, files and model zips.
 
-May import: :mod:`amr_gym.paper`, :mod:`amr_gym.world`, :mod:`amr_gym.plants`.
+May import: :mod:`amr_gym.paper`, :mod:`amr_gym.world`, :mod:`amr_gym.plants`,
+:mod:`amr_gym.utils`.
 """
 
 from amr_gym.baselines.base import Controller

@@ -7,5 +7,5 @@ and the leaderboard.
 - :mod:`~amr_gym.bench.leaderboard`: every entry through the protocol, and its reports.
 
 May import: :mod:`amr_gym.paper`, :mod:`amr_gym.world`, :mod:`amr_gym.plants`,
-:mod:`amr_gym.envs`, :mod:`amr_gym.baselines`.
+:mod:`amr_gym.envs`, :mod:`amr_gym.baselines`, :mod:`amr_gym.utils`.
 """
