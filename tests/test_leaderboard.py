@@ -89,13 +89,13 @@ def tiny_run(tmp_path_factory):
 
 def test_rows_record_versions_and_seeds(tiny_run):
     out, result = tiny_run
-    rows = list(csv.DictReader((out / "leaderboard_episodes.csv").open()))
+    rows = list(csv.DictReader((out / "leaderboard" / "leaderboard_episodes.csv").open()))
     assert {r["policy"] for r in rows} == {"P", "lead", "broken:good"}
     for r in rows:
         assert r["env_id"] == ENV_ID and r["package_version"] == amr_gym.__version__
         assert r["protocol_version"] == PROTOCOL_VERSION and r["protocol"] == "tiny"
         assert r["plant"] == tiny_protocol().plant and r["seed"] == "0"
-    summary = list(csv.DictReader((out / "leaderboard.csv").open()))
+    summary = list(csv.DictReader((out / "leaderboard" / "leaderboard.csv").open()))
     lead = next(r for r in summary if r["policy"] == "lead")
     assert float(lead["effort_vs_lead"]) == pytest.approx(1.0)
     assert (
@@ -104,7 +104,7 @@ def test_rows_record_versions_and_seeds(tiny_run):
         <= float(lead["rms_error_px_hi"])
     )
     assert lead["seeds"] == "0" and lead["tracks"] == " ".join(TEST_TRACKS[:2])
-    assert (out / "leaderboard.png").stat().st_size > 1000
+    assert (out / "leaderboard" / "leaderboard.png").stat().st_size > 1000
 
 
 def test_broken_entries_are_named_and_others_written(tiny_run):
@@ -117,7 +117,7 @@ def test_broken_entries_are_named_and_others_written(tiny_run):
     assert "non-finite" in messages["nan"] and episode in messages["nan"]
     assert "shape (3,)" in messages["wrong_shape"] and episode in messages["wrong_shape"]
     assert "has no attribute 'absent'" in messages["absent"]
-    md = (out / "leaderboard.md").read_text()
+    md = (out / "leaderboard" / "leaderboard.md").read_text()
     assert "## Entries that failed" in md and "my policy broke" in md
     assert "| lead |" in md and "| P |" in md and "| broken:good |" in md
 
@@ -130,7 +130,7 @@ def test_user_function_equals_p(tiny_run):
 
 
 def test_reproduces_the_stored_p_and_lead_rows():
-    stored_path = RESULTS / "leaderboard_episodes.csv"
+    stored_path = RESULTS / "leaderboard" / "leaderboard_episodes.csv"
     if not stored_path.exists():
         pytest.skip("no stored leaderboard (run `amr-gym leaderboard`)")
     stored = list(csv.DictReader(stored_path.open()))
@@ -166,7 +166,7 @@ def test_cli_writes_files_and_fails_on_a_broken_entry(tmp_path):
             "P",
         ]
     )
-    assert code == 0 and (tmp_path / "a" / "leaderboard.md").exists()
+    assert code == 0 and (tmp_path / "a" / "leaderboard" / "leaderboard.md").exists()
     code = main(
         [
             "leaderboard",
@@ -181,4 +181,4 @@ def test_cli_writes_files_and_fails_on_a_broken_entry(tmp_path):
         ]
     )
     assert code == 1
-    assert "| P |" in (tmp_path / "b" / "leaderboard.md").read_text()
+    assert "| P |" in (tmp_path / "b" / "leaderboard" / "leaderboard.md").read_text()

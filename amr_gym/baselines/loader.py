@@ -12,12 +12,15 @@ Specs (optionally ``NAME=SPEC`` to choose the entry's name):
     controller (or a function);
   - a callable of one argument is a stateless policy ``obs -> action``.
 
-- ``path/to/model.zip``: a stable-baselines3 PPO model. If it carries the feature config
-  of ``amr_gym.train.ppo`` it is run as :class:`amr_gym.baselines.ppo.PPOPolicy`; otherwise it must
+- ``path/to/model.zip``: a stable-baselines3 PPO model, read as data (nothing in it is
+  unpickled; :mod:`amr_gym.baselines.sb3_zip`) unless ``unsafe_load=True``. If it carries
+  the feature config of ``amr_gym.train.ppo`` it is run as
+  :class:`amr_gym.baselines.ppo.PPOPolicy`; otherwise it must
   observe the raw ``(1,)`` centroid and act in the env's action space (or in
   ``[-1, 1]``, then scaled to the env's ``+-3.5`` V).
 
-Errors are :class:`EntryError` naming the spec.
+Errors are :class:`EntryError` naming the spec. An entry's name may not contain ``|`` or a
+control character (it would break the Markdown table).
 """
 
 from __future__ import annotations
@@ -114,12 +117,49 @@ def builtin_entries() -> dict[str, Any]:
     return {"P": PController, "lead": LeadCompensator, "PID": PIDController, "PPO": ppo}
 
 
-def load_entry(spec: str) -> Entry:
-    """An :class:`Entry` from a spec (see the module docstring)."""
-    name = None
+def split_spec(spec: str) -> tuple[str | None, str]:
+    """``(name, spec)`` of ``NAME=SPEC`` (``name`` None when the spec gives no name)."""
     match = _NAMED.match(spec)
     if match and not Path(spec).exists():
-        name, spec = match.group(1), match.group(2)
+        return match.group(1), match.group(2)
+    return None, spec
+
+
+def entry_name(spec: str) -> str:
+    """The name :func:`load_entry` gives the entry of ``spec`` (nothing is loaded).
+
+    Raises:
+        EntryError: the name holds ``|``, a line break or another control character,
+            which would break the Markdown and CSV tables.
+    """
+    name, spec = split_spec(spec)
+    if name is None:
+        if spec in builtin_entries():
+            name = spec
+        elif spec.endswith(".zip"):
+            name = Path(spec).stem
+        elif ":" in spec:
+            file_part, _, attr = spec.rpartition(":")
+            name = f"{Path(file_part).stem}:{attr}"
+        else:
+            name = spec
+    bad = sorted({c for c in name if c == "|" or not c.isprintable()})
+    if bad:
+        raise EntryError(
+            f"entry {name!r}: the name may not contain {', '.join(map(repr, bad))} "
+            "(name it with NAME=SPEC, NAME of letters, digits and _.+-)"
+        )
+    return name
+
+
+def load_entry(spec: str, *, unsafe_load: bool = False) -> Entry:
+    """An :class:`Entry` from a spec (see the module docstring).
+
+    ``unsafe_load``: load a model zip with SB3's full loader, which executes code stored
+    in the file (by default a zip is read as data only).
+    """
+    label = entry_name(spec)
+    name, spec = split_spec(spec)
     builtins = builtin_entries()
     if spec in builtins:
         try:
@@ -128,26 +168,28 @@ def load_entry(spec: str) -> Entry:
             raise EntryError(
                 f"entry {spec!r}: could not be built: {type(exc).__name__}: {exc}"
             ) from exc
-        return Entry(name or spec, controller, "built-in")
+        return Entry(label, controller, "built-in")
     if spec.endswith(".zip"):
-        return _load_zip(spec, name)
+        return _load_zip(spec, label, unsafe_load)
     if ":" in spec:
-        return _load_callable(spec, name)
+        return _load_callable(spec, label)
     raise EntryError(
         f"entry {spec!r}: expected one of {', '.join(builtins)}, "
         "'path/to/file.py:callable' or 'path/to/model.zip'"
     )
 
 
-def _load_zip(spec: str, name: str | None) -> Entry:
+def _load_zip(spec: str, label: str, unsafe: bool = False) -> Entry:
     path = Path(spec)
-    label = name or path.stem
     if not path.is_file():
         raise EntryError(f"entry {label!r}: no model file {spec}")
     from amr_gym.baselines.ppo import FEATURES_ATTRIBUTE, PPOPolicy, load_model
+    from amr_gym.baselines.sb3_zip import UnsafeModelError
 
     try:
-        model = load_model(path)
+        model = load_model(path, unsafe=unsafe)
+    except UnsafeModelError as exc:
+        raise EntryError(f"entry {label!r}: {exc}") from exc
     except Exception as exc:
         raise EntryError(
             f"entry {label!r}: {spec} is not a loadable SB3 PPO zip: {type(exc).__name__}: {exc}"
@@ -163,10 +205,9 @@ def _load_zip(spec: str, name: str | None) -> Entry:
     return Entry(label, RawSB3Policy(model, label), spec)
 
 
-def _load_callable(spec: str, name: str | None) -> Entry:
+def _load_callable(spec: str, label: str) -> Entry:
     file_part, _, attr = spec.rpartition(":")
     path = Path(file_part)
-    label = name or f"{path.stem}:{attr}"
     if not path.is_file():
         raise EntryError(f"entry {label!r}: no file {file_part}")
     if not attr.isidentifier():

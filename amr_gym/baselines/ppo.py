@@ -137,7 +137,8 @@ class PPOPolicy:
     by ``amr_gym.train.ppo``); deterministic actions. Loading needs stable-baselines3.
 
     Args:
-        model: a path to a model zip, or a loaded SB3 model.
+        model: a path to a model zip (loaded without unpickling, :func:`load_model`), or a
+            loaded SB3 model.
         features: overrides the config stored in the model.
         name: the entry's name in result rows.
     """
@@ -178,17 +179,35 @@ class PPOPolicy:
         return np.array([self.features.record(action)], dtype=np.float32)
 
 
-def load_model(path: str | Path):
-    """Load an SB3 PPO zip on the CPU (torch set to one thread if it was not set)."""
+def load_model(path: str | Path, *, unsafe: bool = False):
+    """Load an SB3 PPO zip on the CPU.
+
+    By default nothing in the file is unpickled (:func:`amr_gym.baselines.sb3_zip.load_safe`:
+    JSON fields and ``torch.load(weights_only=True)``). ``unsafe=True`` runs SB3's full
+    ``PPO.load``, which executes any code the zip's pickles carry: only for files you
+    trust. Torch's thread count is the caller's before and after (loading uses one thread).
+
+    Raises:
+        FileNotFoundError: no such file.
+        amr_gym.baselines.sb3_zip.UnsafeModelError: the zip needs the unsafe load.
+    """
     import torch
-    from stable_baselines3 import PPO
 
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no model file at {path}")
-    if torch.get_num_threads() > 1:
-        torch.set_num_threads(1)
-    return PPO.load(str(path), device="cpu")
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        if unsafe:
+            from stable_baselines3 import PPO
+
+            return PPO.load(str(path), device="cpu")
+        from amr_gym.baselines.sb3_zip import load_safe
+
+        return load_safe(path)
+    finally:
+        torch.set_num_threads(threads)
 
 
 #: The shipped model (trained by ``python -m amr_gym.train.ppo``; see ``results/ppo/README.md``).

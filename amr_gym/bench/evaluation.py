@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -29,14 +29,72 @@ class Episode:
 def _checked_action(controller, obs, where: str) -> np.ndarray:
     try:
         action = controller.act(obs)
-        arr = np.asarray(action, dtype=np.float64)
     except Exception as exc:  # a user's policy may raise anything
         raise PolicyError(f"{where}: act() raised {type(exc).__name__}: {exc}") from exc
+    arr = _numeric(action, where)
     if arr.shape not in ((1,), ()):
         raise PolicyError(f"{where}: act() returned shape {arr.shape}, expected (1,)")
     if not np.all(np.isfinite(arr)):
         raise PolicyError(f"{where}: act() returned a non-finite action {arr.tolist()}")
     return arr.reshape(1).astype(np.float32)
+
+
+def _numeric(action: Any, where: str) -> np.ndarray:
+    """``action`` as float64 if it is a real number or an array of real numbers; a string,
+    bytes, a bool, None or an object array is an error (numpy would convert some of them).
+    """
+    kinds = "an int or float, or an array of them (shape (1,))"
+    if isinstance(action, (str, bytes, bool, np.bool_)) or action is None:
+        raise PolicyError(f"{where}: act() returned {action!r}; expected {kinds}")
+    if isinstance(action, np.ma.MaskedArray):
+        raise PolicyError(f"{where}: act() returned a masked array; expected {kinds}")
+    try:
+        raw = np.asarray(action)
+    except Exception as exc:
+        raise PolicyError(f"{where}: act() returned {type(action).__name__}: {exc}") from exc
+    if raw.dtype.kind not in "iuf":
+        raise PolicyError(
+            f"{where}: act() returned {type(action).__name__} of dtype {raw.dtype}; "
+            f"expected {kinds}"
+        )
+    return raw.astype(np.float64)
+
+
+def trained_on_warning(controller, plant: str, name: str) -> str | None:
+    """A message if ``controller.training`` (a dict, if present) names another plant."""
+    training = getattr(controller, "training", None)
+    trained_on = training.get("plant") if isinstance(training, Mapping) else None
+    if trained_on is not None and trained_on != plant:
+        return (
+            f"entry {name!r} was trained on plant {trained_on!r}, the protocol runs plant {plant!r}"
+        )
+    return None
+
+
+def run_episodes(
+    controller,
+    episodes: Sequence[tuple[str, int]],
+    *,
+    name: str,
+    env_id: str = "AMRTrack-v0",
+    env_kwargs: Mapping[str, Any] | None = None,
+    row_fields: Mapping[str, Any] | None = None,
+    tick: Callable[[], None] | None = None,
+) -> list[dict[str, Any]]:
+    """One row per ``(track, seed)`` episode, each with ``row_fields`` appended."""
+    import amr_gym  # noqa: F401  (registers the env)
+
+    rows = []
+    for track, seed in episodes:
+        env = gym.make(env_id, track=track, **(env_kwargs or {}))
+        try:
+            episode = run_episode(controller, env, seed, name=name)
+        finally:
+            env.close()
+        rows.append({**episode.row, **(row_fields or {})})
+        if tick is not None:
+            tick()
+    return rows
 
 
 def run_episode(
@@ -118,19 +176,20 @@ def evaluate(
 
     ``env_kwargs`` go to ``gym.make("AMRTrack-v0", track=..., **env_kwargs)``.
     """
-    import amr_gym  # noqa: F401  (registers the env)
-
     pairs = [(t, s) for t in tracks for s in seeds]
-    iterator = pairs
+    bar = None
     if progress:
         from tqdm.auto import tqdm
 
-        iterator = tqdm(pairs, desc=f"evaluate {name}", unit="episode")
-    rows = []
-    for track, seed in iterator:
-        env = gym.make("AMRTrack-v0", track=track, **(env_kwargs or {}))
-        try:
-            rows.append(run_episode(controller, env, seed, name=name).row)
-        finally:
-            env.close()
-    return rows
+        bar = tqdm(total=len(pairs), desc=f"evaluate {name}", unit="episode")
+    try:
+        return run_episodes(
+            controller,
+            pairs,
+            name=name,
+            env_kwargs=env_kwargs,
+            tick=None if bar is None else lambda: bar.update(1),
+        )
+    finally:
+        if bar is not None:
+            bar.close()

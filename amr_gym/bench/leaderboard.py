@@ -8,12 +8,16 @@ completion, RMS tracking error (pixels) and control effort (RMS dV, volts) with 
 bootstrap confidence intervals over episodes (percentile method, 2000 resamples, fixed
 generator seed), and the effort relative to the paper's lead compensator.
 
-An entry that cannot be loaded, or whose policy raises or returns a NaN or an action of
-the wrong shape, is reported with a message naming the entry and the episode; the other
-entries' results are still written.
+A user's entry runs in a process of its own with a timeout and its output captured
+(:mod:`amr_gym.bench.isolation`). An entry that cannot be loaded, whose policy raises,
+exits, hangs or returns a NaN, a non-number or an action of the wrong shape is reported
+dead with a message naming the entry (and the episode); the other entries' results are
+still written. Entry names must be unique and free of ``|`` and line breaks.
 
-Files written to ``out_dir``: ``leaderboard.md``, ``leaderboard.csv`` (one row per
-entry, with CIs), ``leaderboard_episodes.csv`` (one row per episode), ``leaderboard.png``.
+Files: the result set ``out_dir/leaderboard/`` (written all or nothing, with
+``MANIFEST.json``; :mod:`amr_gym.utils.atomic`) holds ``leaderboard.md``,
+``leaderboard.csv`` (one row per entry, with CIs), ``leaderboard_episodes.csv`` (one row
+per episode) and ``leaderboard.png``.
 """
 
 from __future__ import annotations
@@ -89,6 +93,8 @@ class Result:
     summaries: list[dict[str, Any]] = field(default_factory=list)
     failures: list[Failure] = field(default_factory=list)
     files: list[Path] = field(default_factory=list)
+    #: Captured stdout and stderr of isolated entries, by entry name.
+    outputs: dict[str, str] = field(default_factory=dict)
 
 
 def bootstrap_ci(
@@ -116,32 +122,25 @@ def bootstrap_ci(
 def run_entry(
     entry, protocol: Protocol, *, tick: Callable[[], None] | None = None
 ) -> list[dict[str, Any]]:
-    """Every episode of the protocol for one loaded entry; raises ``PolicyError``."""
-    import gymnasium as gym
+    """Every episode of the protocol for one loaded entry, in this process; raises
+    ``PolicyError``.
+    """
+    from amr_gym.bench.evaluation import run_episodes, trained_on_warning
 
-    import amr_gym  # noqa: F401  (registers the env)
-    from amr_gym.bench.evaluation import run_episode
-
-    trained_on = getattr(entry.controller, "training", {}).get("plant")
-    if trained_on is not None and trained_on != protocol.plant:
+    message = trained_on_warning(entry.controller, protocol.plant, entry.name)
+    if message is not None:
         import warnings
 
-        warnings.warn(
-            f"entry {entry.name!r} was trained on plant {trained_on!r}, the "
-            f"protocol runs plant {protocol.plant!r}",
-            stacklevel=2,
-        )
-    rows = []
-    for track, seed in protocol.episodes:
-        env = gym.make(ENV_ID, track=track, **protocol.env_kwargs)
-        try:
-            episode = run_episode(entry.controller, env, seed, name=entry.name)
-        finally:
-            env.close()
-        rows.append({**episode.row, "source": entry.source, **protocol.row_fields()})
-        if tick is not None:
-            tick()
-    return rows
+        warnings.warn(message, stacklevel=2)
+    return run_episodes(
+        entry.controller,
+        protocol.episodes,
+        name=entry.name,
+        env_id=ENV_ID,
+        env_kwargs=protocol.env_kwargs,
+        row_fields={"source": entry.source, **protocol.row_fields()},
+        tick=tick,
+    )
 
 
 def summarise(
@@ -170,6 +169,24 @@ def summarise(
     return out
 
 
+def check_names(specs: Sequence[str]) -> list[str]:
+    """The entries' names; raises ``EntryError`` for a name that would break the tables
+    and ``ValueError`` for two entries of one name.
+    """
+    from amr_gym.baselines.loader import entry_name
+
+    names = [entry_name(spec) for spec in specs]
+    seen: dict[str, str] = {}
+    for spec, name in zip(specs, names, strict=True):
+        if name in seen:
+            raise ValueError(
+                f"two entries are named {name!r} ({seen[name]!r} and {spec!r}); "
+                "rename one with NAME=SPEC"
+            )
+        seen[name] = spec
+    return names
+
+
 def run(
     specs: Sequence[str] = DEFAULT_ENTRIES,
     protocol: Protocol | None = None,
@@ -177,23 +194,47 @@ def run(
     *,
     progress: bool = True,
     extra_sections: Sequence[str] = (),
+    isolate: bool = True,
+    timeout_s: float | None = None,
+    unsafe_load: bool = False,
 ) -> Result:
-    """Score every entry and write the files (``out_dir=None``: write nothing)."""
-    from amr_gym.baselines.loader import EntryError, load_entry
+    """Score every entry and write the result set ``out_dir/leaderboard/``
+    (``out_dir=None``: write nothing).
+
+    Args:
+        specs: the entries (:func:`amr_gym.baselines.loader.load_entry`).
+        protocol: tracks, seeds and conditions (default: :func:`default_protocol`).
+        out_dir: parent directory of the result set.
+        progress: show a progress bar.
+        extra_sections: Markdown appended to ``leaderboard.md``.
+        isolate: run each user entry (a file or a zip; the built-ins stay in this
+            process) in a process of its own with a timeout and its output captured
+            (:mod:`amr_gym.bench.isolation`); the rows are the same either way.
+        timeout_s: time limit of one isolated entry (default
+            :data:`amr_gym.bench.isolation.DEFAULT_TIMEOUT_S`).
+        unsafe_load: load model zips with SB3's full loader, which runs code in the file.
+
+    Raises:
+        ValueError: two entries of one name, or a name with ``|`` or a line break.
+    """
+    from amr_gym.baselines.loader import EntryError, builtin_entries, load_entry, split_spec
+    from amr_gym.bench import isolation
     from amr_gym.bench.evaluation import PolicyError
 
     protocol = protocol or default_protocol()
+    names = check_names(specs)
     result = Result(protocol)
     per_entry: list[tuple[str, list[dict[str, Any]]]] = []
+    builtins = builtin_entries()
     bar = None
     if progress:
         from tqdm.auto import tqdm
 
         bar = tqdm(total=len(specs) * len(protocol.episodes), unit="episode", desc="leaderboard")
     try:
-        for spec in specs:
+        for spec, name in zip(specs, names, strict=True):
             if bar is not None:
-                bar.set_postfix_str(spec, refresh=True)
+                bar.set_postfix_str(name, refresh=True)
             done = [0]
 
             def tick(done=done) -> None:
@@ -201,16 +242,40 @@ def run(
                 if bar is not None:
                     bar.update(1)
 
-            try:
-                entry = load_entry(spec)
-                rows = run_entry(entry, protocol, tick=tick)
-            except (EntryError, PolicyError) as exc:
-                result.failures.append(Failure(spec, str(exc)))
+            error = None
+            if isolate and split_spec(spec)[1] not in builtins:
+                outcome = isolation.run_isolated(
+                    spec,
+                    protocol.episodes,
+                    env_id=ENV_ID,
+                    env_kwargs=protocol.env_kwargs,
+                    row_fields=protocol.row_fields(),
+                    with_source=True,
+                    plant=protocol.plant,
+                    timeout_s=timeout_s or isolation.DEFAULT_TIMEOUT_S,
+                    unsafe_load=unsafe_load,
+                    tick=tick,
+                )
+                if outcome.stdout or outcome.stderr:
+                    result.outputs[name] = outcome.stdout + outcome.stderr
+                for message in outcome.warnings:
+                    import warnings
+
+                    warnings.warn(message, stacklevel=2)
+                error, rows = outcome.error, outcome.rows
+            else:
+                try:
+                    entry = load_entry(spec, unsafe_load=unsafe_load)
+                    rows = run_entry(entry, protocol, tick=tick)
+                except (EntryError, PolicyError) as exc:
+                    error = str(exc)
+            if error is not None:
+                result.failures.append(Failure(spec, error))
                 if bar is not None:
                     bar.update(len(protocol.episodes) - done[0])
-                    bar.write(f"leaderboard: {exc}")
+                    bar.write(f"leaderboard: {error}")
                 continue
-            per_entry.append((entry.name, rows))
+            per_entry.append((name, rows))
             result.rows.extend(rows)
     finally:
         if bar is not None:
@@ -223,18 +288,32 @@ def run(
     return result
 
 
+#: Name of the leaderboard's result-set directory under ``out_dir``.
+RESULT_SET = "leaderboard"
+
+
 def write(result: Result, out_dir: Path, extra_sections: Sequence[str] = ()) -> list[Path]:
-    """The four result files."""
-    files = [
-        scoring.write_atomic(
-            out_dir / "leaderboard_episodes.csv", scoring.to_csv(result.rows, EPISODE_FILE_COLUMNS)
-        ),
-        scoring.write_atomic(
-            out_dir / "leaderboard.csv", scoring.to_csv(result.summaries, SUMMARY_COLUMNS)
-        ),
-        scoring.write_atomic(out_dir / "leaderboard.md", markdown(result, extra_sections)),
-    ]
-    files.append(chart(result, out_dir / "leaderboard.png"))
+    """The four result files, published together as ``out_dir/leaderboard/``
+    (:func:`amr_gym.utils.atomic.result_set`, with ``MANIFEST.json``).
+    """
+    from amr_gym.utils.atomic import result_set
+
+    episodes = scoring.to_csv(result.rows, EPISODE_FILE_COLUMNS)
+    summary = scoring.to_csv(result.summaries, SUMMARY_COLUMNS)
+    md = markdown(result, extra_sections)
+    fig = chart_figure(result)
+    try:
+        with result_set(Path(out_dir) / RESULT_SET) as rs:
+            files = [
+                rs.write_text("leaderboard_episodes.csv", episodes),
+                rs.write_text("leaderboard.csv", summary),
+                rs.write_text("leaderboard.md", md),
+                rs.save_figure("leaderboard.png", fig, dpi=90),
+            ]
+    finally:
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
     return files
 
 
@@ -243,6 +322,11 @@ def _ci(row: dict[str, Any], key: str, fmt: str, scale: float = 1.0) -> str:
     if not math.isfinite(mean):
         return "-"
     return f"{mean:{fmt}} [{lo:{fmt}}, {hi:{fmt}}]"
+
+
+def _one_line(text: str) -> str:
+    """``text`` on one line with ``|`` escaped (a user's message cannot add table rows)."""
+    return " ".join(str(text).split()).replace("|", "\\|")
 
 
 def markdown(result: Result, extra_sections: Sequence[str] = ()) -> str:
@@ -278,7 +362,7 @@ def markdown(result: Result, extra_sections: Sequence[str] = ()) -> str:
         )
     if result.failures:
         lines += ["", "## Entries that failed", ""]
-        lines += [f"- {f.message}" for f in result.failures]
+        lines += [f"- {_one_line(f.message)}" for f in result.failures]
     for section in extra_sections:
         lines += ["", section.rstrip()]
     lines += [
@@ -289,8 +373,8 @@ def markdown(result: Result, extra_sections: Sequence[str] = ()) -> str:
     return "\n".join(lines)
 
 
-def chart(result: Result, path: Path) -> Path:
-    """Bar chart of RMS error and effort per entry with the CIs."""
+def chart_figure(result: Result):
+    """Bar chart of RMS error and effort per entry with the CIs (a matplotlib figure)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -325,7 +409,17 @@ def chart(result: Result, path: Path) -> Path:
         f"plant {result.protocol.plant} (95 % bootstrap CI)"
     )
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return fig
+
+
+def chart(result: Result, path: Path) -> Path:
+    """:func:`chart_figure` written to ``path`` (atomically)."""
+    import matplotlib.pyplot as plt
+
+    from amr_gym.utils.atomic import save_figure
+
+    fig = chart_figure(result)
+    try:
+        return save_figure(path, fig, dpi=90)
+    finally:
+        plt.close(fig)

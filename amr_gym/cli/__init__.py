@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import re
 import sys
 
 #: The one-line description ``amr-gym --help`` prints.
@@ -26,22 +27,39 @@ COMMANDS: tuple[str, ...] = (
 )
 
 
+class UsageError(Exception):
+    """Bad command-line input found by a command's ``run``: exit status 2 with usage."""
+
+
+def plain(text: str) -> str:
+    """``text`` with Sphinx roles (``:mod:`x```) and double backquotes as plain text."""
+    text = re.sub(r":[a-z]+:`~?([^`]+)`", r"\1", text)
+    return text.replace("``", "")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand."""
-    parser = argparse.ArgumentParser(prog="amr-gym", description=DESCRIPTION)
+    from amr_gym import __version__
+
+    parser = argparse.ArgumentParser(prog="amr-gym", description=plain(DESCRIPTION))
+    parser.add_argument("--version", action="version", version=f"amr-gym {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     for path in COMMANDS:
         module = importlib.import_module(path)
-        cmd = sub.add_parser(module.NAME, help=module.HELP, description=module.HELP)
+        cmd = sub.add_parser(module.NAME, help=plain(module.HELP), description=plain(module.HELP))
         module.add_arguments(cmd)
-        cmd.set_defaults(_run=module.run)
+        cmd.set_defaults(_run=module.run, _parser=cmd)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``amr-gym`` script."""
     args = build_parser().parse_args(argv)
-    return int(args._run(args) or 0)
+    try:
+        return int(args._run(args) or 0)
+    except UsageError as exc:
+        args._parser.error(str(exc))  # exits with status 2
+        raise  # unreachable
 
 
 if __name__ == "__main__":

@@ -3,13 +3,28 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from amr_gym.bench import scoring
 from amr_gym.bench.evaluation import evaluate
+from amr_gym.cli import UsageError, _checks
 
 NAME = "evaluate"
-HELP = "Run a controller for N episodes and write a table, CSV and JSON under results/."
+HELP = (
+    "Run a controller for N episodes and write a table, and CSV and JSON under "
+    "results/evaluate_<policy>/."
+)
+
+
+def _plant(value: str) -> str:
+    from amr_gym.plants import PLANTS
+
+    if value not in PLANTS:
+        raise argparse.ArgumentTypeError(
+            f"unknown plant {value!r}: expected one of {', '.join(PLANTS)}"
+        )
+    return value
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -21,36 +36,59 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "'path/to/file.py:callable' or an SB3 model zip (default: lead)",
     )
     parser.add_argument(
-        "--track", action="append", help="track name; repeat for several (default: competition)"
+        "--track",
+        action="append",
+        type=_checks.track_name,
+        help="track name: competition, oval, straight or generated-<seed>; repeat for several "
+        "(default: competition)",
     )
     parser.add_argument(
-        "--episodes", type=int, default=1, help="episodes per track, seeds 0..N-1 (default: 1)"
+        "--episodes",
+        type=_checks.positive_int,
+        default=1,
+        help="episodes per track, seeds 0..N-1 (default: 1)",
     )
-    parser.add_argument("--plant", default=None, help="plant model (default: the env's)")
-    parser.add_argument("--laps", type=int, default=1)
+    parser.add_argument(
+        "--plant", type=_plant, default=None, help="plant model (default: the env's)"
+    )
+    parser.add_argument(
+        "--laps", type=_checks.positive_int, default=1, help="laps per episode (default: 1)"
+    )
     parser.add_argument("--start-offset-px", type=float, default=0.0)
     parser.add_argument(
         "--noise-px", type=float, default=0.0, help="std of the centroid measurement noise, px"
     )
     parser.add_argument(
         "--out",
-        type=Path,
+        type=_checks.writable_dir,
         default=Path("results"),
-        help="directory of the CSV and JSON files (default: results)",
+        help="parent of the result set evaluate_<policy>/ (default: results)",
     )
+    parser.add_argument(
+        "--timeout",
+        type=_checks.positive_float,
+        default=None,
+        help="seconds a file or zip policy may run before it is killed (default: 1800)",
+    )
+    parser.add_argument("--unsafe-load", action="store_true", help=_checks.UNSAFE_LOAD_HELP)
 
 
 def run(args: argparse.Namespace) -> int:
-    """Evaluate and write ``evaluate_<policy>.csv`` and ``.json``."""
-    from amr_gym.baselines.loader import EntryError, load_entry
+    """Evaluate and write the result set ``evaluate_<policy>/`` (``.csv`` and ``.json``).
+
+    A file or zip policy runs in a process of its own (:mod:`amr_gym.bench.isolation`);
+    its output is printed after the table, marked as the policy's.
+    """
+    from amr_gym.baselines.loader import EntryError, builtin_entries, entry_name, load_entry
+    from amr_gym.bench import isolation
+    from amr_gym.bench.evaluation import PolicyError
+    from amr_gym.utils.atomic import result_set
 
     spec = "P" if args.policy == "p" else args.policy
     try:
-        entry = load_entry(spec)
+        name = entry_name(spec)
     except EntryError as exc:
-        raise SystemExit(str(exc)) from exc
-    if args.episodes < 1:
-        raise SystemExit(f"--episodes must be >= 1, got {args.episodes}")
+        raise UsageError(str(exc)) from exc
     env_kwargs = {
         "laps": args.laps,
         "start_offset_px": args.start_offset_px,
@@ -58,25 +96,60 @@ def run(args: argparse.Namespace) -> int:
     }
     if args.plant is not None:
         env_kwargs["plant"] = args.plant
-    rows = evaluate(
-        entry.controller,
-        tracks=args.track or ["competition"],
-        seeds=range(args.episodes),
-        name=entry.name,
-        env_kwargs=env_kwargs,
-        progress=True,
-    )
+    tracks = args.track or ["competition"]
+    if spec in builtin_entries():
+        try:
+            rows = evaluate(
+                load_entry(spec).controller,
+                tracks=tracks,
+                seeds=range(args.episodes),
+                name=name,
+                env_kwargs=env_kwargs,
+                progress=True,
+            )
+        except (EntryError, PolicyError) as exc:
+            raise SystemExit(f"error: {exc}") from exc
+    else:
+        rows = _isolated(spec, tracks, args, env_kwargs, isolation)
     summary = scoring.aggregate(rows)
     print(format_table(rows))
     print("mean: " + ", ".join(f"{k}={v:.4g}" for k, v in summary.items()))
-    stem = args.out / f"evaluate_{_slug(entry.name)}"
-    scoring.write_atomic(stem.with_suffix(".csv"), scoring.to_csv(rows, scoring.EPISODE_COLUMNS))
-    scoring.write_atomic(
-        stem.with_suffix(".json"),
-        scoring.to_json({"episodes": rows, "mean": summary, "env_kwargs": env_kwargs}),
-    )
-    print(f"wrote {stem}.csv and {stem}.json")
+    stem = f"evaluate_{_slug(name)}"
+    with result_set(args.out / stem) as rs:
+        csv_path = rs.write_text(f"{stem}.csv", scoring.to_csv(rows, scoring.EPISODE_COLUMNS))
+        json_path = rs.write_text(
+            f"{stem}.json",
+            scoring.to_json({"episodes": rows, "mean": summary, "env_kwargs": env_kwargs}),
+        )
+    print(f"wrote {csv_path} and {json_path}")
     return 0
+
+
+def _isolated(spec, tracks, args, env_kwargs, isolation) -> list:
+    from tqdm.auto import tqdm
+
+    episodes = [(t, s) for t in tracks for s in range(args.episodes)]
+    with tqdm(total=len(episodes), desc=f"evaluate {spec}", unit="episode") as bar:
+        outcome = isolation.run_isolated(
+            spec,
+            episodes,
+            env_kwargs=env_kwargs,
+            timeout_s=args.timeout or isolation.DEFAULT_TIMEOUT_S,
+            unsafe_load=args.unsafe_load,
+            tick=lambda: bar.update(1),
+        )
+    _print_output(outcome.name, outcome.stdout + outcome.stderr)
+    if outcome.error is not None:
+        raise SystemExit(f"error: {outcome.error}")
+    return outcome.rows
+
+
+def _print_output(name: str, text: str) -> None:
+    """A policy's captured output on stderr, each line marked as its own."""
+    if text.strip():
+        print(f"output of {name} (captured):", file=sys.stderr)
+        for line in text.rstrip().splitlines():
+            print(f"  {name}> {line}", file=sys.stderr)
 
 
 def format_table(rows) -> str:

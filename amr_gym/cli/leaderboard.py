@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
+
+from amr_gym.cli import UsageError, _checks
 
 NAME = "leaderboard"
 HELP = (
     "Score P, lead, PID, PPO and any user policy (file.py:callable or an SB3 zip) on "
-    "the held-out tracks; write results/leaderboard.md, .csv and .png."
+    "the held-out tracks; write results/leaderboard/ (leaderboard.md, .csv, .png)."
 )
 
 
@@ -32,9 +35,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="score only the given entries, not P, lead, PID and PPO",
     )
     parser.add_argument(
-        "--out", type=Path, default=Path("results"), help="output directory (default: results)"
+        "--out",
+        type=_checks.writable_dir,
+        default=Path("results"),
+        help="parent of the result set leaderboard/ (default: results)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--timeout",
+        type=_checks.positive_float,
+        default=None,
+        help="seconds one file or zip entry may run before it is killed and reported dead "
+        "(default: 1800)",
+    )
+    parser.add_argument("--unsafe-load", action="store_true", help=_checks.UNSAFE_LOAD_HELP)
 
 
 def _ppo_seed_section() -> list[str]:
@@ -46,20 +60,34 @@ def _ppo_seed_section() -> list[str]:
 
 def run(args: argparse.Namespace) -> int:
     """Run the leaderboard; exit status 1 if an entry failed (the others are written)."""
-    from amr_gym.bench.leaderboard import DEFAULT_ENTRIES, markdown
+    from amr_gym.baselines.loader import EntryError
+    from amr_gym.bench.leaderboard import DEFAULT_ENTRIES, check_names, markdown
     from amr_gym.bench.leaderboard import run as run_leaderboard
     from amr_gym.bench.protocol import protocol_by_name
+    from amr_gym.cli.evaluate import _print_output
 
     specs = ([] if args.no_builtins else list(DEFAULT_ENTRIES)) + list(args.entries)
     if not specs:
-        raise SystemExit("no entries: give some, or drop --no-builtins")
+        raise UsageError("no entries: give some, or drop --no-builtins")
+    try:
+        check_names(specs)
+    except (EntryError, ValueError) as exc:
+        raise UsageError(str(exc)) from exc
     protocol = protocol_by_name(args.protocol)
     extra = _ppo_seed_section() if args.protocol == "default" else []
     result = run_leaderboard(
-        specs, protocol, args.out, progress=not args.no_progress, extra_sections=extra
+        specs,
+        protocol,
+        args.out,
+        progress=not args.no_progress,
+        extra_sections=extra,
+        timeout_s=args.timeout,
+        unsafe_load=args.unsafe_load,
     )
     print(markdown(result))
     print("wrote " + ", ".join(str(p) for p in result.files))
+    for name, text in result.outputs.items():
+        _print_output(name, text)
     for failure in result.failures:
-        print(f"error: {failure.message}")
+        print(f"error: {failure.message}", file=sys.stderr)
     return 1 if result.failures else 0

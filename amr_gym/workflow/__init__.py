@@ -9,6 +9,7 @@ the identified model, reproduce the experiments (Sec. V) and write the reports.
 - :mod:`~amr_gym.workflow.paper_figures` (figures) and
   :mod:`~amr_gym.workflow.paper_report` (the reproduction table): ``results/paper/``.
 
-May import: every layer below the CLI (:mod:`amr_gym.utils` included) except :mod:`amr_gym.train` and
-:mod:`amr_gym.classroom` (it runs the baselines through :mod:`amr_gym.bench`).
+May import: every layer below the CLI (:mod:`amr_gym.utils` included) except
+:mod:`amr_gym.train` and :mod:`amr_gym.classroom` (it runs the baselines through
+:mod:`amr_gym.bench`).
 """

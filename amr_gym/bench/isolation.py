@@ -1,0 +1,226 @@
+"""Score a user's entry in a process of its own, so that it cannot take the others down.
+
+A job runner's rules: each entry (``file.py:callable`` or a model zip) is loaded and run
+in a child process (``multiprocessing`` forkserver, preloaded with this module so a
+child starts in milliseconds) with
+
+- its stdout and stderr redirected to files (file descriptors 1 and 2, so C extensions
+  too), returned with the outcome and never mixed into the caller's output;
+- a timeout for the whole entry, after which the child is killed;
+- every exit caught: an exception, ``sys.exit``, ``KeyboardInterrupt`` inside ``act()``,
+  ``os._exit`` or a crash of the interpreter make the entry *dead*, with the reason,
+  and the caller goes on with the next entry.
+
+The child sends its rows back as JSON (a file it writes atomically), which the parent
+reads as data; the same code (:func:`amr_gym.bench.evaluation.run_episodes`) runs the
+episodes in and out of process, so the rows are the same either way.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import multiprocessing
+import os
+import shutil
+import sys
+import tempfile
+import time
+import traceback
+import warnings
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+#: Default time limit of one entry, in seconds (the whole protocol).
+DEFAULT_TIMEOUT_S = 1800.0
+
+_OUTPUT_LIMIT = 1 << 20  # bytes of a child's stdout / stderr kept
+
+
+@dataclass
+class Outcome:
+    """What an isolated entry gave: rows, or the reason it died, and its output."""
+
+    name: str
+    source: str = ""
+    rows: list[dict[str, Any]] = field(default_factory=list)
+    error: str | None = None
+    warnings: list[str] = field(default_factory=list)
+    stdout: str = ""
+    stderr: str = ""
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if hasattr(value, "item") and not isinstance(value, (str, bytes)):
+        return value.item()  # numpy scalars
+    return value
+
+
+def _write_json(path: Path, data: Any) -> None:
+    from amr_gym.utils.atomic import write_text
+
+    write_text(path, json.dumps(_jsonable(data), allow_nan=True))
+
+
+def _child(job_dir: str, spec: str, job: dict[str, Any]) -> None:
+    """The child: redirect the output, load, run, write ``result.json``."""
+    out = Path(job_dir)
+    for fd, name in ((1, "stdout"), (2, "stderr")):
+        handle = os.open(out / name, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+        os.dup2(handle, fd)
+        os.close(handle)
+    sys.stdout = open(1, "w", buffering=1, encoding="utf-8", errors="replace", closefd=False)
+    sys.stderr = open(2, "w", buffering=1, encoding="utf-8", errors="replace", closefd=False)
+    progress = open(out / "progress", "ab", buffering=0)
+    result: dict[str, Any] = {"name": spec, "source": "", "rows": [], "error": None}
+    try:
+        from amr_gym.baselines.loader import EntryError, load_entry
+        from amr_gym.bench.evaluation import PolicyError, run_episodes, trained_on_warning
+
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            entry = load_entry(spec, unsafe_load=job["unsafe_load"])
+            result.update(name=entry.name, source=entry.source)
+            if job.get("plant") is not None:
+                message = trained_on_warning(entry.controller, job["plant"], entry.name)
+                if message is not None:
+                    result["warnings"] = [message]
+            row_fields = dict(job["row_fields"])
+            if job["with_source"]:
+                row_fields = {"source": entry.source, **row_fields}
+            result["rows"] = run_episodes(
+                entry.controller,
+                [tuple(e) for e in job["episodes"]],
+                name=entry.name,
+                env_id=job["env_id"],
+                env_kwargs=job["env_kwargs"],
+                row_fields=row_fields,
+                tick=lambda: progress.write(b"."),
+            )
+        result.setdefault("warnings", []).extend(
+            str(w.message) for w in caught if w.category is not DeprecationWarning
+        )
+    except (EntryError, PolicyError) as exc:
+        result["error"] = str(exc)
+    except SystemExit as exc:
+        result["error"] = f"entry {result['name']!r} called sys.exit({exc.code!r})"
+    except KeyboardInterrupt:
+        result["error"] = f"entry {result['name']!r} raised KeyboardInterrupt"
+    except BaseException as exc:  # anything a user's code may raise
+        traceback.print_exc()
+        result["error"] = f"entry {result['name']!r}: {type(exc).__name__}: {exc}"
+    try:
+        _write_json(out / "result.json", result)
+    except (TypeError, ValueError) as exc:
+        _write_json(out / "result.json", {**result, "rows": [], "error": f"bad rows: {exc}"})
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)  # skip the user's atexit handlers and finalisers
+
+
+def _context():
+    if "forkserver" in multiprocessing.get_all_start_methods():
+        ctx = multiprocessing.get_context("forkserver")
+        ctx.set_forkserver_preload(
+            [__name__, "amr_gym.bench.evaluation", "amr_gym.baselines.loader", "amr_gym.envs"]
+        )
+        return ctx
+    return multiprocessing.get_context("spawn")
+
+
+def _read(path: Path) -> str:
+    if not path.exists():
+        return ""
+    with open(path, "rb") as fh:
+        data = fh.read(_OUTPUT_LIMIT + 1)
+    text = data[:_OUTPUT_LIMIT].decode("utf-8", errors="replace")
+    return text + ("\n[output truncated]" if len(data) > _OUTPUT_LIMIT else "")
+
+
+def run_isolated(
+    spec: str,
+    episodes: Sequence[tuple[str, int]],
+    *,
+    env_id: str = "AMRTrack-v0",
+    env_kwargs: Mapping[str, Any] | None = None,
+    row_fields: Mapping[str, Any] | None = None,
+    with_source: bool = False,
+    plant: str | None = None,
+    timeout_s: float = DEFAULT_TIMEOUT_S,
+    unsafe_load: bool = False,
+    tick: Callable[[], None] | None = None,
+) -> Outcome:
+    """Load the entry ``spec`` and run ``episodes`` in a child process.
+
+    Args:
+        spec: the entry (:func:`amr_gym.baselines.loader.load_entry`).
+        episodes: ``(track, seed)`` pairs.
+        env_id: the env to make.
+        env_kwargs: its keyword arguments.
+        row_fields: appended to every row.
+        with_source: put the entry's source (a ``source`` field) before ``row_fields``.
+        plant: warn (in :attr:`Outcome.warnings`) if the entry was trained on another.
+        timeout_s: time limit of the whole entry, in seconds.
+        unsafe_load: load a model zip with SB3's full loader (runs code in the file).
+        tick: called once per finished episode.
+
+    Returns:
+        The outcome; ``error`` is None when every episode ran.
+    """
+    if not (isinstance(timeout_s, (int, float)) and timeout_s > 0 and math.isfinite(timeout_s)):
+        raise ValueError(f"timeout_s must be a positive number of seconds, got {timeout_s!r}")
+    from amr_gym.baselines.loader import entry_name
+
+    name = entry_name(spec)
+    job = {
+        "episodes": [list(e) for e in episodes],
+        "env_id": env_id,
+        "env_kwargs": dict(env_kwargs or {}),
+        "row_fields": dict(row_fields or {}),
+        "with_source": with_source,
+        "plant": plant,
+        "unsafe_load": unsafe_load,
+    }
+    job_dir = Path(tempfile.mkdtemp(prefix="amr-gym-entry-"))
+    try:
+        process = _context().Process(target=_child, args=(str(job_dir), spec, job), daemon=True)
+        process.start()
+        deadline = time.monotonic() + timeout_s
+        ticks = 0
+        timed_out = False
+        while True:
+            process.join(0.1)
+            done = (job_dir / "progress").stat().st_size if (job_dir / "progress").exists() else 0
+            while tick is not None and ticks < done:
+                ticks += 1
+                tick()
+            if not process.is_alive():
+                break
+            if time.monotonic() > deadline:
+                process.kill()
+                process.join()
+                timed_out = True
+                break
+        outcome = Outcome(name, stdout=_read(job_dir / "stdout"), stderr=_read(job_dir / "stderr"))
+        result_path = job_dir / "result.json"
+        if timed_out:
+            outcome.error = f"entry {name!r}: no result after {timeout_s:g} s (timeout); killed"
+        elif not result_path.exists():
+            outcome.error = (
+                f"entry {name!r}: its process died (exit code {process.exitcode}) without a result"
+            )
+        else:
+            data = json.loads(result_path.read_text(encoding="utf-8"))
+            outcome.source = str(data.get("source", ""))
+            outcome.rows = list(data.get("rows", []))
+            outcome.error = data.get("error")
+            outcome.warnings = [str(w) for w in data.get("warnings", [])]
+        return outcome
+    finally:
+        shutil.rmtree(job_dir, ignore_errors=True)
