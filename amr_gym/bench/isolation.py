@@ -1,8 +1,7 @@
 """Score a user's entry in a process of its own, so that it cannot take the others down.
 
 A job runner's rules: each entry (``file.py:callable`` or a model zip) is loaded and run
-in a child process (``multiprocessing`` forkserver, preloaded with this module so a
-child starts in milliseconds) with
+in a child process with
 
 - its stdout and stderr redirected to files (file descriptors 1 and 2, so C extensions
   too), returned with the outcome and never mixed into the caller's output;
@@ -11,18 +10,27 @@ child starts in milliseconds) with
   ``os._exit`` or a crash of the interpreter make the entry *dead*, with the reason,
   and the caller goes on with the next entry.
 
-The child sends its rows back as JSON (a file it writes atomically), which the parent
+The children are forked by a server process of this module (``python -m
+amr_gym.bench.isolation``, started on first use and kept for the caller's lifetime),
+which has amr-gym imported and its compiled kernels loaded, so a child starts in
+milliseconds; unlike ``multiprocessing``'s forkserver it never re-imports the caller's
+``__main__``, so a script needs no ``if __name__ == "__main__"`` guard. POSIX only (it
+forks). The child sends its rows back as JSON (a file it writes atomically), which the parent
 reads as data; the same code (:func:`amr_gym.bench.evaluation.run_episodes`) runs the
 episodes in and out of process, so the rows are the same either way.
 """
 
 from __future__ import annotations
 
+import atexit
+import contextlib
 import json
 import math
-import multiprocessing
 import os
+import select
 import shutil
+import signal
+import subprocess
 import sys
 import tempfile
 import time
@@ -124,14 +132,90 @@ def _child(job_dir: str, spec: str, job: dict[str, Any]) -> None:
     os._exit(0)  # skip the user's atexit handlers and finalisers
 
 
-def _context():
-    if "forkserver" in multiprocessing.get_all_start_methods():
-        ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(
-            [__name__, "amr_gym.bench.evaluation", "amr_gym.baselines.loader", "amr_gym.envs"]
+class _Server:
+    """A warm process that forks one child per entry (a forkserver of our own: started
+    with ``python -m amr_gym.bench.isolation``, so the caller's ``__main__`` is never
+    re-imported, and holding no threads of the caller such as torch's).
+    """
+
+    def __init__(self) -> None:
+        import amr_gym
+
+        root = str(Path(amr_gym.__file__).resolve().parents[1])
+        env = dict(os.environ)
+        env["PYTHONPATH"] = os.pathsep.join([root, *filter(None, [env.get("PYTHONPATH")])])
+        self.process = subprocess.Popen(
+            [sys.executable, "-m", __name__],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+            env=env,
+            text=True,
+            bufsize=1,
         )
-        return ctx
-    return multiprocessing.get_context("spawn")
+
+    def alive(self) -> bool:
+        return self.process.poll() is None
+
+    def submit(self, request: dict[str, Any]) -> int:
+        """Start a job; returns the child's pid."""
+        self.process.stdin.write(json.dumps(request) + "\n")
+        self.process.stdin.flush()
+        line = self.process.stdout.readline()
+        if not line.startswith("started "):
+            raise RuntimeError(f"the entry server did not start the job: {line!r}")
+        return int(line.split()[1])
+
+    def wait(self, poll_s: float) -> int | None:
+        """The exit code of the running child, or None if it runs after ``poll_s`` s."""
+        ready, _, _ = select.select([self.process.stdout], [], [], poll_s)
+        if not ready:
+            return None
+        line = self.process.stdout.readline()
+        if not line.startswith("exited "):
+            raise RuntimeError(f"the entry server stopped: {line!r}")
+        return int(line.split()[2])
+
+    def close(self) -> None:
+        if self.alive():
+            self.process.stdin.close()
+            self.process.wait(10)
+
+
+_SERVER: _Server | None = None
+
+
+def _server() -> _Server:
+    global _SERVER
+    if _SERVER is None or not _SERVER.alive():
+        _SERVER = _Server()
+        atexit.register(_SERVER.close)
+    return _SERVER
+
+
+def _serve() -> None:
+    """The server's loop: one JSON request per line on stdin; fork, report, reap."""
+    import gymnasium as gym
+
+    import amr_gym  # noqa: F401  (registers the env)
+    import amr_gym.baselines.loader  # noqa: F401
+    import amr_gym.bench.evaluation  # noqa: F401
+
+    gym.make("AMRTrack-v0").reset(seed=0)  # load the compiled kernels once
+    for line in sys.stdin:
+        request = json.loads(line)
+        pid = os.fork()
+        if pid == 0:  # the child
+            try:
+                null = os.open(os.devnull, os.O_RDONLY)
+                os.dup2(null, 0)
+                os.chdir(request["cwd"])
+                _child(request["job_dir"], request["spec"], request["job"])
+            finally:
+                os._exit(70)
+        print(f"started {pid}", flush=True)
+        _, status = os.waitpid(pid, 0)
+        print(f"exited {pid} {os.waitstatus_to_exitcode(status)}", flush=True)
 
 
 def _read(path: Path) -> str:
@@ -189,31 +273,32 @@ def run_isolated(
     }
     job_dir = Path(tempfile.mkdtemp(prefix="amr-gym-entry-"))
     try:
-        process = _context().Process(target=_child, args=(str(job_dir), spec, job), daemon=True)
-        process.start()
+        server = _server()
+        request = {"job_dir": str(job_dir), "spec": spec, "job": job, "cwd": os.getcwd()}
+        pid = server.submit(request)
         deadline = time.monotonic() + timeout_s
         ticks = 0
         timed_out = False
         while True:
-            process.join(0.1)
-            done = (job_dir / "progress").stat().st_size if (job_dir / "progress").exists() else 0
+            exitcode = server.wait(0.1)
+            progress = job_dir / "progress"
+            done = progress.stat().st_size if progress.exists() else 0
             while tick is not None and ticks < done:
                 ticks += 1
                 tick()
-            if not process.is_alive():
+            if exitcode is not None:
                 break
-            if time.monotonic() > deadline:
-                process.kill()
-                process.join()
+            if not timed_out and time.monotonic() > deadline:
                 timed_out = True
-                break
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(pid, signal.SIGKILL)
         outcome = Outcome(name, stdout=_read(job_dir / "stdout"), stderr=_read(job_dir / "stderr"))
         result_path = job_dir / "result.json"
         if timed_out:
             outcome.error = f"entry {name!r}: no result after {timeout_s:g} s (timeout); killed"
         elif not result_path.exists():
             outcome.error = (
-                f"entry {name!r}: its process died (exit code {process.exitcode}) without a result"
+                f"entry {name!r}: its process died (exit code {exitcode}) without a result"
             )
         else:
             data = json.loads(result_path.read_text(encoding="utf-8"))
@@ -224,3 +309,7 @@ def run_isolated(
         return outcome
     finally:
         shutil.rmtree(job_dir, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    _serve()
