@@ -27,12 +27,13 @@ def writable_dir(value: str) -> Path:
         raise argparse.ArgumentTypeError(f"{value}: {probe} is not a directory")
     if not os.access(probe, os.W_OK | os.X_OK):
         raise argparse.ArgumentTypeError(f"{value}: {probe} is not writable")
-    if path.exists():
-        try:  # access() can be wrong (read-only mounts, ACLs): try a file
-            with tempfile.TemporaryFile(dir=path):
-                pass
-        except OSError as exc:
-            raise argparse.ArgumentTypeError(f"{value}: cannot write there: {exc}") from exc
+    try:  # access() can be wrong (root, read-only mounts, ACLs): try a file
+        with tempfile.TemporaryFile(dir=probe):
+            pass
+    except OSError as exc:
+        raise argparse.ArgumentTypeError(
+            f"{value}: cannot write in {probe}: {exc.strerror or exc}"
+        ) from exc
     return path
 
 
