@@ -238,3 +238,57 @@ def test_default_config_learns_to_beat_lead(tmp_path, request):
     assert all(r["completed"] == 1.0 for r in ppo)
     assert np.mean([r["rms_error_px"] for r in ppo]) < np.mean([r["rms_error_px"] for r in lead])
     assert np.mean([r["rms_dv"] for r in ppo]) < 2.0 * np.mean([r["rms_dv"] for r in lead])
+
+
+def test_ship_copies_atomically_refuses_a_torn_model_and_replaces_a_symlink(tmp_path):
+    from amr_gym.baselines.ppo import SHIPPED_MODEL
+    from amr_gym.train import seeds
+
+    run = tmp_path / "runs" / "seed3"
+    run.mkdir(parents=True)
+    (run / "best_model.zip").write_bytes(SHIPPED_MODEL.read_bytes())
+    for name in ("config.json", "curve.png", "summary.json", "eval.csv"):
+        (run / name).write_text(name)
+    outside = tmp_path / "outside.zip"
+    outside.write_text("precious")
+    dest, model = tmp_path / "results", tmp_path / "weights" / "ppo.zip"
+    dest.mkdir()
+    model.parent.mkdir()
+    model.symlink_to(outside)
+    seeds.ship(3, tmp_path / "runs", dest, model_dest=model)
+    assert model.read_bytes() == SHIPPED_MODEL.read_bytes() and not model.is_symlink()
+    assert outside.read_text() == "precious" and (dest / "eval.csv").read_text() == "eval.csv"
+    (run / "best_model.zip").write_bytes(SHIPPED_MODEL.read_bytes()[:5000])
+    with pytest.raises(SystemExit, match="not shipping .*best_model.zip"):
+        seeds.ship(3, tmp_path / "runs", dest, model_dest=model)
+    assert model.read_bytes() == SHIPPED_MODEL.read_bytes()
+
+
+def test_resume_skips_a_torn_checkpoint_and_never_rolls_back_a_finished_run(tmp_path, capsys):
+    """Issue 10, items 3 and 4."""
+    config = _tiny_config()
+    train_ppo.train(config, tmp_path, progress_bar=False)
+    files = ("model.zip", "eval.csv", "summary.json", "best_model.zip")
+    before = {name: (tmp_path / name).read_bytes() for name in files}
+    again = train_ppo.train(config, tmp_path, resume=True, progress_bar=False)
+    assert "is finished (256 of 256 steps): nothing to resume" in capsys.readouterr().out
+    assert {name: (tmp_path / name).read_bytes() for name in files} == before
+    assert again["final_validation"] and again["timesteps"] == 256
+    # a kill -9 during an in-place save left the newest checkpoint torn (69 of 167 KB)
+    newest = tmp_path / "checkpoints" / "ckpt_256_steps.zip"
+    newest.write_bytes(newest.read_bytes()[: newest.stat().st_size * 4 // 10])
+    assert train_ppo.latest_checkpoint(tmp_path)[1] == 128
+    config["total_timesteps"] = 384
+    resumed = train_ppo.train(config, tmp_path, resume=True, progress_bar=False)
+    out = capsys.readouterr().out
+    assert "skipping checkpoint ckpt_256_steps.zip" in out and "resuming from ckpt_128" in out
+    assert resumed["timesteps"] == 384 and resumed["resumed"]
+
+
+def test_model_saves_leave_no_temporary_files(tmp_path):
+    config = _tiny_config()
+    config.update(total_timesteps=128, eval_every=10**6, checkpoint_every=64)
+    train_ppo.train(config, tmp_path, progress_bar=False)
+    hidden = [p.name for p in tmp_path.rglob(".*") if p.is_file()]
+    assert hidden == []
+    assert train_ppo.checkpoint_problem(tmp_path / "model.zip") is None

@@ -107,19 +107,21 @@ def test_cli_evaluate_writes_csv_and_json(tmp_path, capsys):
     )
     printed = capsys.readouterr().out
     assert "rms_error_px" in printed
-    data = json.loads((tmp_path / "evaluate_lead.json").read_text())
+    data = json.loads((tmp_path / "evaluate_lead" / "evaluate_lead.json").read_text())
     assert data["episodes"][0]["policy"] == "lead"
     assert len(data["episodes"]) == 2 and data["mean"]["completed"] == 1.0
-    lines = (tmp_path / "evaluate_lead.csv").read_text().splitlines()
+    lines = (tmp_path / "evaluate_lead" / "evaluate_lead.csv").read_text().splitlines()
     assert lines[0].split(",") == list(scoring.EPISODE_COLUMNS) and len(lines) == 3
 
 
-def test_cli_rejects_unknown_policy(tmp_path):
-    with pytest.raises(SystemExit, match="entry 'pid9': expected one of P, lead, PID, PPO"):
+def test_cli_rejects_unknown_policy(tmp_path, capsys):
+    with pytest.raises(SystemExit) as info:
         main(["evaluate", "--policy", "pid9", "--out", str(tmp_path)])
+    assert info.value.code == 2
+    assert "entry 'pid9': expected one of P, lead, PID, PPO" in capsys.readouterr().err
 
 
 def test_cli_evaluate_takes_the_leaderboard_entries(tmp_path):
     assert main(["evaluate", "--policy", "p", "--plant", "identified", "--out", str(tmp_path)]) == 0
-    data = json.loads((tmp_path / "evaluate_P.json").read_text())
+    data = json.loads((tmp_path / "evaluate_P" / "evaluate_P.json").read_text())
     assert data["episodes"][0]["end"] == "line_lost"  # Sec. V: P cannot complete the lap

@@ -68,3 +68,14 @@ def track_name(value: str) -> str:
     except (ValueError, KeyError) as exc:
         raise argparse.ArgumentTypeError(str(exc).strip("'\"")) from None
     return value
+
+
+def plant_name(value: str) -> str:
+    """An argparse type: a plant of :data:`amr_gym.plants.PLANTS`."""
+    from amr_gym.plants import PLANTS
+
+    if value not in PLANTS:
+        raise argparse.ArgumentTypeError(
+            f"unknown plant {value!r}: expected one of {', '.join(PLANTS)}"
+        )
+    return value

@@ -17,16 +17,6 @@ HELP = (
 )
 
 
-def _plant(value: str) -> str:
-    from amr_gym.plants import PLANTS
-
-    if value not in PLANTS:
-        raise argparse.ArgumentTypeError(
-            f"unknown plant {value!r}: expected one of {', '.join(PLANTS)}"
-        )
-    return value
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``amr-gym evaluate``."""
     parser.add_argument(
@@ -49,7 +39,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="episodes per track, seeds 0..N-1 (default: 1)",
     )
     parser.add_argument(
-        "--plant", type=_plant, default=None, help="plant model (default: the env's)"
+        "--plant", type=_checks.plant_name, default=None, help="plant model (default: the env's)"
     )
     parser.add_argument(
         "--laps", type=_checks.positive_int, default=1, help="laps per episode (default: 1)"
@@ -79,7 +69,13 @@ def run(args: argparse.Namespace) -> int:
     A file or zip policy runs in a process of its own (:mod:`amr_gym.bench.isolation`);
     its output is printed after the table, marked as the policy's.
     """
-    from amr_gym.baselines.loader import EntryError, builtin_entries, entry_name, load_entry
+    from amr_gym.baselines.loader import (
+        EntryError,
+        builtin_entries,
+        entry_name,
+        load_entry,
+        split_spec,
+    )
     from amr_gym.bench import isolation
     from amr_gym.bench.evaluation import PolicyError
     from amr_gym.utils.atomic import result_set
@@ -97,7 +93,13 @@ def run(args: argparse.Namespace) -> int:
     if args.plant is not None:
         env_kwargs["plant"] = args.plant
     tracks = args.track or ["competition"]
-    if spec in builtin_entries():
+    _, bare = split_spec(spec)
+    if bare not in builtin_entries() and not (bare.endswith(".zip") or ":" in bare):
+        try:
+            load_entry(spec)  # raises the error that names the allowed specs
+        except EntryError as exc:
+            raise UsageError(str(exc)) from exc
+    if bare in builtin_entries():
         try:
             rows = evaluate(
                 load_entry(spec).controller,

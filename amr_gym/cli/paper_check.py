@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 
 from amr_gym import paper
-from amr_gym.bench import scoring
+from amr_gym.cli import _checks
+from amr_gym.utils.atomic import result_set
 from amr_gym.workflow.design import settling_time
 from amr_gym.workflow.experiments import (
     STEADY_WINDOW_S,
@@ -21,14 +22,24 @@ from amr_gym.workflow.experiments import (
 NAME = "paper-check"
 HELP = (
     "Reproduce the paper's results (P settling time, P vs lead on the competition "
-    "track, the reference step of Fig. 12) and write results/paper_checks.md with PNGs."
+    "track, the reference step of Fig. 12) and write results/paper_checks/ (report and PNGs)."
 )
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``amr-gym paper-check``."""
-    parser.add_argument("--plant", default="identified", help="plant model (default: identified)")
-    parser.add_argument("--out", type=Path, default=Path("results"))
+    parser.add_argument(
+        "--plant",
+        type=_checks.plant_name,
+        default="identified",
+        help="plant model (default: identified)",
+    )
+    parser.add_argument(
+        "--out",
+        type=_checks.writable_dir,
+        default=Path("results"),
+        help="parent of the result set paper_checks/ (default: results)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -41,7 +52,6 @@ def run(args: argparse.Namespace) -> int:
     from amr_gym.baselines import LeadCompensator, PController
 
     out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
     suffix = "" if args.plant == "identified" else f"_{args.plant}"
     poles = p_loop_poles()
     ts_poles = settling_time(poles)
@@ -63,8 +73,7 @@ def run(args: argparse.Namespace) -> int:
     ax2.set(xlabel="x [m]", ylabel="y [m]", title="path", aspect="equal")
     ax2.legend()
     fig.tight_layout()
-    fig.savefig(out / f"paper_competition{suffix}.png")
-    plt.close(fig)
+    figures = {f"paper_competition{suffix}.png": fig}
 
     fig, ax = plt.subplots(figsize=(7, 3.6), dpi=100)
     for n, (t, y, _, _) in steps.items():
@@ -78,8 +87,7 @@ def run(args: argparse.Namespace) -> int:
     )
     ax.legend()
     fig.tight_layout()
-    fig.savefig(out / f"paper_step{suffix}.png")
-    plt.close(fig)
+    figures[f"paper_step{suffix}.png"] = fig
 
     lines = [
         f"# The paper's results on the `{args.plant}` plant",
@@ -131,6 +139,12 @@ def run(args: argparse.Namespace) -> int:
         "",
     ]
     text = "\n".join(lines)
-    scoring.write_atomic(out / f"paper_checks{suffix}.md", text)
+    with result_set(out / f"paper_checks{suffix}") as rs:
+        rs.write_text(f"paper_checks{suffix}.md", text)
+        for name, figure in figures.items():
+            rs.save_figure(name, figure)
+    for figure in figures.values():
+        plt.close(figure)
     print(text)
+    print(f"wrote {rs.path}/")
     return 0

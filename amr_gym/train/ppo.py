@@ -13,8 +13,12 @@ A run directory holds ``config.json`` (the resolved config), ``checkpoints/`` (e
 validation), ``model.zip`` (final), ``curve.png`` and ``summary.json`` (wall-clock,
 steps/s, final validation scores).
 
-A fresh start (no ``--resume``) in an existing run directory clears its checkpoints and
-records. Resume continues from the newest checkpoint with its step count; the optimiser state is
+Every file is written all or nothing (:mod:`amr_gym.utils.atomic`). A fresh start (no
+``--resume``) in an existing run directory clears its checkpoints and records. Resume
+continues from the newest intact checkpoint with its step count (a torn or invalid zip
+is skipped, with a message); ``--resume`` on a finished run (``summary.json`` at the
+budget and an intact ``model.zip``) does nothing and exits 0, so the run is never rolled
+back; the optimiser state is
 in the checkpoint, the environments' random streams restart from the seed, so a resumed
 run is a valid continuation, not a bit-identical replay of the uninterrupted one.
 
@@ -26,10 +30,12 @@ from __future__ import annotations
 import argparse
 import copy
 import csv
+import io
 import json
 import math
 import re
 import time
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +43,7 @@ import numpy as np
 
 from amr_gym.baselines.ppo import FEATURES_ATTRIBUTE, FeatureConfig, PPOPolicy
 from amr_gym.bench import protocol
+from amr_gym.utils import atomic
 
 #: The default config file.
 DEFAULT_CONFIG = Path(__file__).resolve().parent / "configs" / "ppo.json"
@@ -163,17 +170,48 @@ def _linear(initial: float):
     return schedule
 
 
-def latest_checkpoint(run_dir: Path) -> tuple[Path, int] | None:
-    """The newest checkpoint of a run and its step count, or None."""
+def checkpoint_problem(path: Path) -> str | None:
+    """Why a model zip is not an intact SB3 save (torn, truncated, not a zip), or None."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            missing = {"data", "policy.pth", "policy.optimizer.pth"} - set(archive.namelist())
+            if missing:
+                return f"missing {', '.join(sorted(missing))}"
+            bad = archive.testzip()
+            if bad is not None:
+                return f"member {bad} is corrupt"
+            json.loads(archive.read("data"))
+    except (OSError, zipfile.BadZipFile, ValueError, EOFError) as exc:
+        return f"{type(exc).__name__}: {exc}"
+    return None
+
+
+def latest_checkpoint(run_dir: Path, *, verbose: bool = False) -> tuple[Path, int] | None:
+    """The newest intact checkpoint of a run and its step count, or None; torn ones
+    (e.g. left by a kill during an in-place save of an older version) are skipped.
+    """
     found = []
-    for path in (run_dir / "checkpoints").glob("ckpt_*_steps.zip"):
+    for path in (Path(run_dir) / "checkpoints").glob("ckpt_*_steps.zip"):
         match = _CHECKPOINT.match(path.name)
         if match:
             found.append((int(match.group(1)), path))
-    if not found:
+    for steps, path in sorted(found, reverse=True):
+        problem = checkpoint_problem(path)
+        if problem is None:
+            return path, steps
+        if verbose:
+            print(f"skipping checkpoint {path.name}: {problem}")
+    return None
+
+
+def _finished(run_dir: Path, total: int) -> dict[str, Any] | None:
+    """The summary of a run that reached ``total`` steps and has its final model."""
+    try:
+        summary = json.loads((run_dir / "summary.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
         return None
-    steps, path = max(found)
-    return path, steps
+    done = int(summary.get("timesteps", 0)) >= total
+    return summary if done and checkpoint_problem(run_dir / "model.zip") is None else None
 
 
 # ----------------------------------------------------------------------------- callbacks
@@ -260,22 +298,25 @@ def save_model(
     """Save with the feature config inside the zip (read back by :class:`PPOPolicy`) and,
     if given, what it was trained on (attribute ``amr_training``: plant, seed).
     """
-    path.parent.mkdir(parents=True, exist_ok=True)
     setattr(model, FEATURES_ATTRIBUTE, features.to_dict())
     if training is not None:
         model.amr_training = dict(training)
-    model.save(str(path), exclude=["tensorboard_log"])
+    with atomic.atomic_path(path) as tmp:  # all or nothing: a kill leaves the old file
+        model.save(str(tmp), exclude=["tensorboard_log"])
     return path
 
 
 def append_csv(path: Path, row: dict[str, Any]) -> None:
-    """Append a row, writing the header for a new file."""
-    new = not path.exists()
-    with path.open("a", newline="", encoding="utf-8") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(row))
-        if new:
-            writer.writeheader()
-        writer.writerow(row)
+    """Append a row, writing the header for a new file (the file is rewritten atomically:
+    a kill never leaves half a row).
+    """
+    old = path.read_text(encoding="utf-8") if path.exists() else ""
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(row), lineterminator="\r\n")
+    if not old:
+        writer.writeheader()
+    writer.writerow(row)
+    atomic.write_text(path, old + buf.getvalue())
 
 
 # ----------------------------------------------------------------------------- train
@@ -286,15 +327,24 @@ def train(
     import torch
 
     run_dir = Path(run_dir)
+    if resume:
+        finished = _finished(run_dir, int(config["total_timesteps"]))
+        if finished is not None:
+            print(
+                f"{run_dir} is finished ({finished['timesteps']} of "
+                f"{config['total_timesteps']} steps): nothing to resume, the run is left as "
+                "it is (raise --total-timesteps to train on)"
+            )
+            return finished
     torch.set_num_threads(int(config.get("torch_threads", 1)))
     config = copy.deepcopy(config)
     config["env"]["plant"] = env_kwargs(config)["plant"]
     seed = int(config["seed"])
     features = FeatureConfig.from_dict(config["features"])
     run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "config.json").write_text(json.dumps(config, indent=2) + "\n")
+    atomic.write_text(run_dir / "config.json", json.dumps(config, indent=2) + "\n")
     tb_dir = str(run_dir / "tb")
-    found = latest_checkpoint(run_dir) if resume else None
+    found = latest_checkpoint(run_dir, verbose=True) if resume else None
     if resume and found is None:
         print(f"no checkpoint under {run_dir / 'checkpoints'}: starting afresh")
     if found is not None:
@@ -346,7 +396,7 @@ def train(
         "final_validation": final,
         "resumed": found is not None,
     }
-    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    atomic.write_text(run_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
     plot_curve(run_dir)
     venv.close()
     return summary
@@ -359,9 +409,12 @@ def _truncate_evals(path: Path, steps: int) -> None:
     with path.open(encoding="utf-8") as fh:
         rows = list(csv.DictReader(fh))
     kept = [r for r in rows if int(float(r["timesteps"])) <= steps]
-    path.unlink()
-    for row in kept:
-        append_csv(path, row)
+    buf = io.StringIO()
+    if kept:
+        writer = csv.DictWriter(buf, fieldnames=list(kept[0]), lineterminator="\r\n")
+        writer.writeheader()
+        writer.writerows(kept)
+    atomic.write_text(path, buf.getvalue())
 
 
 def _monitor_segments(run_dir: Path) -> list[tuple[int, np.ndarray]]:
@@ -430,7 +483,7 @@ def plot_curve(run_dir: Path) -> Path | None:
     fig.suptitle(f"PPO on AMRTrack-v0 ({run_dir.name})")
     fig.tight_layout()
     out = run_dir / "curve.png"
-    fig.savefig(out, dpi=90)
+    atomic.save_figure(out, fig, dpi=90)
     plt.close(fig)
     return out
 

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import subprocess
 import sys
 import time
@@ -32,6 +31,7 @@ import numpy as np
 from amr_gym.bench import scoring
 from amr_gym.bench.protocol import default_protocol
 from amr_gym.train.ppo import DEFAULT_CONFIG
+from amr_gym.utils import atomic
 
 RESULTS = Path(__file__).resolve().parent.parent / "results" / "ppo"
 
@@ -176,16 +176,22 @@ def seeds_markdown(rows: list[dict], total_wall_s: float | None, jobs: int) -> s
     return "\n".join(lines) + "\n"
 
 
-def ship(seed: int, runs: Path, dest: Path = RESULTS) -> None:
-    """Copy one seed's model and records to ``results/ppo/``."""
-    run = runs / f"seed{seed}"
-    dest.mkdir(parents=True, exist_ok=True)
+def ship(seed: int, runs: Path, dest: Path = RESULTS, model_dest: Path | None = None) -> None:
+    """Copy one seed's model to the package's weights (or ``model_dest``) and its records
+    to ``results/ppo/``, each file all or nothing; a torn model is refused.
+    """
     from amr_gym.baselines.ppo import SHIPPED_MODEL
+    from amr_gym.baselines.sb3_zip import load_safe
+    from amr_gym.train.ppo import checkpoint_problem
 
-    SHIPPED_MODEL.parent.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(run / "best_model.zip", SHIPPED_MODEL)
+    run = runs / f"seed{seed}"
+    problem = checkpoint_problem(run / "best_model.zip")
+    if problem is not None:
+        raise SystemExit(f"not shipping {run / 'best_model.zip'}: {problem}")
+    load_safe(run / "best_model.zip")  # the shipped model must load without unpickling
+    atomic.copy_file(run / "best_model.zip", model_dest or SHIPPED_MODEL)
     for name in ("config.json", "curve.png", "summary.json", "eval.csv"):
-        shutil.copyfile(run / name, dest / name)
+        atomic.copy_file(run / name, dest / name)
 
 
 def readme(seed: int, seeds_md: str, dest: Path = RESULTS) -> str:

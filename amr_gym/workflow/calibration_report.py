@@ -14,6 +14,7 @@ import numpy as np
 
 from amr_gym import paper
 from amr_gym.plants.base import RobotParameters
+from amr_gym.utils import atomic
 from amr_gym.workflow import calibration as cal
 from amr_gym.world.camera import CameraParameters
 
@@ -60,7 +61,7 @@ def _bode_png(path: Path, w: np.ndarray) -> None:
     ax2.set_xlabel("frequency [rad/s]")
     fig.suptitle("dV -> centroid: identified model vs calibrated kinematic plant")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    atomic.save_figure(path, fig, dpi=110)
     plt.close(fig)
 
 
@@ -98,7 +99,7 @@ def _closed_loop_section(out: Path) -> list[str]:
     ax.set_ylabel("centroid [px]")
     ax.legend()
     fig.tight_layout()
-    fig.savefig(out / "calibration" / "competition.png", dpi=110)
+    atomic.save_figure(out / "calibration" / "competition.png", fig, dpi=110)
     plt.close(fig)
     lines += ["", "![competition](calibration/competition.png)", ""]
     lines += _paper_conditions()
@@ -132,7 +133,7 @@ def _closed_loop_section(out: Path) -> list[str]:
     ax.set_ylabel("centroid [px]")
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(out / "calibration" / "step.png", dpi=110)
+    atomic.save_figure(out / "calibration" / "step.png", fig, dpi=110)
     plt.close(fig)
     lines += [
         "",
@@ -350,7 +351,7 @@ def write(out: Path, *, closed_loop: bool = True) -> Path:
     if closed_loop:
         lines += _closed_loop_section(out)
     path = out / "calibration.md"
-    path.write_text("\n".join(lines) + "\n")
+    atomic.write_text(path, "\n".join(lines) + "\n")
     return path
 
 

@@ -23,6 +23,7 @@ import numpy as np  # noqa: E402
 
 from amr_gym import paper
 from amr_gym.bench import scoring  # noqa: E402
+from amr_gym.utils import atomic  # noqa: E402
 from amr_gym.workflow import design, identification
 
 DPI = 100
@@ -189,7 +190,7 @@ def compute_numbers(plants: list[str]) -> dict:
 def _save(fig, out: Path, name: str) -> Path:
     path = out / name
     fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
+    atomic.save_figure(path, fig, dpi=DPI)
     plt.close(fig)
     return path
 
