@@ -178,3 +178,59 @@ def test_the_manifest_lists_sizes_and_hashes(tmp_path):
         "bytes": 5,
         "sha256": "2cf24dba5fb0a30e26e83b2ac5b9e29e1b161e5c1fa7425e73043362938b9824",
     }
+
+
+_BOARD_WRITER = textwrap.dedent(
+    """
+    import sys
+    from pathlib import Path
+    from amr_gym.bench import leaderboard
+    from amr_gym.bench.protocol import tiny_protocol
+    result = leaderboard.run(["P", "lead"], tiny_protocol(), None, progress=False)
+    for i in range(10**6):
+        result.summaries[0]["policy"] = f"P-{i}"  # each set differs from the last
+        leaderboard.write(result, Path(sys.argv[1]))
+        print("published", i, flush=True)
+    """
+)
+
+
+@pytest.mark.slow
+def test_a_leaderboard_killed_while_writing_leaves_one_complete_set(tmp_path):
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _BOARD_WRITER, str(tmp_path)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    try:
+        for delay in (0.0, 0.05, 0.11, 0.17, 0.23):
+            line = proc.stdout.readline()
+            assert line.startswith("published"), proc.stderr.read()
+            time.sleep(delay)
+            os.kill(proc.pid, signal.SIGSTOP)  # freeze it mid-write, look, go on
+            manifest = atomic.verify(tmp_path / "leaderboard")
+            assert len(manifest["files"]) == 4
+            os.kill(proc.pid, signal.SIGCONT)
+        time.sleep(0.13)
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(10)
+    manifest = atomic.verify(tmp_path / "leaderboard")
+    md = (tmp_path / "leaderboard" / "leaderboard.md").read_text()
+    csv_text = (tmp_path / "leaderboard" / "leaderboard.csv").read_text()
+    (name,) = {line.split(",")[0] for line in csv_text.splitlines() if line.startswith("P-")}
+    assert f"| {name} |" in md  # the table and the CSV come from the same write
+    atomic.recover(tmp_path / "leaderboard")
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".leaderboard.lock", "leaderboard"]
+
+
+@pytest.mark.slow
+def test_paper_check_publishes_a_verified_set(tmp_path):
+    from amr_gym.cli import main
+
+    assert main(["paper-check", "--out", str(tmp_path)]) == 0
+    manifest = atomic.verify(tmp_path / "paper_checks")
+    assert set(manifest["files"]) == {"paper_checks.md", "paper_competition.png", "paper_step.png"}
