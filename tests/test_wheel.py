@@ -3,6 +3,8 @@ leaderboard and the trainer run outside the checkout (issue 10, item 17)."""
 
 from __future__ import annotations
 
+import os
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -14,7 +16,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _run(cmd, cwd, timeout=900):
-    out = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=timeout)
+    # no PYTHONPATH: the checkout must not leak into the fresh venv
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    out = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env)
     assert out.returncode == 0, f"{cmd}: {out.stdout[-2000:]}\n{out.stderr[-4000:]}"
     return out
 
@@ -22,7 +26,12 @@ def _run(cmd, cwd, timeout=900):
 @pytest.mark.slow
 def test_the_wheel_installs_and_runs_outside_the_checkout(tmp_path):
     dist = tmp_path / "dist"
-    _run([sys.executable, "-m", "pip", "wheel", str(ROOT), "--no-deps", "-w", str(dist)], tmp_path)
+    # build from a copy: setuptools writes build/ and *.egg-info next to the sources
+    src = tmp_path / "src"
+    shutil.copytree(
+        ROOT, src, ignore=shutil.ignore_patterns(".venv", "runs", "*.egg-info", "build")
+    )
+    _run([sys.executable, "-m", "pip", "wheel", str(src), "--no-deps", "-w", str(dist)], tmp_path)
     (wheel,) = dist.glob("amr_gym-*.whl")
     names = zipfile.ZipFile(wheel).namelist()
     assert "amr_gym/baselines/weights/ppo.zip" in names

@@ -189,7 +189,7 @@ def _load_zip(spec: str, label: str, unsafe: bool = False) -> Entry:
     try:
         model = load_model(path, unsafe=unsafe)
     except UnsafeModelError as exc:
-        raise EntryError(f"entry {label!r}: {exc}") from exc
+        raise EntryError(f"entry {label!r}: not a loadable SB3 PPO zip: {exc}") from exc
     except Exception as exc:
         raise EntryError(
             f"entry {label!r}: {spec} is not a loadable SB3 PPO zip: {type(exc).__name__}: {exc}"

@@ -207,6 +207,7 @@ def _serve() -> None:
         pid = os.fork()
         if pid == 0:  # the child
             try:
+                os.setpgid(0, 0)  # its own process group: a timeout kills what it started
                 null = os.open(os.devnull, os.O_RDONLY)
                 os.dup2(null, 0)
                 os.chdir(request["cwd"])
@@ -290,6 +291,8 @@ def run_isolated(
                 break
             if not timed_out and time.monotonic() > deadline:
                 timed_out = True
+                with contextlib.suppress(ProcessLookupError, PermissionError):
+                    os.killpg(pid, signal.SIGKILL)
                 with contextlib.suppress(ProcessLookupError):
                     os.kill(pid, signal.SIGKILL)
         outcome = Outcome(name, stdout=_read(job_dir / "stdout"), stderr=_read(job_dir / "stderr"))
