@@ -21,8 +21,12 @@ ROOT = Path(__file__).resolve().parents[1]
 # delay between files is this script's, not the library's.
 _WRITER = textwrap.dedent(
     """
-    import sys, time
-    from amr_gym.utils.atomic import result_set
+    import importlib.util, sys, time
+    # the module alone (standard library only), without the package's gymnasium import
+    spec = importlib.util.spec_from_file_location("atomic", sys.argv[5])
+    atomic = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(atomic)
+    result_set = atomic.result_set
     path, tag, delay, count = sys.argv[1], sys.argv[2], float(sys.argv[3]), int(sys.argv[4])
     for gen in range(count):
         with result_set(path) as rs:
@@ -38,7 +42,7 @@ _WRITER = textwrap.dedent(
 def _writer(path: Path, tag: str, delay: float, count: int) -> subprocess.Popen:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     return subprocess.Popen(
-        [sys.executable, "-c", _WRITER, str(path), tag, str(delay), str(count)],
+        [sys.executable, "-c", _WRITER, str(path), tag, str(delay), str(count), atomic.__file__],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
