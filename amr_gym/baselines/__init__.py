@@ -7,7 +7,8 @@ observation (the centroid in pixels) and return dV in volts as a float32 array o
 - :mod:`~amr_gym.baselines.classical`: the paper's P and lead;
 - :mod:`~amr_gym.baselines.pid`: a PID by pole placement on ``G_ol``;
 - :mod:`~amr_gym.baselines.ppo`: the shipped PPO policy (weights in ``weights/``);
-- :mod:`~amr_gym.baselines.loader`: entries from names, files and model zips.
+- :mod:`~amr_gym.baselines.loader`: entries from names, files and model zips;
+- :mod:`~amr_gym.baselines.sb3_zip`: SB3 zips read as data (nothing unpickled).
 
 May import: :mod:`amr_gym.paper`, :mod:`amr_gym.world`, :mod:`amr_gym.plants`,
 :mod:`amr_gym.utils`.

@@ -4,6 +4,7 @@ and the leaderboard.
 - :mod:`~amr_gym.bench.scoring`: tracking error, lap completion, effort, bootstrap CIs;
 - :mod:`~amr_gym.bench.evaluation`: one loop for every entry;
 - :mod:`~amr_gym.bench.protocol`: the train / validation / test split;
+- :mod:`~amr_gym.bench.isolation`: a user's entry in a process of its own, with a timeout;
 - :mod:`~amr_gym.bench.leaderboard`: every entry through the protocol, and its reports.
 
 May import: :mod:`amr_gym.paper`, :mod:`amr_gym.world`, :mod:`amr_gym.plants`,
