@@ -149,3 +149,16 @@ def test_a_training_attribute_that_is_no_dict_runs_in_process(hostile):
 def test_timeout_must_be_positive():
     with pytest.raises(ValueError, match="timeout_s must be a positive number"):
         isolation.run_isolated("P", [("competition", 0)], timeout_s=0)
+
+
+def test_a_wrong_plant_warning_comes_back_from_the_child(tmp_path):
+    path = tmp_path / "trained.py"
+    path.write_text(
+        "class Trained:\n"
+        "    training = {'plant': 'identified'}\n"
+        "    def reset(self):\n        pass\n"
+        "    def act(self, obs):\n        return [0.0015 * (160.0 - float(obs[0]))]\n"
+    )
+    with pytest.warns(UserWarning, match="trained on plant 'identified', the protocol runs"):
+        result = leaderboard.run([f"{path}:Trained"], ONE, None, progress=False)
+    assert not result.failures

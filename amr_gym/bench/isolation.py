@@ -35,7 +35,6 @@ import sys
 import tempfile
 import time
 import traceback
-import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -55,6 +54,7 @@ class Outcome:
     source: str = ""
     rows: list[dict[str, Any]] = field(default_factory=list)
     error: str | None = None
+    #: amr-gym's warnings about the entry (e.g. trained on another plant).
     warnings: list[str] = field(default_factory=list)
     stdout: str = ""
     stderr: str = ""
@@ -91,28 +91,23 @@ def _child(job_dir: str, spec: str, job: dict[str, Any]) -> None:
         from amr_gym.baselines.loader import EntryError, load_entry
         from amr_gym.bench.evaluation import PolicyError, run_episodes, trained_on_warning
 
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            entry = load_entry(spec, unsafe_load=job["unsafe_load"])
-            result.update(name=entry.name, source=entry.source)
-            if job.get("plant") is not None:
-                message = trained_on_warning(entry.controller, job["plant"], entry.name)
-                if message is not None:
-                    result["warnings"] = [message]
-            row_fields = dict(job["row_fields"])
-            if job["with_source"]:
-                row_fields = {"source": entry.source, **row_fields}
-            result["rows"] = run_episodes(
-                entry.controller,
-                [tuple(e) for e in job["episodes"]],
-                name=entry.name,
-                env_id=job["env_id"],
-                env_kwargs=job["env_kwargs"],
-                row_fields=row_fields,
-                tick=lambda: progress.write(b"."),
-            )
-        result.setdefault("warnings", []).extend(
-            str(w.message) for w in caught if w.category is not DeprecationWarning
+        # the entry's own warnings go to its (captured) stderr, like its prints
+        entry = load_entry(spec, unsafe_load=job["unsafe_load"])
+        result.update(name=entry.name, source=entry.source)
+        if job.get("plant") is not None:
+            message = trained_on_warning(entry.controller, job["plant"], entry.name)
+            result["warnings"] = [] if message is None else [message]
+        row_fields = dict(job["row_fields"])
+        if job["with_source"]:
+            row_fields = {"source": entry.source, **row_fields}
+        result["rows"] = run_episodes(
+            entry.controller,
+            [tuple(e) for e in job["episodes"]],
+            name=entry.name,
+            env_id=job["env_id"],
+            env_kwargs=job["env_kwargs"],
+            row_fields=row_fields,
+            tick=lambda: progress.write(b"."),
         )
     except (EntryError, PolicyError) as exc:
         result["error"] = str(exc)
