@@ -162,3 +162,17 @@ def test_a_wrong_plant_warning_comes_back_from_the_child(tmp_path):
     with pytest.warns(UserWarning, match="trained on plant 'identified', the protocol runs"):
         result = leaderboard.run([f"{path}:Trained"], ONE, None, progress=False)
     assert not result.failures
+
+
+def test_evaluate_runs_a_file_policy_isolated(hostile, tmp_path, capsys):
+    argv = ["evaluate", "--policy", f"{hostile}:chatty", "--track", "oval", "--out", str(tmp_path)]
+    assert main(argv) == 0
+    captured = capsys.readouterr()
+    assert "| fake |" not in captured.out and "hostile_chatty> | fake |" not in captured.err
+    assert "hostile:chatty> | fake |" in captured.err
+    from amr_gym.utils.atomic import verify
+
+    manifest = verify(tmp_path / "evaluate_hostile_chatty")
+    assert set(manifest["files"]) == {"evaluate_hostile_chatty.csv", "evaluate_hostile_chatty.json"}
+    with pytest.raises(SystemExit, match="entry 'hostile:exits' called sys.exit"):
+        main(["evaluate", "--policy", f"{hostile}:exits", "--out", str(tmp_path)])
