@@ -331,10 +331,11 @@ def test_leaderboard_cli_runs_on_the_dynamic_plant(tmp_path):
 
     argv = ["leaderboard", "--protocol", "tiny", "--no-builtins", "--no-progress"]
     code = main([*argv, "--plant", "dynamic", "--out", str(tmp_path), "lead"])
-    text = (tmp_path / "leaderboard.md").read_text()
+    text = (tmp_path / "leaderboard" / "leaderboard.md").read_text()
     assert code == 0 and "dynamic" in text and "| lead |" in text
-    with pytest.raises(ValueError, match="unknown plant 'rigid'"):
+    with pytest.raises(SystemExit) as exit_info:  # an argparse error, rc 2
         main([*argv, "--plant", "rigid", "--out", str(tmp_path), "lead"])
+    assert exit_info.value.code == 2
 
 
 @pytest.mark.parametrize("conditions", ["randomized", "shifted"])

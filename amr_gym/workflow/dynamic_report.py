@@ -127,7 +127,7 @@ def _competition_rows() -> list[str]:
 def _leaderboard_rows(out: Path) -> list[str]:
     """The summary table of ``leaderboard/leaderboard.md`` under ``out``, if it was run."""
     path = out / "leaderboard" / "leaderboard.md"
-    command = "`amr-gym leaderboard --plant dynamic --out results/dynamic/leaderboard`"
+    command = "`amr-gym leaderboard --plant dynamic --out results/dynamic`"
     if not path.exists():
         return [f"Not run yet: {command}.", ""]
     table = [line for line in path.read_text(encoding="utf-8").splitlines() if line[:1] == "|"]
