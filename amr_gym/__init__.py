@@ -36,6 +36,7 @@ if "AMRTrack-v0" not in registry:
     register(
         id="AMRTrack-v0",
         entry_point="amr_gym.envs.amr_track:AMRTrackEnv",
+        vector_entry_point="amr_gym.envs.amr_track_vector:AMRTrackVectorEnv",
         max_episode_steps=MAX_EPISODE_STEPS,
     )
 

@@ -1,0 +1,525 @@
+"""The native vector env of ``AMRTrack-v0``: N robots stepped in one compiled call."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from amr_gym import paper
+from amr_gym.envs import _vector_tables
+from amr_gym.envs.amr_track import DV_MAX, EFFORT_WEIGHT, FAILURE_REWARD, AMRTrackEnv
+from amr_gym.plants import _batch_kernels as bk
+from amr_gym.plants.kinematic import DEFAULT_SUBSTEPS
+from amr_gym.world import geometry
+
+_HALF_WIDTH = paper.IMAGE_WIDTH_PX / 2
+_WIDTH = float(paper.IMAGE_WIDTH_PX)
+#: Normal draws buffered per sub-env (see :class:`AMRTrackVectorEnv`, seeding).
+_NOISE_BLOCK = 256
+#: The reward terms, in the order of the batch kernel's columns.
+TERMS = ("progress", "tracking", "effort", "failure")
+_SYNC = 'gym.make_vec("AMRTrack-v0", num_envs, vectorization_mode="sync", ...)'
+
+
+class AMRTrackVectorEnv(VectorEnv):
+    r"""``num_envs`` copies of :class:`~amr_gym.envs.amr_track.AMRTrackEnv`, stepped together.
+
+    ``gym.make_vec("AMRTrack-v0", num_envs=N, vectorization_mode="vector_entry_point",
+    **kwargs)`` builds it (the registration's ``max_episode_steps`` becomes its time limit).
+
+    ## Description
+    Every robot of the batch is a row of arrays; one call of a compiled kernel
+    (:mod:`amr_gym.plants._batch_kernels`, ``numba.prange`` over robots) steps them all. The
+    kernels call the scalar env's own compiled functions (physics sub-steps, projection on
+    the track, the camera's fast centroid), so **sub-env i is the scalar env**: with the
+    same seed it gives bit-identical observations, rewards, terminations and truncations,
+    resets included (``tests/test_vector_env.py``, every built-in track, both plants, noise
+    and start offsets on). Resets run the scalar plant's own ``reset``.
+
+    Batched: ``plant="identified"`` and ``plant="kinematic"`` with ``obs_mode="centroid"``
+    and ``centroid_method="fast"``. The image observation, the raster and threshold
+    centroids and rendering draw images one robot at a time: they raise here; use
+    ``vectorization_mode="sync"`` for them.
+
+    ## Spaces
+    ``single_action_space = Box(-3.5, 3.5, (1,), float32)``,
+    ``single_observation_space = Box(0, 320, (1,), float32)``, batched to ``(N, 1)``.
+
+    >>> env = AMRTrackVectorEnv(num_envs=3, plant="identified")
+    >>> env.observation_space, env.action_space
+    (Box(0.0, 320.0, (3, 1), float32), Box(-3.5, 3.5, (3, 1), float32))
+
+    ## Tracks
+    ``track``: one name or :class:`~amr_gym.world.track.Track` for every sub-env, a list
+    cycled over the sub-envs (sub-env i drives ``track[i % len(track)]``), or a family
+    ``"generated-A..B"``. Tracks of different point counts share one call (packed tables,
+    :mod:`amr_gym.envs._vector_tables`). ``track_sampling="random"`` (training) instead
+    draws each episode's track from the list with the sub-env's generator (then sub-env i
+    is no longer the scalar env of one track).
+
+    ## Autoreset and info
+    ``autoreset_mode``: ``NEXT_STEP`` (default), ``SAME_STEP`` (the final observation and
+    info in ``info["final_obs"]`` / ``info["final_info"]``) or ``DISABLED`` (reset with
+    ``options={"reset_mask": mask}``); ``metadata["autoreset_mode"]`` says which. ``info``
+    follows Gymnasium's vector conventions: every key of the scalar env's info as an array
+    of N values with its ``_key`` mask (``reward_terms`` a nested dict of them).
+
+    ## Seeding
+    ``reset(seed=s)`` seeds sub-env i with ``s + i`` (a list gives one seed each), exactly
+    as the scalar env's ``np_random``; every draw (start offset, measurement noise) comes
+    from that sub-env's generator, in the scalar env's order. Noise is drawn in blocks of
+    256 per sub-env; at an episode's end the generator is rewound to just after the last
+    draw used, so the next reset draws what the scalar env would.
+
+    ## Arguments
+    The scalar env's (``plant``, ``track``, ``laps``, ``start_offset_px``,
+    ``measurement_noise_px``, ``robot``, ``obs_mode``, ``camera``, ``centroid_method``,
+    ``physics_substeps``, ``render_mode``), validated by it, plus ``num_envs``,
+    ``max_episode_steps`` (None: no time limit), ``autoreset_mode`` and
+    ``track_sampling`` (``"cycle"`` or ``"random"``).
+
+    ## Version History
+    - v0 (amr-gym 0.1): first version.
+    """
+
+    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        plant: str = "kinematic",
+        track="competition",
+        laps: int = 1,
+        start_offset_px: float = 0.0,
+        measurement_noise_px: float = 0.0,
+        robot=None,
+        render_mode: str | None = None,
+        obs_mode: str = "centroid",
+        camera=None,
+        centroid_method: str = "fast",
+        physics_substeps: int = DEFAULT_SUBSTEPS,
+        max_episode_steps: int | None = None,
+        autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+        track_sampling: str = "cycle",
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if max_episode_steps is not None and (
+            isinstance(max_episode_steps, bool)
+            or not isinstance(max_episode_steps, (int, np.integer))
+            or max_episode_steps < 1
+        ):
+            raise ValueError(
+                f"max_episode_steps must be None or an integer >= 1, got {max_episode_steps!r}"
+            )
+        mode = _autoreset_mode(autoreset_mode)
+        if track_sampling not in ("cycle", "random"):
+            raise ValueError(
+                f"unknown track_sampling {track_sampling!r}: expected 'cycle' or 'random'"
+            )
+        if render_mode is not None:
+            raise ValueError(
+                f"render_mode={render_mode!r} is not batched: the vector env renders "
+                f"nothing; use {_SYNC} to render sub-envs"
+            )
+        if obs_mode != "centroid":
+            raise ValueError(
+                f"obs_mode={obs_mode!r} is not batched (images are drawn one robot at a "
+                f"time): use {_SYNC}"
+            )
+        if plant == "kinematic" and centroid_method != "fast":
+            raise ValueError(
+                f"centroid_method={centroid_method!r} is not batched (it draws an image per "
+                f"robot): use centroid_method='fast' or {_SYNC}"
+            )
+        kwargs = dict(
+            plant=plant,
+            laps=laps,
+            start_offset_px=start_offset_px,
+            measurement_noise_px=measurement_noise_px,
+            robot=robot,
+            obs_mode=obs_mode,
+            camera=camera,
+            centroid_method=centroid_method,
+            physics_substeps=physics_substeps,
+        )
+        self.num_envs = int(num_envs)
+        self.tracks = _vector_tables.track_list(track, self.num_envs)
+        self._packed = _vector_tables.pack_tracks(
+            self.tracks, lambda t: AMRTrackEnv(track=t, **kwargs)
+        )
+        first = self._packed.envs[0]
+        self.plant_name, self.laps = first.plant_name, first.laps
+        self.start_offset_px = first.start_offset_px
+        self.measurement_noise_px = first.measurement_noise_px
+        self.robot = first.robot
+        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
+        self.autoreset_mode = mode
+        self.track_sampling = track_sampling
+        self.metadata = {**type(self).metadata, "autoreset_mode": mode}
+        self.render_mode = None
+        self.single_observation_space = first.observation_space
+        self.single_action_space = first.action_space
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._kinematic = self._packed.camera is not None
+        self._constants()
+        self._allocate()
+
+    # ------------------------------------------------------------------ construction
+    def _constants(self) -> None:
+        robot, sim = self.robot, self._packed.envs[0].sim
+        self._search = (geometry._LOCAL_HALF_WINDOW, geometry._MAX_WINDOW_SHIFTS)
+        self._reward_constants = (
+            robot.nominal_speed * paper.TS,
+            paper.REFERENCE_PX,
+            _HALF_WIDTH,
+            EFFORT_WEIGHT,
+            DV_MAX,
+            FAILURE_REWARD,
+        )
+        if self._kinematic:
+            drive = sim.drive
+            self._motor = (paper.V_NOMINAL, paper.V_MAX, robot.dead_zone, robot.motor_gain)
+            self._drive = (drive._wheel_base, drive.dt, drive._decay, drive._mean_gap)
+            self._substeps = drive.substeps
+            self._min_pixels = float(sim.camera.params.min_line_pixels)
+        else:
+            p = sim.plant
+            self._model = (p._a11, p._a12, p._a21, p._a22, p._b1, p._b2)
+            self._curvature = (robot.wheel_base, paper.V_NOMINAL - robot.dead_zone)
+            self._step_length = robot.nominal_speed * sim.ts
+
+    def _allocate(self) -> None:
+        n = self.num_envs
+        self._track_id = self._packed.track_id.copy()
+        if self._kinematic:
+            self._state = np.zeros((n, 8))
+            depth = self.robot.latency_frames + 1
+            self._frames = np.zeros((n, depth, 5))
+            self._visible_frames = np.zeros((n, depth), dtype=np.bool_)
+        else:
+            self._state = np.zeros((n, 9))
+        self._lap = np.zeros((n, 4))
+        self._n_laps = np.zeros(n, dtype=np.int64)
+        self._lap_times = np.full((n, self.laps), np.nan)
+        self._lap_tuples = np.empty(n, dtype=object)
+        self._lap_tuples[:] = [()] * n
+        self._advance = np.zeros(n)
+        self._centroid = np.zeros(n)
+        self._visible = np.ones(n, dtype=np.bool_)
+        self._measured = np.zeros(n)
+        self._dv = np.zeros(n)
+        self._terms = np.zeros((n, 4))
+        self._reward = np.zeros(n)
+        self._elapsed = np.zeros(n, dtype=np.int64)
+        self._needs_reset = np.zeros(n, dtype=np.bool_)
+        self._rngs: list[np.random.Generator | None] = [None] * n
+        self._seeds: list[int | None] = [None] * n
+        self._noise = np.zeros((n, _NOISE_BLOCK))
+        self._noise_pos = np.full(n, -1, dtype=np.int64)  # -1: no block drawn
+        self._noise_state: list[dict | None] = [None] * n
+        self._two = 2.0
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def np_random_seed(self) -> tuple[int | None, ...]:
+        """The seed each sub-env's generator was last seeded with."""
+        return tuple(self._seeds)
+
+    @property
+    def sub_env_np_random(self) -> tuple[np.random.Generator | None, ...]:
+        """Each sub-env's generator (None before its first reset)."""
+        return tuple(self._rngs)
+
+    @property
+    def poses(self) -> np.ndarray:
+        """(N, 3) each robot's pose ``x, y, theta`` now."""
+        cols = [bk.KX, bk.KY, bk.KTHETA] if self._kinematic else [bk.IX, bk.IPY, bk.ITHETA]
+        return self._state[:, cols].copy()
+
+    def track_of(self, i: int):
+        """Sub-env ``i``'s current track."""
+        return self._packed.envs[self._track_id[i]].track
+
+    # ------------------------------------------------------------------ random draws
+    def _rewind(self, i: int) -> None:
+        """Put sub-env ``i``'s generator just after the last normal draw it used."""
+        if self._noise_pos[i] < 0:
+            return
+        rng = self._rngs[i]
+        rng.bit_generator.state = self._noise_state[i]
+        if self._noise_pos[i] > 0:
+            rng.normal(0.0, self.measurement_noise_px, size=int(self._noise_pos[i]))
+        self._noise_pos[i] = -1
+
+    def _refill(self, i: int) -> None:
+        rng = self._rngs[i]
+        self._noise_state[i] = rng.bit_generator.state
+        self._noise[i] = rng.normal(0.0, self.measurement_noise_px, size=_NOISE_BLOCK)
+        self._noise_pos[i] = 0
+
+    def _noise_for(self, idx: np.ndarray) -> np.ndarray:
+        """The next normal draw of each sub-env in ``idx``."""
+        if self.measurement_noise_px <= 0.0:
+            return np.zeros(len(idx))
+        for i in idx[self._noise_pos[idx] >= _NOISE_BLOCK]:
+            self._refill(int(i))
+        out = self._noise[idx, self._noise_pos[idx]]
+        self._noise_pos[idx] += 1
+        return out
+
+    # ------------------------------------------------------------------ reset
+    def _reset_one(self, i: int, seed: int | None) -> None:
+        if seed is not None:
+            self._rngs[i], self._seeds[i] = seeding.np_random(seed)
+            self._noise_pos[i] = -1
+        elif self._rngs[i] is None:
+            self._rngs[i], self._seeds[i] = seeding.np_random()
+        else:
+            self._rewind(i)
+        rng = self._rngs[i]
+        if self.track_sampling == "random":
+            self._track_id[i] = int(rng.integers(len(self._packed.envs)))
+        env = self._packed.envs[self._track_id[i]]
+        offset = 0.0
+        if self.start_offset_px > 0.0:
+            offset = float(rng.uniform(-self.start_offset_px, self.start_offset_px))
+        sim = env.sim
+        sim.reset(offset)
+        local = sim.local
+        if self._kinematic:
+            pose, drive = sim.drive.pose, sim.drive
+            self._state[i] = (
+                pose.x, pose.y, pose.theta, drive.v_right, drive.v_left,
+                local.s, local.lateral, local.heading_error,
+            )  # fmt: skip
+            m = sim.measurement
+            self._frames[i] = (pose.x, pose.y, pose.theta, local.s, m.centroid_px)
+            self._visible_frames[i] = m.visible
+        else:
+            pose = sim.pose
+            self._state[i] = (
+                sim.s, sim.plant._y, sim.plant._dy, pose.x, pose.y, pose.theta,
+                local.s, local.lateral, local.heading_error,
+            )  # fmt: skip
+        self._centroid[i] = sim.centroid_px
+        self._visible[i] = bool(sim.line_visible)
+        self._lap[i] = (0.0, env.track.start_s, 0.0, 0.0)
+        self._n_laps[i] = 0
+        self._lap_times[i] = np.nan
+        self._lap_tuples[i] = ()
+        self._elapsed[i] = 0
+        self._dv[i] = 0.0
+        self._terms[i] = 0.0
+        self._reward[i] = 0.0
+        measured = self._centroid[i]
+        if self.measurement_noise_px > 0.0:
+            measured += float(rng.normal(0.0, self.measurement_noise_px))
+            self._refill(i)
+        self._measured[i] = min(max(measured, 0.0), _WIDTH)
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
+        """Reset every sub-env (or those of ``options["reset_mask"]``); see Seeding."""
+        if seed is None:
+            seeds: list = [None] * self.num_envs
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            seeds = [int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(
+                    f"a list of seeds needs one per sub-env ({self.num_envs}), got {len(seeds)}"
+                )
+        mask = np.ones(self.num_envs, dtype=np.bool_)
+        options = dict(options or {})
+        if "reset_mask" in options:
+            mask = options.pop("reset_mask")
+            if not (isinstance(mask, np.ndarray) and mask.dtype == np.bool_):
+                raise TypeError("options['reset_mask'] must be a numpy bool array")
+            if mask.shape != (self.num_envs,) or not mask.any():
+                raise ValueError(
+                    f"options['reset_mask'] must have shape ({self.num_envs},) and a True value"
+                )
+        if options:
+            raise ValueError(f"unknown reset options {sorted(options)}: only 'reset_mask'")
+        for i in np.flatnonzero(mask):
+            self._reset_one(int(i), seeds[i])
+        self._needs_reset[mask] = False
+        return self._obs(), self._info(mask)
+
+    # ------------------------------------------------------------------ step
+    def _actions(self, actions) -> np.ndarray:
+        arr = np.asarray(actions, dtype=np.float64)
+        if arr.shape == (self.num_envs,):
+            arr = arr[:, None]
+        if arr.shape != (self.num_envs, 1):
+            raise ValueError(
+                f"actions must have shape ({self.num_envs}, 1) (dV in volts), got {arr.shape}"
+            )
+        dv = arr[:, 0]
+        bad = ~np.isfinite(dv)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise ValueError(f"actions must be finite, got {dv[i]!r} for sub-env {i}")
+        dv = np.where(-DV_MAX > dv, -DV_MAX, dv)  # min(max(dv, -DV_MAX), DV_MAX)
+        return np.where(DV_MAX < dv, DV_MAX, dv)
+
+    def _simulate(self, active: np.ndarray, dv: np.ndarray) -> None:
+        pk = self._packed
+        tables = (pk.vertices, pk.segments, pk.vertex_off, pk.segment_off, pk.closed, pk.length)
+        tables += (pk.lap_length,)
+        if self._kinematic:
+            bk.kinematic_step(
+                active, dv, self._track_id, *tables, *pk.camera[:7], *pk.camera[7:],
+                self._min_pixels, self._motor, self._drive, self._substeps, self._search,
+                paper.TS, self.laps, self._state, self._frames, self._visible_frames,
+                self._lap, self._n_laps, self._lap_times, self._advance,
+            )  # fmt: skip
+            centroid = self._frames[:, 0, 4]
+            visible = self._visible_frames[:, 0]
+            for i in np.flatnonzero(active & np.isnan(centroid)):
+                centroid[i] = self._lost_centroid(int(i))
+            self._centroid[active] = centroid[active]
+            self._visible[active] = visible[active]
+        else:
+            bk.identified_step(
+                active, dv, self._track_id, *tables, self._model, self._curvature,
+                self.robot.metres_per_pixel, self._step_length, self._search, paper.TS,
+                self.laps, self._state, self._lap, self._n_laps, self._lap_times,
+                self._advance,
+            )  # fmt: skip
+            c = paper.REFERENCE_PX + self._state[:, bk.IY]
+            self._centroid[active] = c[active]
+            self._visible[active] = ((c >= 0.0) & (c <= paper.IMAGE_WIDTH_PX))[active]
+
+    def _lost_centroid(self, i: int) -> float:
+        """The scalar camera's centroid of a frame without the line (rare: the episode
+        ends with it).
+        """
+        x, y, theta, s, _ = self._frames[i, 0]
+        camera = self._packed.envs[self._track_id[i]].sim.camera
+        return camera.measure(geometry.Pose(x, y, theta), s).centroid_px
+
+    def step(self, actions):
+        """Apply ``dV = actions[i, 0]`` to every robot for 0.05 s (see Autoreset)."""
+        dv = self._actions(actions)
+        mode = self.autoreset_mode
+        if mode == AutoresetMode.DISABLED and self._needs_reset.any():
+            raise RuntimeError(
+                "autoreset_mode=DISABLED: reset the finished sub-envs with "
+                "reset(options={'reset_mask': mask}) before stepping them again"
+            )
+        restart = self._needs_reset.copy() if mode == AutoresetMode.NEXT_STEP else None
+        active = ~restart if restart is not None else np.ones(self.num_envs, dtype=np.bool_)
+        self._simulate(active, dv)
+        bk.reward_terms(
+            active, self._advance, self._centroid, dv, self._visible, self._reward_constants,
+            self._two, self._terms, self._reward,
+        )  # fmt: skip
+        idx = np.flatnonzero(active)
+        self._dv[idx] = dv[idx]
+        measured = self._centroid[idx]
+        if self.measurement_noise_px > 0.0:
+            measured = measured + self._noise_for(idx)
+        measured = np.where(0.0 > measured, 0.0, measured)  # min(max(m, 0), 320)
+        self._measured[idx] = np.where(_WIDTH < measured, _WIDTH, measured)
+        for i in idx[self._n_laps[idx] > 0]:
+            self._lap_tuples[i] = tuple(self._lap_times[i, : self._n_laps[i]].tolist())
+        terminated = active & ((self._n_laps >= self.laps) | ~self._visible)
+        self._elapsed[idx] += 1
+        truncated = np.zeros(self.num_envs, dtype=np.bool_)
+        if self.max_episode_steps is not None:
+            truncated = active & (self._elapsed >= self.max_episode_steps)
+        reward = np.where(active, self._reward, 0.0)
+        done = terminated | truncated
+        if restart is not None:
+            for i in np.flatnonzero(restart):
+                self._reset_one(int(i), None)
+            self._needs_reset = done
+            return self._obs(), reward, terminated, truncated, self._info()
+        if mode == AutoresetMode.SAME_STEP and done.any():
+            final_obs, final_info = self._obs(), self._info(done)
+            for i in np.flatnonzero(done):
+                self._reset_one(int(i), None)
+            info = self._info()
+            objs = np.full(self.num_envs, None, dtype=object)
+            for i in np.flatnonzero(done):
+                objs[i] = final_obs[i]
+            info.update(final_obs=objs, _final_obs=done.copy())
+            info.update(final_info=final_info, _final_info=done.copy())
+            return self._obs(), reward, terminated, truncated, info
+        self._needs_reset = done
+        return self._obs(), reward, terminated, truncated, self._info()
+
+    # ------------------------------------------------------------------ obs and info
+    def _obs(self) -> np.ndarray:
+        return self._measured.astype(np.float32)[:, None]
+
+    def _info(self, mask: np.ndarray | None = None) -> dict[str, Any]:
+        """The scalar env's info of every sub-env (or those of ``mask``), batched."""
+        mask = np.ones(self.num_envs, dtype=np.bool_) if mask is None else mask
+        s = self._state
+        cols = (bk.KS, bk.KLAT, bk.KHE) if self._kinematic else (bk.IS, bk.ILAT, bk.IHE)
+        lap_length = self._packed.lap_length[self._track_id]
+        n_laps = self._n_laps
+        frac = self._lap[:, bk.LPROGRESS] / lap_length - n_laps
+        lap_progress = np.where(n_laps >= self.laps, 1.0, _clip01(frac))
+        total = _clip01(self._lap[:, bk.LPROGRESS] / (self.laps * lap_length))
+        values = {
+            "centroid_px": self._centroid,
+            "tracking_error_px": self._centroid - paper.REFERENCE_PX,
+            "lateral_error_m": s[:, cols[1]],
+            "heading_error_rad": s[:, cols[2]],
+            "s_m": s[:, cols[0]],
+            "line_visible": self._visible,
+            "lap_progress": lap_progress,
+            "total_progress": total,
+            "laps_completed": n_laps,
+            "lap_times": self._lap_tuples,
+            "dv": self._dv,
+        }
+        info: dict[str, Any] = {}
+        for key, value in values.items():
+            info[key] = _masked(value, mask)
+            info[f"_{key}"] = mask.copy()
+        terms: dict[str, Any] = {}
+        for k, key in enumerate(TERMS):
+            terms[key] = _masked(self._terms[:, k], mask)
+            terms[f"_{key}"] = mask.copy()
+        info["reward_terms"], info["_reward_terms"] = terms, mask.copy()
+        return info
+
+    def close_extras(self, **kwargs: Any) -> None:
+        """Nothing to release (no processes, no renderer)."""
+
+
+def _autoreset_mode(value) -> AutoresetMode:
+    """An :class:`AutoresetMode`, its value (``"NextStep"``) or its name (``"next_step"``)."""
+    if isinstance(value, AutoresetMode):
+        return value
+    for mode in AutoresetMode:
+        if isinstance(value, str) and value in (mode.value, mode.name, mode.name.lower()):
+            return mode
+    allowed = ", ".join(f"{m.name.lower()!r}" for m in AutoresetMode)
+    raise ValueError(f"unknown autoreset_mode {value!r}: expected an AutoresetMode or {allowed}")
+
+
+def _clip01(x: np.ndarray) -> np.ndarray:
+    """``min(max(x, 0.0), 1.0)`` element-wise, with Python's semantics."""
+    x = np.where(0.0 > x, 0.0, x)
+    return np.where(1.0 < x, 1.0, x)
+
+
+def _masked(value: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """A fresh copy of ``value`` with the entries outside ``mask`` zeroed (None)."""
+    out = value.copy()
+    if not mask.all():
+        out[~mask] = None if out.dtype == object else 0
+    return out
