@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import numba
 import numpy as np
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
@@ -79,8 +80,11 @@ class AMRTrackVectorEnv(VectorEnv):
     The scalar env's (``plant``, ``track``, ``laps``, ``start_offset_px``,
     ``measurement_noise_px``, ``robot``, ``obs_mode``, ``camera``, ``centroid_method``,
     ``physics_substeps``, ``render_mode``), validated by it, plus ``num_envs``,
-    ``max_episode_steps`` (None: no time limit), ``autoreset_mode`` and
-    ``track_sampling`` (``"cycle"`` or ``"random"``).
+    ``max_episode_steps`` (None: no time limit), ``autoreset_mode``,
+    ``track_sampling`` (``"cycle"`` or ``"random"``) and ``num_threads`` (threads of the
+    kernel's ``prange``, default 1; None: numba's setting. More pays only on idle cores:
+    on a busy machine, threads that wait for a core cost more than they share;
+    ``benchmarks/bench_vector.py`` measures both).
 
     ## Version History
     - v0 (amr-gym 0.1): first version.
@@ -105,6 +109,7 @@ class AMRTrackVectorEnv(VectorEnv):
         max_episode_steps: int | None = None,
         autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
         track_sampling: str = "cycle",
+        num_threads: int | None = 1,
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
@@ -123,6 +128,16 @@ class AMRTrackVectorEnv(VectorEnv):
             raise ValueError(
                 f"unknown track_sampling {track_sampling!r}: expected 'cycle' or 'random'"
             )
+        if num_threads is not None and (
+            isinstance(num_threads, bool)
+            or not isinstance(num_threads, (int, np.integer))
+            or not 1 <= num_threads <= numba.config.NUMBA_NUM_THREADS
+        ):
+            raise ValueError(
+                f"num_threads must be None or an integer in [1, "
+                f"{numba.config.NUMBA_NUM_THREADS}], got {num_threads!r}"
+            )
+        self.num_threads = None if num_threads is None else int(num_threads)
         if render_mode is not None:
             raise ValueError(
                 f"render_mode={render_mode!r} is not batched: the vector env renders "
@@ -372,6 +387,17 @@ class AMRTrackVectorEnv(VectorEnv):
         return np.where(DV_MAX < dv, DV_MAX, dv)
 
     def _simulate(self, active: np.ndarray, dv: np.ndarray) -> None:
+        if self.num_threads is None:
+            self._kernels(active, dv)
+            return
+        before = numba.get_num_threads()
+        numba.set_num_threads(self.num_threads)
+        try:
+            self._kernels(active, dv)
+        finally:
+            numba.set_num_threads(before)
+
+    def _kernels(self, active: np.ndarray, dv: np.ndarray) -> None:
         pk = self._packed
         tables = (pk.vertices, pk.segments, pk.vertex_off, pk.segment_off, pk.closed, pk.length)
         tables += (pk.lap_length,)

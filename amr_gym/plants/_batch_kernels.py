@@ -28,12 +28,19 @@ Robot state layout (one row per robot):
 - lap counter ``laps``: ``time, s, progress, lap_start``, with ``n_laps`` and
   ``lap_times`` ``(N, laps)``.
 
+Threads: the ``prange`` loops run on numba's ``workqueue`` threading layer unless
+``NUMBA_THREADING_LAYER`` says otherwise. Its OpenMP layer keeps worker threads that
+fight torch's own OpenMP runtime: after one parallel call, a 64 x 64 ``torch.tanh`` took
+540 us instead of 4 us here, which made PPO 30 times slower. (Set before the first
+parallel call of the process; the layer is process-wide.)
+
 This module imports no gymnasium.
 """
 
 from __future__ import annotations
 
 import math
+import os
 
 import numba
 import numpy as np
@@ -49,6 +56,9 @@ from amr_gym.world._kernels import (
     polyline_project,
     polyline_sample,
 )
+
+if "NUMBA_THREADING_LAYER" not in os.environ:
+    numba.config.THREADING_LAYER = "workqueue"
 
 #: Columns of the kinematic state.
 KX, KY, KTHETA, KVR, KVL, KS, KLAT, KHE = range(8)

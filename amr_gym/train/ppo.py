@@ -105,9 +105,12 @@ def training_record(config: dict[str, Any]) -> dict[str, Any]:
 
 # ----------------------------------------------------------------------------- build
 def make_vec_env(config: dict[str, Any], seed: int, run_dir: Path | None, start_steps: int = 0):
-    """``n_envs`` training envs in a DummyVecEnv with a VecMonitor (episodes go to
-    ``monitor.csv``, or to ``resume_<steps>.monitor.csv`` for a run resumed at
-    ``start_steps``).
+    """``n_envs`` training envs with a VecMonitor (episodes go to ``monitor.csv``, or to
+    ``resume_<steps>.monitor.csv`` for a run resumed at ``start_steps``).
+
+    ``config["vec_env"]``: ``"native"`` (default) steps them all in one compiled call
+    (:class:`amr_gym.train.vec_env.AMRTrackVecEnv`, ``env_threads`` threads);
+    ``"dummy"`` is SB3's DummyVecEnv of Python envs (:func:`make_training_env`).
     """
     from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
 
@@ -117,11 +120,27 @@ def make_vec_env(config: dict[str, Any], seed: int, run_dir: Path | None, start_
     tracks, kwargs = train_tracks(config), env_kwargs(config)
     steps = int(config["env"]["max_episode_steps"])
     shaping = {k: float(v) for k, v in config["shaping"].items()}
+    kind = config.get("vec_env", "native")
+    if kind == "native":
+        from amr_gym.train.vec_env import AMRTrackVecEnv
 
-    def factory():
-        return make_training_env(tracks, kwargs, features, steps, shaping)
+        venv = AMRTrackVecEnv(
+            int(config["n_envs"]),
+            tracks,
+            kwargs,
+            features,
+            steps,
+            shaping,
+            num_threads=config.get("env_threads"),
+        )
+    elif kind == "dummy":
 
-    venv = DummyVecEnv([factory] * int(config["n_envs"]))
+        def factory():
+            return make_training_env(tracks, kwargs, features, steps, shaping)
+
+        venv = DummyVecEnv([factory] * int(config["n_envs"]))
+    else:
+        raise ValueError(f"unknown vec_env {kind!r}: expected 'native' or 'dummy'")
     venv.seed(seed)
     monitor = None
     if run_dir is not None:
@@ -241,9 +260,9 @@ def _callbacks(config: dict[str, Any], run_dir: Path, features: FeatureConfig):
 
 def validation_scores(model, features: FeatureConfig, tracks, seeds, kwargs) -> dict:
     """Mean completion, RMS error and RMS dV of the deterministic policy."""
-    from amr_gym.bench.evaluation import evaluate
+    from amr_gym.bench.batched import evaluate_batched
 
-    rows = evaluate(
+    rows = evaluate_batched(  # all episodes at once, one predict() per step
         PPOPolicy(model, features), tracks=tracks, seeds=seeds, env_kwargs=kwargs, name="PPO"
     )
     return {

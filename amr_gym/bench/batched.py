@@ -1,0 +1,174 @@
+"""Batched evaluation: every (track, seed) episode of an entry stepped together on the
+native vector env (:class:`~amr_gym.envs.amr_track_vector.AMRTrackVectorEnv`), one
+``act`` call of the entry's batch twin (:func:`amr_gym.baselines.batched.as_batch`) per
+step.
+
+Same results as the scalar loop of :mod:`amr_gym.bench.evaluation`: sub-env i is the
+scalar env seeded the same, and the batch twins compute what their scalar controllers do,
+so :func:`run_batched` gives the :class:`~amr_gym.bench.evaluation.Episode` of
+:func:`~amr_gym.bench.evaluation.run_episode` and :func:`evaluate_batched` the rows of
+:func:`~amr_gym.bench.evaluation.evaluate` (``tests/test_batched_eval.py``). Entries that
+cannot act on a batch, and env settings the vector env does not batch (images, the raster
+centroid, keywords it does not know), fall back to the scalar loop.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from amr_gym import paper
+from amr_gym.baselines.batched import as_batch
+from amr_gym.bench import evaluation, scoring
+from amr_gym.bench.evaluation import Episode, PolicyError
+
+#: Keyword arguments the vector env batches (anything else: the scalar loop).
+_BATCHED_KWARGS = ("plant", "laps", "start_offset_px", "measurement_noise_px", "robot")
+_BATCHED_KWARGS += ("camera", "physics_substeps", "max_episode_steps", "num_threads")
+
+
+def can_batch(controller, env_kwargs: dict[str, Any] | None = None) -> bool:
+    """Whether :func:`evaluate_batched` runs ``controller`` under ``env_kwargs`` batched."""
+    kwargs = dict(env_kwargs or {})
+    if kwargs.get("obs_mode", "centroid") != "centroid":
+        return False
+    if kwargs.get("centroid_method", "fast") != "fast" or kwargs.get("render_mode"):
+        return False
+    kwargs.pop("obs_mode", None), kwargs.pop("centroid_method", None)
+    kwargs.pop("render_mode", None)
+    return set(kwargs) <= set(_BATCHED_KWARGS) and as_batch(controller) is not None
+
+
+def run_batched(
+    controller,
+    episodes: Sequence[tuple[str, int]],
+    *,
+    name: str = "policy",
+    env_kwargs: dict[str, Any] | None = None,
+) -> list[Episode]:
+    """Every ``(track, seed)`` episode of ``controller`` at once.
+
+    Raises:
+        ValueError: if the controller cannot act on a batch (see :func:`can_batch`).
+        PolicyError: the controller raised or returned bad actions (naming the step).
+    """
+    import amr_gym
+
+    batch = as_batch(controller)
+    if batch is None:
+        raise ValueError(f"policy {name!r} cannot act on a batch: use evaluation.evaluate")
+    kwargs = dict(env_kwargs or {})
+    limit = kwargs.pop("max_episode_steps", gym.spec("AMRTrack-v0").max_episode_steps)
+    n = len(episodes)
+    env = gym.make_vec(
+        "AMRTrack-v0",
+        num_envs=n,
+        vectorization_mode="vector_entry_point",
+        track=[t for t, _ in episodes],
+        max_episode_steps=limit if limit is not None else amr_gym.MAX_EPISODE_STEPS,
+        **kwargs,
+    )
+    venv = env.unwrapped
+    try:
+        batch.reset(n)
+    except Exception as exc:
+        raise PolicyError(f"policy {name!r}: reset() raised {type(exc).__name__}: {exc}") from exc
+    obs, info = env.reset(seed=[int(s) for _, s in episodes])
+    centroids = [info["centroid_px"].copy()]
+    dvs, xys, rewards = [], [], []
+    running = np.ones(n, dtype=np.bool_)
+    steps = np.zeros(n, dtype=np.int64)
+    ends = np.array(["time_limit"] * n, dtype=object)
+    finals: list[dict[str, Any] | None] = [None] * n
+    k = 0
+    while running.any():
+        action = _checked(batch, obs, name, k)
+        obs, reward, terminated, truncated, info = env.step(action)
+        k += 1
+        steps[running] = k
+        rewards.append(np.where(running, reward, 0.0))
+        centroids.append(info["centroid_px"].copy())
+        dvs.append(info["dv"].copy())
+        xys.append(venv.poses[:, :2])
+        done = running & (terminated | truncated)
+        for i in np.flatnonzero(done):
+            if terminated[i]:
+                ends[i] = "lap" if info["line_visible"][i] else "line_lost"
+            finals[i] = {key: info[key][i] for key in ("total_progress", "laps_completed")}
+            finals[i]["lap_times"] = info["lap_times"][i]
+        running &= ~done
+    env.close()
+    out = []
+    for i, (_, seed) in enumerate(episodes):
+        m = int(steps[i])
+        dv = np.array([d[i] for d in dvs[:m]])
+        total = 0.0
+        for r in rewards[:m]:
+            total += float(r[i])
+        final = finals[i]
+        row = {
+            "policy": name,
+            "track": venv.track_of(i).name,
+            "plant": venv.plant_name,
+            "seed": seed,
+            **scoring.episode_metrics(
+                [c[i] - paper.REFERENCE_PX for c in centroids[1 : m + 1]],
+                dv.tolist(),
+                completion=float(final["total_progress"]),
+                completed=int(final["laps_completed"]) >= venv.laps,
+                lap_time_s=final["lap_times"][0] if final["lap_times"] else None,
+            ),
+            "steps": m,
+            "return": total,
+            "end": ends[i],
+        }
+        out.append(
+            Episode(
+                row,
+                np.array([c[i] for c in centroids[: m + 1]]),
+                dv,
+                np.array([p[i] for p in xys[:m]]),
+            )
+        )
+    return out
+
+
+def _checked(batch, obs: np.ndarray, name: str, k: int) -> np.ndarray:
+    where = f"policy {name!r}, step {k}"
+    try:
+        arr = np.asarray(batch.act(obs), dtype=np.float64)
+    except Exception as exc:
+        raise PolicyError(f"{where}: act() raised {type(exc).__name__}: {exc}") from exc
+    if arr.shape not in ((len(obs), 1), (len(obs),)):
+        raise PolicyError(f"{where}: act() returned shape {arr.shape}, expected ({len(obs)}, 1)")
+    if not np.all(np.isfinite(arr)):
+        raise PolicyError(f"{where}: act() returned a non-finite action")
+    return arr.reshape(len(obs), 1).astype(np.float32)
+
+
+def evaluate_batched(
+    controller,
+    *,
+    tracks: Sequence[str] = ("competition",),
+    seeds: Sequence[int] = (0,),
+    name: str = "policy",
+    env_kwargs: dict[str, Any] | None = None,
+    progress: bool = False,
+) -> list[dict[str, Any]]:
+    """:func:`amr_gym.bench.evaluation.evaluate`, batched where it can be (same rows, same
+    order); otherwise the scalar loop itself.
+    """
+    if not can_batch(controller, env_kwargs):
+        return evaluation.evaluate(
+            controller,
+            tracks=tracks,
+            seeds=seeds,
+            name=name,
+            env_kwargs=env_kwargs,
+            progress=progress,
+        )
+    pairs = [(t, int(s)) for t in tracks for s in seeds]
+    return [ep.row for ep in run_batched(controller, pairs, name=name, env_kwargs=env_kwargs)]
