@@ -382,7 +382,7 @@ class AMRTrackVectorEnv(VectorEnv):
         bad = ~np.isfinite(dv)
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
-            raise ValueError(f"actions must be finite, got {dv[i]!r} for sub-env {i}")
+            raise ValueError(f"actions must be finite, got {float(dv[i])!r} for sub-env {i}")
         dv = np.where(-DV_MAX > dv, -DV_MAX, dv)  # min(max(dv, -DV_MAX), DV_MAX)
         return np.where(DV_MAX < dv, DV_MAX, dv)
 
