@@ -170,9 +170,9 @@ def test_tracks_from_a_family_and_a_list():
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"obs_mode": "image"}, "vectorization_mode=\"sync\""),
-        ({"centroid_method": "raster"}, "vectorization_mode=\"sync\""),
-        ({"render_mode": "rgb_array"}, "vectorization_mode=\"sync\""),
+        ({"obs_mode": "image"}, 'vectorization_mode="sync"'),
+        ({"centroid_method": "raster"}, 'vectorization_mode="sync"'),
+        ({"render_mode": "rgb_array"}, 'vectorization_mode="sync"'),
         ({"num_envs": 0}, "num_envs must be an integer >= 1"),
         ({"autoreset_mode": "later"}, "unknown autoreset_mode 'later'"),
         ({"track": []}, "track list is empty"),

@@ -1,0 +1,332 @@
+"""The native vector env against its own kernels, Gymnasium's sync vectorisation and the
+SB3 ceiling, measured in one run; writes its section of ``results/benchmarks.md``.
+
+Run: ``python benchmarks/bench_vector.py [--n 1024] [--threads 1] [--no-train]``.
+
+Every figure is a ratio of two rates measured in this run, one after the other, so a busy
+machine slows both (the load average is written next to them; re-run on a quiet machine
+for the absolute numbers). Rows:
+
+- *kernels, bare loop*: the batch kernels of :mod:`amr_gym.plants._batch_kernels` called
+  on the env's own arrays in a Python loop, the lead compensator acting on the delivered
+  centroid: the limit of the env, reported as microseconds per robot and step;
+- *vector env*: ``gym.make_vec(..., vectorization_mode="vector_entry_point")``, the same
+  robots, tracks and controller (batched lead, :class:`amr_gym.baselines.batched.BatchLead`);
+- *sync*: Gymnasium's ``SyncVectorEnv`` (what ``gym.make_vec(...,
+  vectorization_mode="sync")`` builds) of the same N scalar envs, one track each;
+- *SB3 PPO*: ``PPO.learn`` of the training config on the native VecEnv against the same
+  PPO on a VecEnv whose step costs nothing (same spaces, same n_envs);
+- *memory*: peak RSS of a fresh process holding N = 4096 robots on the 200 training tracks;
+- *batched evaluation*: the protocol's 45 episodes per entry, scalar loop against batched;
+- *wall time to a good policy* (unless ``--no-train``): PPO from scratch with the default
+  config, the checkpoint selected on the validation tracks, scored once on the protocol's
+  held-out tracks.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import amr_gym  # noqa: F401  (registers AMRTrack-v0)
+from amr_gym.baselines.batched import BatchLead
+from amr_gym.baselines.classical import LeadCompensator
+from amr_gym.bench.scoring import write_atomic
+
+START, END = "<!-- bench_vector: start -->", "<!-- bench_vector: end -->"
+TRACKS = ["oval", "competition", "generated-500", "generated-501"]
+
+
+def load() -> str:
+    """The load averages, as ``uptime`` prints them."""
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def vector_rates(plant: str, n: int, steps: int, threads: int) -> dict[str, float]:
+    """Steps/s (robot steps) of the bare kernels, the vector env and the sync env."""
+    from amr_gym.plants import _batch_kernels as bk
+
+    kwargs = dict(plant=plant, track=TRACKS, measurement_noise_px=1.0, start_offset_px=10.0)
+    env = gym.make_vec("AMRTrack-v0", num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
+    venv = env.unwrapped
+    venv.num_threads = threads
+    lead = BatchLead(LeadCompensator())
+
+    def run_env() -> float:
+        obs, _ = env.reset(seed=0)
+        lead.reset(n)
+        env.step(lead.act(obs))  # warm-up
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            obs, *_ = env.step(lead.act(obs))
+        return n * steps / (time.perf_counter() - t0)
+
+    def run_kernels() -> float:
+        env.reset(seed=0)
+        lead.reset(n)
+        active = np.ones(n, dtype=np.bool_)
+        centroid = venv._centroid.copy()
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            dv = lead.act(np.nan_to_num(centroid, nan=160.0)[:, None])[:, 0].astype(np.float64)
+            venv._kernels(active, dv)
+            bk.reward_terms(
+                active, venv._advance, venv._centroid, dv, venv._visible,
+                venv._reward_constants, 2.0, venv._terms, venv._reward,
+            )  # fmt: skip
+            centroid = venv._centroid
+        return n * steps / (time.perf_counter() - t0)
+
+    run_kernels()  # compile / load the kernels
+    out = {"kernels": run_kernels(), "vector": run_env()}
+    # gym.make_vec(..., "sync") with one track per sub-env: its SyncVectorEnv, built here.
+    scalar = {k: v for k, v in kwargs.items() if k != "track"}
+    fns = [
+        functools.partial(gym.make, "AMRTrack-v0", track=TRACKS[i % len(TRACKS)], **scalar)
+        for i in range(n)
+    ]
+    sync = gym.vector.SyncVectorEnv(fns)
+    obs, _ = sync.reset(seed=0)
+    lead.reset(n)
+    sync_steps = max(steps // 10, 5)
+    t0 = time.perf_counter()
+    for _ in range(sync_steps):
+        obs, *_ = sync.step(lead.act(obs))
+    out["sync"] = n * sync_steps / (time.perf_counter() - t0)
+    sync.close()
+    return out
+
+
+def zero_cost_vec_env(n: int, size: int):
+    """A VecEnv of the training env's spaces whose step costs (almost) nothing; an
+    episode ends every 1000 steps, as the training's time limit does.
+    """
+    if True:  # keeps the class body's indentation
+        from gymnasium import spaces
+        from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+
+        class _Zero(VecEnv):
+            def __init__(self) -> None:
+                box = spaces.Box(-1.0, 1.0, shape=(size,), dtype=np.float32)
+                super().__init__(n, box, spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32))
+                self.obs = np.zeros((n, size), np.float32)
+                self.t = 0
+
+            def reset(self):
+                return self.obs.copy()
+
+            def step_async(self, actions):
+                pass
+
+            def step_wait(self):
+                self.t += 1
+                done = np.full(n, self.t % 1000 == 0)
+                infos = [{} for _ in range(n)]
+                if done[0]:
+                    for info in infos:
+                        info["terminal_observation"] = self.obs[0]
+                return self.obs.copy(), np.zeros(n, np.float32), done, infos
+
+            def close(self):
+                pass
+
+            def get_attr(self, name, indices=None):
+                return [None] * n
+
+            def set_attr(self, name, value, indices=None):
+                pass
+
+            def env_method(self, name, *args, indices=None, **kwargs):
+                return [None] * n
+
+            def env_is_wrapped(self, wrapper_class, indices=None):
+                return [False] * n
+
+        return _Zero()
+
+
+def trainer_rates(steps: int) -> dict[str, float]:
+    """PPO.learn steps/s on the native VecEnv and on the zero-cost one (default config)."""
+    import torch
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from amr_gym.baselines.ppo import FeatureConfig
+    from amr_gym.train import ppo
+
+    torch.set_num_threads(1)
+    config = ppo.load_config()
+    size = FeatureConfig.from_dict(config["features"]).size
+    out = {}
+    for label in ("zero-cost", "native"):
+        if label == "native":
+            venv = ppo.make_vec_env(config, 0, None)
+        else:
+            venv = VecMonitor(zero_cost_vec_env(int(config["n_envs"]), size))
+        model = ppo.make_model(config, venv, 0, None)
+        model.learn(int(config["n_envs"]) * int(config["ppo"]["n_steps"]))  # warm-up
+        t0 = time.perf_counter()
+        model.learn(steps, reset_num_timesteps=False)
+        out[label] = steps / (time.perf_counter() - t0)
+    out["n_envs"] = int(config["n_envs"])
+    return out
+
+
+_MEMORY = """
+import resource, numpy as np, gymnasium as gym, amr_gym
+from amr_gym.bench import protocol
+env = gym.make_vec("AMRTrack-v0", num_envs=4096, vectorization_mode="vector_entry_point",
+                   track=list(protocol.TRAIN_TRACKS), measurement_noise_px=1.0)
+env.reset(seed=0)
+for _ in range(50):
+    env.step(np.zeros((4096, 1), np.float32))
+print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+"""
+
+
+def memory_mib() -> float:
+    """Peak RSS, MiB, of a fresh process with 4096 kinematic robots."""
+    out = subprocess.run(
+        [sys.executable, "-c", _MEMORY], capture_output=True, text=True, check=True
+    )
+    return int(out.stdout.strip().splitlines()[-1]) / 1024
+
+
+def evaluation_times() -> dict[str, tuple[float, float]]:
+    """Seconds of the protocol's episodes, scalar loop and batched, per entry."""
+    from amr_gym.baselines.pid import PIDController
+    from amr_gym.baselines.ppo import shipped_policy
+    from amr_gym.bench import protocol
+    from amr_gym.bench.batched import evaluate_batched
+    from amr_gym.bench.evaluation import evaluate
+
+    p = protocol.default_protocol()
+    out = {}
+    for make in (LeadCompensator, PIDController, shipped_policy):
+        times = []
+        for fn in (evaluate, evaluate_batched):
+            t0 = time.perf_counter()
+            fn(make(), tracks=p.tracks, seeds=p.seeds, env_kwargs=p.env_kwargs)
+            times.append(time.perf_counter() - t0)
+        out[make().name] = (times[0], times[1])
+    return out
+
+
+def train_to_good_policy() -> dict:
+    """Train with the default config; score the validation-selected model on the test
+    tracks (once, after training).
+    """
+    from amr_gym.baselines.ppo import PPOPolicy
+    from amr_gym.bench import protocol, scoring
+    from amr_gym.bench.batched import evaluate_batched
+    from amr_gym.train import ppo
+
+    with tempfile.TemporaryDirectory() as tmp:
+        summary = ppo.train(ppo.load_config(), tmp, progress_bar=False)
+        p = protocol.default_protocol()
+        rows = evaluate_batched(
+            PPOPolicy(Path(tmp) / "best_model.zip"),
+            tracks=p.tracks,
+            seeds=p.seeds,
+            env_kwargs=p.env_kwargs,
+        )
+    agg = scoring.aggregate(rows)
+    return {"wall_s": summary["wall_clock_s"], "steps": summary["timesteps"], **agg}
+
+
+def report(args, rates, trainer, mem, evals, trained, loads) -> str:
+    """The markdown section."""
+    lines = [
+        START,
+        "## Native vector env (`benchmarks/bench_vector.py`)",
+        "",
+        f"Regenerate with `python benchmarks/bench_vector.py` (N = {args.n}, "
+        f"{args.threads} kernel thread(s), {platform.machine()}, Python "
+        f"{platform.python_version()}, {os.cpu_count()} cores). Load average (1, 5, 15 min) "
+        f"at the start {loads[0]}, at the end {loads[1]}: on a busy machine every rate is "
+        "low, the ratios are the figures to compare.",
+        "",
+        "| plant | kernels, us/robot/step | kernels steps/s | vector env steps/s | "
+        "env / kernels (>= 0.7) | sync steps/s | env / sync (>= 20) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for plant, r in rates.items():
+        lines.append(
+            f"| {plant} | {1e6 / r['kernels']:.2f} | {r['kernels']:.0f} | {r['vector']:.0f} | "
+            f"{r['vector'] / r['kernels']:.2f} | {r['sync']:.0f} | {r['vector'] / r['sync']:.1f} |"
+        )
+    if trainer:
+        ratio = trainer["native"] / trainer["zero-cost"]
+        lines += [
+            "",
+            f"SB3 PPO (default config, n_envs = {trainer['n_envs']}, 1 torch thread): "
+            f"{trainer['native']:.0f} steps/s on the native VecEnv, {trainer['zero-cost']:.0f} "
+            f"on a zero-cost VecEnv: **{ratio:.2f} x the ceiling** (target >= 0.7).",
+        ]
+    if mem is not None:
+        lines += ["", f"Memory: 4096 kinematic robots on 200 tracks, peak RSS {mem:.0f} MiB "
+                  "(target < 1024 MiB)."]  # fmt: skip
+    if evals:
+        lines += ["", "| entry | scalar loop, s | batched, s | speed-up |", "|---|---|---|---|"]
+        for name, (a, b) in evals.items():
+            lines.append(f"| {name} | {a:.2f} | {b:.2f} | {a / b:.1f} |")
+    if trained:
+        lines += [
+            "",
+            f"Wall time to a good policy: PPO from scratch, default config, "
+            f"{trained['steps']} env-steps in {trained['wall_s']:.0f} s wall (target <= 120 s); "
+            f"the validation-selected model on the protocol's held-out tracks: "
+            f"{trained['rms_error_px']:.1f} px RMS (target <= 16), laps completed "
+            f"{100 * trained['completed']:.0f} % (target 100 %).",
+        ]
+    lines.append(END)
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark, print and write the section."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--n", type=int, default=1024, help="robots")
+    parser.add_argument("--steps", type=int, default=200, help="timed steps")
+    parser.add_argument("--threads", type=int, default=1, help="kernel threads")
+    parser.add_argument("--trainer-steps", type=int, default=65536)
+    parser.add_argument("--no-train", action="store_true", help="skip the training run")
+    parser.add_argument("--out", type=Path, default=Path("results/benchmarks.md"))
+    args = parser.parse_args(argv)
+    start = load()
+    rates = {}
+    for plant in ("kinematic", "identified"):
+        rates[plant] = vector_rates(plant, args.n, args.steps, args.threads)
+        print(plant, json.dumps(rates[plant]), flush=True)
+    trainer = trainer_rates(args.trainer_steps)
+    print("trainer", trainer, flush=True)
+    mem = memory_mib()
+    print("memory MiB", mem, flush=True)
+    evals = evaluation_times()
+    print("evaluation", evals, flush=True)
+    trained = None if args.no_train else train_to_good_policy()
+    print("trained", trained, flush=True)
+    section = report(args, rates, trainer, mem, evals, trained, (start, load()))
+    text = args.out.read_text(encoding="utf-8") if args.out.exists() else ""
+    if START in text and END in text:
+        head, rest = text.split(START, 1)
+        text = head + section + rest.split(END, 1)[1].lstrip("\n")
+    else:
+        text = text.rstrip("\n") + "\n\n" + section
+    write_atomic(args.out, text)
+    print(section)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,107 @@
+"""Batched evaluation (amr_gym/bench/batched.py) gives the scalar loop's episodes."""
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from amr_gym.baselines.batched import as_batch
+from amr_gym.baselines.classical import LeadCompensator, PController
+from amr_gym.baselines.pid import PIDController
+from amr_gym.bench import protocol
+from amr_gym.bench.batched import can_batch, evaluate_batched, run_batched
+from amr_gym.bench.evaluation import PolicyError, evaluate, run_episode
+
+PROTOCOL = protocol.default_protocol()
+#: Held-out tracks of the protocol, a few: the test compares two implementations of the
+#: evaluation, it tunes nothing.
+TRACKS = PROTOCOL.tracks[:3]
+SEEDS = PROTOCOL.seeds[:2]
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
+        return True
+    return a == b
+
+
+@pytest.mark.parametrize("make", [PController, LeadCompensator, PIDController])
+def test_classical_rows_are_the_scalar_rows(make):
+    kwargs = PROTOCOL.env_kwargs
+    scalar = evaluate(make(), tracks=TRACKS, seeds=SEEDS, env_kwargs=kwargs, name="x")
+    batched = evaluate_batched(make(), tracks=TRACKS, seeds=SEEDS, env_kwargs=kwargs, name="x")
+    assert [list(r) for r in batched] == [list(r) for r in scalar]
+    for s, b in zip(scalar, batched, strict=True):
+        assert all(_same(s[k], b[k]) for k in s), (s, b)
+
+
+def test_episode_traces_are_the_scalar_traces():
+    episodes = [("competition", 3), ("oval", 4)]
+    kwargs = {"plant": "kinematic", **protocol.CONDITIONS, "max_episode_steps": 500}
+    batched = run_batched(LeadCompensator(), episodes, env_kwargs=kwargs, name="lead")
+    for (track, seed), got in zip(episodes, batched, strict=True):
+        env_kwargs = {k: v for k, v in kwargs.items() if k != "max_episode_steps"}
+        env = gym.make("AMRTrack-v0", track=track, max_episode_steps=500, **env_kwargs)
+        want = run_episode(LeadCompensator(), env, seed, name="lead")
+        np.testing.assert_array_equal(got.centroid_px, want.centroid_px)
+        np.testing.assert_array_equal(got.dv, want.dv)
+        np.testing.assert_array_equal(got.xy, want.xy)
+        assert got.row == want.row
+
+
+@pytest.mark.slow
+def test_ppo_rows_match_the_scalar_rows():
+    """PPO: one predict() for the batch. Torch sums a batch's matrix products in another
+    order than a single row's, so the actions agree to float32 rounding, not bit for bit;
+    the episodes' outcomes are the same and the scores agree to 1e-5.
+    """
+    from amr_gym.baselines.ppo import shipped_policy
+
+    kwargs = PROTOCOL.env_kwargs
+    scalar = evaluate(shipped_policy(), tracks=TRACKS, seeds=SEEDS, env_kwargs=kwargs)
+    batched = evaluate_batched(shipped_policy(), tracks=TRACKS, seeds=SEEDS, env_kwargs=kwargs)
+    for s, b in zip(scalar, batched, strict=True):
+        assert (s["steps"], s["end"], s["completed"]) == (b["steps"], b["end"], b["completed"])
+        for key in ("rms_error_px", "max_error_px", "rms_dv", "return"):
+            assert b[key] == pytest.approx(s[key], rel=1e-5), key
+
+
+class UserPolicy:
+    """A user's controller: no batch twin."""
+
+    def reset(self):
+        pass
+
+    def act(self, obs):
+        return np.array([0.0], dtype=np.float32)
+
+
+def test_what_cannot_be_batched_runs_the_scalar_loop():
+    assert as_batch(UserPolicy()) is None and not can_batch(UserPolicy())
+    assert not can_batch(LeadCompensator(), {"obs_mode": "image"})
+    assert not can_batch(LeadCompensator(), {"centroid_method": "raster"})
+    assert not can_batch(LeadCompensator(), {"some_new_keyword": 1.0})
+    assert can_batch(LeadCompensator(), PROTOCOL.env_kwargs)
+    kwargs = {"plant": "identified"}
+    rows = evaluate_batched(UserPolicy(), tracks=["oval"], env_kwargs=kwargs, name="user")
+    assert rows == evaluate(UserPolicy(), tracks=["oval"], env_kwargs=kwargs, name="user")
+
+
+class Broken:
+    """A batched controller (``batched = True``) that returns NaN at step 3."""
+
+    batched = True
+    name = "broken"
+
+    def reset(self, n):
+        self.k = 0
+
+    def act(self, obs):
+        self.k += 1
+        return np.full((len(obs), 1), np.nan if self.k == 3 else 0.0, np.float32)
+
+
+def test_bad_batched_actions_raise_policy_error():
+    with pytest.raises(PolicyError, match="policy 'broken', step 2: act.. returned a non-finite"):
+        run_batched(Broken(), [("oval", 0)], name="broken", env_kwargs={"plant": "identified"})
