@@ -32,7 +32,6 @@ import os
 import platform
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -222,26 +221,79 @@ def evaluation_times() -> dict[str, tuple[float, float]]:
     return out
 
 
-def train_to_good_policy() -> dict:
-    """Train with the default config; score the validation-selected model on the test
-    tracks (once, after training).
+def train_to_good_policy(run_dir: Path, train: bool, load_avg: str) -> dict:
+    """Train with the default config into ``run_dir`` (or reuse the run there), then score
+    its validation-selected model on the test tracks (once, after training). Writes
+    ``results/ppo/curve_wall.png`` and ``results/ppo/vector_training.json``.
     """
     from amr_gym.baselines.ppo import PPOPolicy
     from amr_gym.bench import protocol, scoring
     from amr_gym.bench.batched import evaluate_batched
     from amr_gym.train import ppo
 
-    with tempfile.TemporaryDirectory() as tmp:
-        summary = ppo.train(ppo.load_config(), tmp, progress_bar=False)
-        p = protocol.default_protocol()
-        rows = evaluate_batched(
-            PPOPolicy(Path(tmp) / "best_model.zip"),
-            tracks=p.tracks,
-            seeds=p.seeds,
-            env_kwargs=p.env_kwargs,
-        )
+    if train:
+        ppo.train(ppo.load_config(), run_dir, progress_bar=False)
+    summary = json.loads((run_dir / "summary.json").read_text())
+    config = json.loads((run_dir / "config.json").read_text())
+    p = protocol.default_protocol()
+    rows = evaluate_batched(
+        PPOPolicy(run_dir / "best_model.zip"),
+        tracks=p.tracks,
+        seeds=p.seeds,
+        env_kwargs=p.env_kwargs,
+        name="PPO (native vector env)",
+    )
     agg = scoring.aggregate(rows)
+    record = {
+        "env_steps": summary["timesteps"],
+        "wall_clock_s": summary["wall_clock_s"],
+        "load_average_during_benchmark": load_avg,
+        "n_envs": config["n_envs"],
+        "vec_env": config.get("vec_env"),
+        "ppo": config["ppo"],
+        "selection": "best validation score (laps completed, then RMS error) on "
+        f"{config['eval']['tracks']} validation tracks, every {config['eval_every']} steps",
+        "test_protocol": {k: agg[k] for k in ("completed", "rms_error_px", "rms_dv")},
+    }
+    write_atomic(Path("results/ppo/vector_training.json"), scoring.to_json(record))
+    plot_wall_curve(run_dir / "eval.csv", Path("results/ppo/eval.csv"))
     return {"wall_s": summary["wall_clock_s"], "steps": summary["timesteps"], **agg}
+
+
+def plot_wall_curve(native_csv: Path, dummy_csv: Path) -> Path:
+    """Validation RMS error and laps against wall-clock: this run (native vector env) and
+    the shipped model's run (4 envs in a DummyVecEnv).
+    """
+    import csv
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    for path, label in ((native_csv, "native vector env"), (dummy_csv, "DummyVecEnv (shipped)")):
+        if not path.exists():
+            continue
+        with path.open(encoding="utf-8") as fh:
+            rows = list(csv.DictReader(fh))
+        wall = [float(r["wall_s"]) for r in rows]
+        ax1.plot(wall, [float(r["rms_error_px"]) for r in rows], "o-", ms=3, label=label)
+        ax2.plot(wall, [100 * float(r["completed"]) for r in rows], "s-", ms=3, label=label)
+    ax1.axhline(16.0, color="gray", ls=":", label="16 px")
+    ax1.set_yscale("log")
+    ax1.set_ylabel("validation RMS error, px")
+    ax1.legend()
+    ax2.axvline(120.0, color="gray", ls=":", label="120 s")
+    ax2.set_ylabel("validation laps, %")
+    ax2.set_xlabel("wall-clock, s (2 cores, shared)")
+    ax2.legend(loc="lower right")
+    fig.suptitle("PPO on AMRTrack-v0: learning curve against wall time")
+    fig.tight_layout()
+    out = Path("results/ppo/curve_wall.png")
+    fig.savefig(out, dpi=90)
+    plt.close(fig)
+    return out
 
 
 def report(args, rates, trainer, mem, evals, trained, loads) -> str:
@@ -301,20 +353,30 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--threads", type=int, default=1, help="kernel threads")
     parser.add_argument("--trainer-steps", type=int, default=65536)
     parser.add_argument("--no-train", action="store_true", help="skip the training run")
+    parser.add_argument(
+        "--run", type=Path, default=Path("runs/bench_vector"), help="training run directory"
+    )
+    parser.add_argument(
+        "--reuse-run", action="store_true", help="score the run in --run instead of training"
+    )
+    parser.add_argument("--only-train", action="store_true", help="only the training row")
     parser.add_argument("--out", type=Path, default=Path("results/benchmarks.md"))
     args = parser.parse_args(argv)
     start = load()
-    rates = {}
-    for plant in ("kinematic", "identified"):
-        rates[plant] = vector_rates(plant, args.n, args.steps, args.threads)
-        print(plant, json.dumps(rates[plant]), flush=True)
-    trainer = trainer_rates(args.trainer_steps)
-    print("trainer", trainer, flush=True)
-    mem = memory_mib()
-    print("memory MiB", mem, flush=True)
-    evals = evaluation_times()
-    print("evaluation", evals, flush=True)
-    trained = None if args.no_train else train_to_good_policy()
+    rates, trainer, mem, evals = {}, None, None, None
+    if not args.only_train:
+        for plant in ("kinematic", "identified"):
+            rates[plant] = vector_rates(plant, args.n, args.steps, args.threads)
+            print(plant, json.dumps(rates[plant]), flush=True)
+        trainer = trainer_rates(args.trainer_steps)
+        print("trainer", trainer, flush=True)
+        mem = memory_mib()
+        print("memory MiB", mem, flush=True)
+        evals = evaluation_times()
+        print("evaluation", evals, flush=True)
+    trained = None
+    if not args.no_train:
+        trained = train_to_good_policy(args.run, not args.reuse_run, start)
     print("trained", trained, flush=True)
     section = report(args, rates, trainer, mem, evals, trained, (start, load()))
     text = args.out.read_text(encoding="utf-8") if args.out.exists() else ""
