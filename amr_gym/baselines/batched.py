@@ -145,8 +145,8 @@ BATCH_TWINS: dict[type, type] = {
 
 def as_batch(controller):
     """The batch twin of ``controller`` (exact type only: a subclass may act otherwise),
-    a controller that is already a batch controller (``act_batch`` marker: it has
-    ``reset(n)``), or None.
+    the controller itself if it declares ``batched = True`` (it then has ``reset(n)`` and
+    a batched ``act``), or None.
     """
     twin = BATCH_TWINS.get(type(controller))
     if twin is not None:

@@ -6,12 +6,12 @@ from typing import Any
 
 import numba
 import numpy as np
-from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from amr_gym import paper
 from amr_gym.envs import _vector_tables
+from amr_gym.envs._vector_random import SubEnvRandom
 from amr_gym.envs.amr_track import DV_MAX, EFFORT_WEIGHT, FAILURE_REWARD, AMRTrackEnv
 from amr_gym.plants import _batch_kernels as bk
 from amr_gym.plants.kinematic import DEFAULT_SUBSTEPS
@@ -19,8 +19,6 @@ from amr_gym.world import geometry
 
 _HALF_WIDTH = paper.IMAGE_WIDTH_PX / 2
 _WIDTH = float(paper.IMAGE_WIDTH_PX)
-#: Normal draws buffered per sub-env (see :class:`AMRTrackVectorEnv`, seeding).
-_NOISE_BLOCK = 256
 #: The reward terms, in the order of the batch kernel's columns.
 TERMS = ("progress", "tracking", "effort", "failure")
 _SYNC = 'gym.make_vec("AMRTrack-v0", num_envs, vectorization_mode="sync", ...)'
@@ -72,9 +70,8 @@ class AMRTrackVectorEnv(VectorEnv):
     ## Seeding
     ``reset(seed=s)`` seeds sub-env i with ``s + i`` (a list gives one seed each), exactly
     as the scalar env's ``np_random``; every draw (start offset, measurement noise) comes
-    from that sub-env's generator, in the scalar env's order. Noise is drawn in blocks of
-    256 per sub-env; at an episode's end the generator is rewound to just after the last
-    draw used, so the next reset draws what the scalar env would.
+    from that sub-env's generator, in the scalar env's order (the noise is drawn in
+    blocks and rewound at an episode's end: :mod:`amr_gym.envs._vector_random`).
 
     ## Arguments
     The scalar env's (``plant``, ``track``, ``laps``, ``start_offset_px``,
@@ -235,23 +232,19 @@ class AMRTrackVectorEnv(VectorEnv):
         self._reward = np.zeros(n)
         self._elapsed = np.zeros(n, dtype=np.int64)
         self._needs_reset = np.zeros(n, dtype=np.bool_)
-        self._rngs: list[np.random.Generator | None] = [None] * n
-        self._seeds: list[int | None] = [None] * n
-        self._noise = np.zeros((n, _NOISE_BLOCK))
-        self._noise_pos = np.full(n, -1, dtype=np.int64)  # -1: no block drawn
-        self._noise_state: list[dict | None] = [None] * n
+        self._random = SubEnvRandom(n, self.measurement_noise_px)
         self._two = 2.0
 
     # ------------------------------------------------------------------ properties
     @property
     def np_random_seed(self) -> tuple[int | None, ...]:
         """The seed each sub-env's generator was last seeded with."""
-        return tuple(self._seeds)
+        return tuple(self._random.seeds)
 
     @property
     def sub_env_np_random(self) -> tuple[np.random.Generator | None, ...]:
         """Each sub-env's generator (None before its first reset)."""
-        return tuple(self._rngs)
+        return tuple(self._random.generators)
 
     @property
     def poses(self) -> np.ndarray:
@@ -263,43 +256,9 @@ class AMRTrackVectorEnv(VectorEnv):
         """Sub-env ``i``'s current track."""
         return self._packed.envs[self._track_id[i]].track
 
-    # ------------------------------------------------------------------ random draws
-    def _rewind(self, i: int) -> None:
-        """Put sub-env ``i``'s generator just after the last normal draw it used."""
-        if self._noise_pos[i] < 0:
-            return
-        rng = self._rngs[i]
-        rng.bit_generator.state = self._noise_state[i]
-        if self._noise_pos[i] > 0:
-            rng.normal(0.0, self.measurement_noise_px, size=int(self._noise_pos[i]))
-        self._noise_pos[i] = -1
-
-    def _refill(self, i: int) -> None:
-        rng = self._rngs[i]
-        self._noise_state[i] = rng.bit_generator.state
-        self._noise[i] = rng.normal(0.0, self.measurement_noise_px, size=_NOISE_BLOCK)
-        self._noise_pos[i] = 0
-
-    def _noise_for(self, idx: np.ndarray) -> np.ndarray:
-        """The next normal draw of each sub-env in ``idx``."""
-        if self.measurement_noise_px <= 0.0:
-            return np.zeros(len(idx))
-        for i in idx[self._noise_pos[idx] >= _NOISE_BLOCK]:
-            self._refill(int(i))
-        out = self._noise[idx, self._noise_pos[idx]]
-        self._noise_pos[idx] += 1
-        return out
-
     # ------------------------------------------------------------------ reset
     def _reset_one(self, i: int, seed: int | None) -> None:
-        if seed is not None:
-            self._rngs[i], self._seeds[i] = seeding.np_random(seed)
-            self._noise_pos[i] = -1
-        elif self._rngs[i] is None:
-            self._rngs[i], self._seeds[i] = seeding.np_random()
-        else:
-            self._rewind(i)
-        rng = self._rngs[i]
+        rng = self._random.start_episode(i, seed)
         if self.track_sampling == "random":
             self._track_id[i] = int(rng.integers(len(self._packed.envs)))
         env = self._packed.envs[self._track_id[i]]
@@ -337,7 +296,7 @@ class AMRTrackVectorEnv(VectorEnv):
         measured = self._centroid[i]
         if self.measurement_noise_px > 0.0:
             measured += float(rng.normal(0.0, self.measurement_noise_px))
-            self._refill(i)
+            self._random.refill(i)
         self._measured[i] = min(max(measured, 0.0), _WIDTH)
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
@@ -453,7 +412,7 @@ class AMRTrackVectorEnv(VectorEnv):
         self._dv[idx] = dv[idx]
         measured = self._centroid[idx]
         if self.measurement_noise_px > 0.0:
-            measured = measured + self._noise_for(idx)
+            measured = measured + self._random.normals(idx)
         measured = np.where(0.0 > measured, 0.0, measured)  # min(max(m, 0), 320)
         self._measured[idx] = np.where(_WIDTH < measured, _WIDTH, measured)
         for i in idx[self._n_laps[idx] > 0]:

@@ -1,0 +1,61 @@
+"""Each sub-env's random generator in the vector env, seeded and drawn exactly as the
+scalar env's ``np_random``, with the measurement noise drawn in blocks.
+
+The scalar env draws, per episode: the start offset (``uniform``, if on), then one
+``normal`` per observation. Drawing a block of normals at once gives the same numbers
+(numpy's ``normal(size=k)`` is ``k`` successive draws), but moves the generator past the
+episode's end; so the state before each block is kept, and at the episode's end
+:meth:`SubEnvRandom.start_episode` rewinds to it and redraws just the normals used.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from gymnasium.utils import seeding
+
+#: Normal draws buffered per sub-env.
+NOISE_BLOCK = 256
+
+
+class SubEnvRandom:
+    """The generators of ``n`` sub-envs, and their buffered noise of std ``sigma``."""
+
+    def __init__(self, n: int, sigma: float) -> None:
+        self.sigma = float(sigma)
+        self.generators: list[np.random.Generator | None] = [None] * n
+        self.seeds: list[int | None] = [None] * n
+        self._block = np.zeros((n, NOISE_BLOCK))
+        self._pos = np.full(n, -1, dtype=np.int64)  # -1: no block drawn
+        self._state: list[dict | None] = [None] * n
+
+    def start_episode(self, i: int, seed: int | None) -> np.random.Generator:
+        """Sub-env ``i``'s generator, positioned as the scalar env's at ``reset(seed=)``:
+        seeded anew, created from entropy on first use, or just after the last draw used.
+        """
+        if seed is not None:
+            self.generators[i], self.seeds[i] = seeding.np_random(seed)
+            self._pos[i] = -1
+        elif self.generators[i] is None:
+            self.generators[i], self.seeds[i] = seeding.np_random()
+        elif self._pos[i] >= 0:
+            rng = self.generators[i]
+            rng.bit_generator.state = self._state[i]
+            if self._pos[i] > 0:
+                rng.normal(0.0, self.sigma, size=int(self._pos[i]))
+            self._pos[i] = -1
+        return self.generators[i]
+
+    def refill(self, i: int) -> None:
+        """Draw sub-env ``i``'s next block of normals (after the reset's own draws)."""
+        rng = self.generators[i]
+        self._state[i] = rng.bit_generator.state
+        self._block[i] = rng.normal(0.0, self.sigma, size=NOISE_BLOCK)
+        self._pos[i] = 0
+
+    def normals(self, idx: np.ndarray) -> np.ndarray:
+        """The next normal draw of each sub-env in ``idx``."""
+        for i in idx[self._pos[idx] >= NOISE_BLOCK]:
+            self.refill(int(i))
+        out = self._block[idx, self._pos[idx]]
+        self._pos[idx] += 1
+        return out
