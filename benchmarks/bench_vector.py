@@ -257,7 +257,17 @@ def train_to_good_policy(run_dir: Path, train: bool, load_avg: str) -> dict:
     }
     write_atomic(Path("results/ppo/vector_training.json"), scoring.to_json(record))
     plot_wall_curve(run_dir / "eval.csv", Path("results/ppo/eval.csv"))
-    return {"wall_s": summary["wall_clock_s"], "steps": summary["timesteps"], **agg}
+    ppo_cfg = config["ppo"]
+    label = (
+        f"n_envs {config['n_envs']}, n_steps {ppo_cfg['n_steps']}, batch "
+        f"{ppo_cfg['batch_size']}, {ppo_cfg['n_epochs']} epochs, lr {ppo_cfg['learning_rate']}"
+    )
+    return {
+        "wall_s": summary["wall_clock_s"],
+        "steps": summary["timesteps"],
+        "config": label,
+        **agg,
+    }
 
 
 def plot_wall_curve(native_csv: Path, dummy_csv: Path) -> Path:
@@ -335,7 +345,7 @@ def report(args, rates, trainer, mem, evals, trained, loads) -> str:
     if trained:
         lines += [
             "",
-            f"Wall time to a good policy: PPO from scratch, default config, "
+            f"Wall time to a good policy: PPO from scratch ({trained['config']}), "
             f"{trained['steps']} env-steps in {trained['wall_s']:.0f} s wall (target <= 120 s); "
             f"the validation-selected model on the protocol's held-out tracks: "
             f"{trained['rms_error_px']:.1f} px RMS (target <= 16), laps completed "
