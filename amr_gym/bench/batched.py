@@ -171,4 +171,6 @@ def evaluate_batched(
             progress=progress,
         )
     pairs = [(t, int(s)) for t in tracks for s in seeds]
+    if not pairs:
+        return []
     return [ep.row for ep in run_batched(controller, pairs, name=name, env_kwargs=env_kwargs)]

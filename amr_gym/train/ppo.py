@@ -18,7 +18,12 @@ records. Resume continues from the newest checkpoint with its step count; the op
 in the checkpoint, the environments' random streams restart from the seed, so a resumed
 run is a valid continuation, not a bit-identical replay of the uninterrupted one.
 
-Torch runs on one thread per process (``torch_threads`` in the config).
+Torch runs on one thread per process (``torch_threads`` in the config). The training envs
+are the native vector env by default (``vec_env: "native"``, all ``n_envs`` robots in one
+compiled call, :mod:`amr_gym.train.vec_env`); ``vec_env: "dummy"`` is the former
+DummyVecEnv of Python envs. The default hyperparameters (32 envs x 128 steps, batch 256,
+10 epochs: the gradient steps per sample of the 4-env config they replace) were compared
+on the validation tracks only; see ``results/ppo/README.md``.
 """
 
 from __future__ import annotations
