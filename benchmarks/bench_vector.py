@@ -44,7 +44,11 @@ from amr_gym.baselines.classical import LeadCompensator
 from amr_gym.bench.scoring import write_atomic
 
 START, END = "<!-- bench_vector: start -->", "<!-- bench_vector: end -->"
-TRACKS = ["oval", "competition", "generated-500", "generated-501"]
+#: Tracks of the step-rate rows: ones on which the lead keeps the line for the timed
+#: steps, so that the env and the bare kernels do the same work (a robot that loses the
+#: line is reset by its scalar plant in Python, 0.1-0.3 ms each: an env whose robots fail
+#: every hundred steps pays that, the bare kernels do not).
+TRACKS = ["competition", "oval"]
 
 
 def load() -> str:
