@@ -235,6 +235,11 @@ def test_sb3_vec_env_learns_and_answers_attributes():
     assert venv.get_attr("laps", indices=[0, 2]) == [1, 1]
     with pytest.raises(AttributeError, match="no per-sub-env method 'render'"):
         venv.env_method("render")
-    model = PPO("MlpPolicy", venv, n_steps=32, batch_size=64, n_epochs=1, seed=0, device="cpu")
+    from stable_baselines3.common.utils import check_for_correct_spaces
+    from stable_baselines3.common.vec_env import VecCheckNan, VecMonitor
+
+    check_for_correct_spaces(venv, venv.observation_space, venv.action_space)
+    checked = VecCheckNan(VecMonitor(venv), raise_exception=True)
+    model = PPO("MlpPolicy", checked, n_steps=32, batch_size=64, n_epochs=1, seed=0, device="cpu")
     model.learn(256)
     assert model.num_timesteps == 256
