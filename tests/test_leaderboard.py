@@ -182,3 +182,34 @@ def test_cli_writes_files_and_fails_on_a_broken_entry(tmp_path):
     )
     assert code == 1
     assert "| P |" in (tmp_path / "b" / "leaderboard" / "leaderboard.md").read_text()
+
+
+def test_batched_and_scalar_leaderboards_agree():
+    # The batched loop (the native vector env) replaces the scalar one: the classical
+    # entries' rows are the same bit for bit; PPO's the same episodes, scores within 1e-5.
+    from amr_gym.bench import leaderboard as lb
+    from amr_gym.bench.protocol import tiny_protocol
+
+    protocol = tiny_protocol()
+    kwargs = dict(protocol=protocol, out_dir=None, progress=False)
+    scalar = lb.run(["P", "lead", "PID", "PPO"], batched=False, **kwargs).rows
+    batched = lb.run(["P", "lead", "PID", "PPO"], batched=True, **kwargs).rows
+    assert [r["policy"] for r in scalar] == [r["policy"] for r in batched]
+    for a, b in zip(scalar, batched, strict=True):
+        if a["policy"] != "PPO":
+            assert a == b
+            continue
+        assert (a["steps"], a["end"], a["completed"]) == (b["steps"], b["end"], b["completed"])
+        for key in ("rms_error_px", "rms_dv", "return"):
+            assert b[key] == pytest.approx(a[key], rel=1e-5)
+
+
+def test_torch_threads_are_restored():
+    import torch
+
+    from amr_gym.baselines.ppo import torch_threads
+
+    before = torch.get_num_threads()
+    with torch_threads(1):
+        assert torch.get_num_threads() == 1
+    assert torch.get_num_threads() == before

@@ -25,8 +25,10 @@ shipped config says whether it is on.
 
 from __future__ import annotations
 
+import contextlib
 import math
-from collections.abc import Mapping
+import sys
+from collections.abc import Iterator, Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -179,6 +181,27 @@ class PPOPolicy:
         return np.array([self.features.record(action)], dtype=np.float32)
 
 
+@contextlib.contextmanager
+def torch_threads(n: int = 1) -> Iterator[None]:
+    """Run a block with torch's intra-op threads set to ``n``, restoring the caller's count
+    after; a no-op when torch has not been imported (nothing of it to configure).
+
+    Scoring a 64 x 64 policy is fastest on one thread: with more, and another process on
+    the other core, torch's threads wait for each other (a ``tanh`` of one batch took 9 ms
+    instead of a few microseconds here).
+    """
+    torch = sys.modules.get("torch")
+    if torch is None:
+        yield
+        return
+    threads = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
+
+
 def load_model(path: str | Path, *, unsafe: bool = False):
     """Load an SB3 PPO zip on the CPU.
 
@@ -191,14 +214,10 @@ def load_model(path: str | Path, *, unsafe: bool = False):
         FileNotFoundError: no such file.
         amr_gym.baselines.sb3_zip.UnsafeModelError: the zip needs the unsafe load.
     """
-    import torch
-
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no model file at {path}")
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
+    with torch_threads(1):
         if unsafe:
             from stable_baselines3 import PPO
 
@@ -206,8 +225,6 @@ def load_model(path: str | Path, *, unsafe: bool = False):
         from amr_gym.baselines.sb3_zip import load_safe
 
         return load_safe(path)
-    finally:
-        torch.set_num_threads(threads)
 
 
 #: The shipped model (trained by ``python -m amr_gym.train.ppo``; see ``results/ppo/README.md``).

@@ -120,11 +120,24 @@ def bootstrap_ci(
 
 
 def run_entry(
-    entry, protocol: Protocol, *, tick: Callable[[], None] | None = None
+    entry,
+    protocol: Protocol,
+    *,
+    tick: Callable[[], None] | None = None,
+    batched: bool = True,
 ) -> list[dict[str, Any]]:
     """Every episode of the protocol for one loaded entry, in this process; raises
     ``PolicyError``.
+
+    With ``batched`` (the default), an entry that can act on a batch
+    (:func:`amr_gym.bench.batched.can_batch`: P, lead, PID, PPO) runs all its episodes
+    together in the native vector env (:func:`amr_gym.bench.batched.run_batched`): the
+    same rows as the scalar loop, bit for bit for the classical entries; PPO's network
+    sums a batch in another order than one observation, so its scores agree to about
+    1e-6 relative (same steps, ends and laps). ``batched=False`` is the scalar loop.
     """
+    from amr_gym.baselines.ppo import torch_threads
+    from amr_gym.bench.batched import can_batch, run_batched
     from amr_gym.bench.evaluation import run_episodes, trained_on_warning
 
     message = trained_on_warning(entry.controller, protocol.plant, entry.name)
@@ -132,15 +145,29 @@ def run_entry(
         import warnings
 
         warnings.warn(message, stacklevel=2)
-    return run_episodes(
-        entry.controller,
-        protocol.episodes,
-        name=entry.name,
-        env_id=ENV_ID,
-        env_kwargs=protocol.env_kwargs,
-        row_fields={"source": entry.source, **protocol.row_fields()},
-        tick=tick,
-    )
+    fields = {"source": entry.source, **protocol.row_fields()}
+    with torch_threads(1):
+        if batched and can_batch(entry.controller, protocol.env_kwargs):
+            episodes = run_batched(
+                entry.controller,
+                protocol.episodes,
+                name=entry.name,
+                env_kwargs=protocol.env_kwargs,
+            )
+            rows = [{**episode.row, **fields} for episode in episodes]
+            for _ in rows:
+                if tick is not None:
+                    tick()
+            return rows
+        return run_episodes(
+            entry.controller,
+            protocol.episodes,
+            name=entry.name,
+            env_id=ENV_ID,
+            env_kwargs=protocol.env_kwargs,
+            row_fields=fields,
+            tick=tick,
+        )
 
 
 def summarise(
@@ -197,6 +224,7 @@ def run(
     isolate: bool = True,
     timeout_s: float | None = None,
     unsafe_load: bool = False,
+    batched: bool = True,
 ) -> Result:
     """Score every entry and write the result set ``out_dir/leaderboard/``
     (``out_dir=None``: write nothing).
@@ -213,6 +241,7 @@ def run(
         timeout_s: time limit of one isolated entry (default
             :data:`amr_gym.bench.isolation.DEFAULT_TIMEOUT_S`).
         unsafe_load: load model zips with SB3's full loader, which runs code in the file.
+        batched: run the built-in entries' episodes together (:func:`run_entry`).
 
     Raises:
         ValueError: two entries of one name, or a name with ``|`` or a line break.
@@ -266,7 +295,7 @@ def run(
             else:
                 try:
                     entry = load_entry(spec, unsafe_load=unsafe_load)
-                    rows = run_entry(entry, protocol, tick=tick)
+                    rows = run_entry(entry, protocol, tick=tick, batched=batched)
                 except (EntryError, PolicyError) as exc:
                     error = str(exc)
             if error is not None:

@@ -6,8 +6,9 @@ import argparse
 import sys
 from pathlib import Path
 
+from amr_gym.baselines.ppo import torch_threads
 from amr_gym.bench import scoring
-from amr_gym.bench.evaluation import evaluate
+from amr_gym.bench.batched import evaluate_batched
 from amr_gym.cli import UsageError, _checks
 
 NAME = "evaluate"
@@ -101,14 +102,15 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError(str(exc)) from exc
     if bare in builtin_entries():
         try:
-            rows = evaluate(
-                load_entry(spec).controller,
-                tracks=tracks,
-                seeds=range(args.episodes),
-                name=name,
-                env_kwargs=env_kwargs,
-                progress=True,
-            )
+            with torch_threads(1):  # a small policy: one thread is fastest
+                rows = evaluate_batched(
+                    load_entry(spec).controller,
+                    tracks=tracks,
+                    seeds=range(args.episodes),
+                    name=name,
+                    env_kwargs=env_kwargs,
+                    progress=True,
+                )
         except (EntryError, PolicyError) as exc:
             raise SystemExit(f"error: {exc}") from exc
     else:
