@@ -5,7 +5,12 @@ import textwrap
 import numpy as np
 import pytest
 
-from amr_gym.baselines import LeadCompensator, PController
+from amr_gym.baselines import (
+    FeedforwardController,
+    LeadCompensator,
+    LQGController,
+    PController,
+)
 from amr_gym.baselines.loader import EntryError, FunctionPolicy, RawSB3Policy, load_entry
 from amr_gym.baselines.pid import PIDController
 from amr_gym.bench.evaluation import evaluate
@@ -46,7 +51,14 @@ def user_file(tmp_path):
 
 
 @pytest.mark.parametrize(
-    "spec, cls", [("P", PController), ("lead", LeadCompensator), ("PID", PIDController)]
+    "spec, cls",
+    [
+        ("P", PController),
+        ("lead", LeadCompensator),
+        ("PID", PIDController),
+        ("LQG", LQGController),
+        ("feedforward", FeedforwardController),
+    ],
 )
 def test_builtins(spec, cls):
     entry = load_entry(spec)
@@ -84,7 +96,7 @@ def test_user_policy_is_scored_like_the_p_controller(user_file):
         ("{f}:missing", "has no attribute 'missing'"),
         ("{f}:not_a_policy", "neither a controller"),
         ("{f}:1bad", "not a Python name"),
-        ("no_such_builtin", "expected one of P, lead, PID, PPO"),
+        ("no_such_builtin", "expected one of P, lead, PID, LQG, PPO, feedforward"),
         ("missing.zip", "no model file missing.zip"),
     ],
 )

@@ -3,7 +3,9 @@ an SB3 model zip.
 
 Specs (optionally ``NAME=SPEC`` to choose the entry's name):
 
-- ``P``, ``lead``, ``PID``, ``PPO``: the built-in entries (``PPO`` is the shipped model).
+- ``P``, ``lead``, ``PID``, ``LQG``, ``PPO``: the built-in entries (``PPO`` is the shipped
+  model); ``feedforward``, the diagnostic floor that never reads the observation (the
+  evaluation loop gives it each episode's track: :mod:`amr_gym.baselines.feedforward`).
 - ``path/to/file.py:obj``: ``obj`` is looked up in the file, then
 
   - an object with ``act`` (and optionally ``reset``) is used as the controller;
@@ -104,6 +106,8 @@ class RawSB3Policy:
 def builtin_entries() -> dict[str, Any]:
     """Factories of the built-in entries, by name."""
     from amr_gym.baselines.classical import LeadCompensator, PController
+    from amr_gym.baselines.feedforward import FeedforwardController
+    from amr_gym.baselines.lqg import LQGController
     from amr_gym.baselines.pid import PIDController
 
     def ppo():
@@ -111,7 +115,14 @@ def builtin_entries() -> dict[str, Any]:
 
         return shipped_policy()
 
-    return {"P": PController, "lead": LeadCompensator, "PID": PIDController, "PPO": ppo}
+    return {
+        "P": PController,
+        "lead": LeadCompensator,
+        "PID": PIDController,
+        "LQG": LQGController,
+        "PPO": ppo,
+        "feedforward": FeedforwardController,
+    }
 
 
 def load_entry(spec: str) -> Entry:

@@ -50,7 +50,9 @@ def run_episode(
     """One episode of ``controller`` (``reset()``/``act(obs)``) in ``env``.
 
     Args:
-        controller: the policy.
+        controller: the policy. One with a ``set_track(track)`` method is given the
+            episode's track before ``reset()`` (a diagnostic entry that steers from the
+            public track geometry: :mod:`amr_gym.baselines.feedforward`).
         env: an AMRTrack env (wrapped or not).
         seed: seed of ``env.reset``.
         name: the policy's name in error messages and rows.
@@ -63,6 +65,8 @@ def run_episode(
     base = env.unwrapped
     where_base = f"policy {name!r} on track {base.track.name!r}, seed {seed}"
     try:
+        if hasattr(controller, "set_track"):  # steers from the public geometry (feedforward)
+            controller.set_track(base.track)
         controller.reset()
     except Exception as exc:
         raise PolicyError(f"{where_base}: reset() raised {type(exc).__name__}: {exc}") from exc

@@ -59,7 +59,6 @@ checks).
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass, replace
 
@@ -69,7 +68,8 @@ from scipy.optimize import least_squares
 
 from amr_gym import paper
 from amr_gym.plants.base import RobotParameters
-from amr_gym.world.camera import CameraParameters, TrackCamera
+from amr_gym.plants.linearisation import camera_sensitivities
+from amr_gym.world.camera import CameraParameters
 
 #: Frequency band of the fit and of the reported worst error, rad/s (the issue's band).
 FIT_BAND: tuple[float, float] = (0.5, 10.0)
@@ -79,8 +79,6 @@ CROSSOVER_WEIGHT = 3.0
 DEG_PER_DB = 3.0
 #: Latencies tried by the fit, frames.
 LATENCIES: tuple[int, ...] = (0, 1, 2)
-#: Step of the central differences of the camera's sensitivities (metres, radians).
-_FD_STEP = 1e-3
 #: Band of the stated fit: worst errors allowed within a factor 2 of the lead crossover,
 #: for the defaults (checked by the tests).
 STATED_MAX_DB = 2.0
@@ -117,33 +115,6 @@ def frequencies(n: int = 60) -> np.ndarray:
 def response(sys: control.TransferFunction, w: np.ndarray, delay: float = 0.0) -> np.ndarray:
     """Complex frequency response of ``sys`` times ``exp(-j w delay)``."""
     return np.asarray(sys(1j * w)).reshape(-1) * np.exp(-1j * w * delay)
-
-
-@functools.lru_cache(maxsize=1)
-def _straight_camera() -> TrackCamera:
-    """A camera on the ``straight`` track (its per-track work, done once)."""
-    from amr_gym.world.tracks import make_track
-
-    return TrackCamera(make_track("straight"))
-
-
-def camera_sensitivities(
-    camera: CameraParameters | None = None, robot: RobotParameters | None = None
-) -> tuple[float, float]:
-    """``(c_e, c_psi)``: centroid pixels per metre of leftward offset and per radian of
-    leftward heading error, on a straight line (central differences of the fast path).
-    """
-    cam = _straight_camera().with_params(camera or CameraParameters())
-    track = cam.track
-    s0 = track.start_s
-
-    def centroid(lateral: float, heading: float) -> float:
-        pose = track.reference.pose_at(s0, lateral, heading)
-        return cam.measure(pose, s0, lateral).centroid_px
-
-    c_e = (centroid(_FD_STEP, 0.0) - centroid(-_FD_STEP, 0.0)) / (2 * _FD_STEP)
-    c_psi = (centroid(0.0, _FD_STEP) - centroid(0.0, -_FD_STEP)) / (2 * _FD_STEP)
-    return c_e, c_psi
 
 
 def kinematic_tf(
