@@ -21,17 +21,36 @@ Augmented model (what the Kalman filter runs on):
   ``y[k-n]``: the filter predicts through the known delay, and the LQR acts on the
   estimate of the present state, as a Smith predictor does with a model in parallel.
 
-Weights, with their reasons (the defaults, chosen on the protocol's training tracks
-only: see ``results/lqg.md``):
+Weights, with their reasons (:class:`LQGWeights`):
 
-- LQR, ``J = sum (y / y_max)^2 + (u / u_max)^2`` (Bryson's rule): ``y_max`` the centroid
-  error we accept (px), ``u_max`` the dV we are willing to spend on it beyond the curve's
-  own voltage (V). Their ratio sets the bandwidth of the state feedback.
-- Kalman: measurement noise ``r_y = sigma_y^2`` (the protocol's noise is 1 px; the
-  randomised conditions' up to 3 px; ``sigma_y`` also covers the linearisation's error on
-  curves); process noise on the input ``q_u`` (the motors' dead-zone, asymmetry and
-  battery, in V^2 per step) and on the random walk of ``d`` (``q_d``, V^2 per step: a
-  curve's onset changes ``d`` by up to 0.2 V).
+- LQR, ``J = sum (y / y_max)^2 + (u / u_max)^2`` (Bryson's rule) with ``y_max = 9`` px, the
+  centroid error we accept, and ``u_max = 1`` V, the dV we are willing to spend on it
+  beyond the curve's own voltage. Their ratio sets the state feedback's bandwidth.
+- Kalman: measurement noise ``sigma_y = 3`` px (the protocol's noise is 1 px, the
+  randomised conditions' up to 3 px; the excess covers the linearisation's error on
+  curves); process noise on the input ``q_u = 6e-4`` V^2 per step (0.024 V: dead-zone,
+  asymmetry, battery and the fast part of each curve's onset, which the filter then
+  carries in the heading and turn-rate states); random walk of ``d``, ``q_d = 1e-7`` V^2
+  per step: a slow integral (time constant about 4 s) for the persistent bias only. A
+  fast ``d`` (``q_d >= 1e-5``) tracks the training tracks better still (15 px instead of
+  19 px) but adds low-frequency phase lag: it loses every shifted robot whose motors
+  are 2-3 times slower.
+
+Selection (training tracks only): seeded random searches over the weights (log-uniform,
+about 500 designs in three rounds), on ``generated-0 .. generated-7`` with the protocol's
+noise, seeds 0 and 1 (shifted: seed 0). Kept: designs that (i) stabilise the
+linearisation of every third robot of the calibration ensemble (the randomised
+conditions' robots) and (ii) of the nominal robot with 0 to 4 frames of latency (the
+predictor assumes 2; the ensemble has 0-2, the jitter adds 1), and that (iii) complete
+every training episode under the nominal, randomised and shifted conditions. Chosen:
+the lowest mean RMS error over the nominal and randomised runs, then rounded. The
+shifted conditions were run on training tracks during this selection, so for this entry
+tier (d) is held out in its tracks, not in its conditions. The search was run by a
+throw-away script, not committed; ``results/lqg.md`` has the chosen design's numbers.
+
+The design's loop (:func:`loop_margins`, checked in the tests) on the model: phase
+margin 37 degrees at 5.8 rad/s, stable for loop gains 0.055x to 2.1x (-25 / +6.5 dB);
+the PID's, on the same model, 45 degrees and 0.27x to 1.7x.
 
 Anti-windup: the output is clipped to ``+-DV_MAX`` and the clipped dV is what the filter
 is told was applied, so the estimate stays that of the real plant under saturation.
@@ -93,11 +112,11 @@ class LQGWeights:
         q_d: random-walk variance of the curve voltage, V^2 per step (Kalman).
     """
 
-    y_max: float = 10.0
+    y_max: float = 9.0
     u_max: float = 1.0
-    sigma_y: float = 2.0
-    q_u: float = 1e-3
-    q_d: float = 1e-3
+    sigma_y: float = 3.0
+    q_u: float = 6e-4
+    q_d: float = 1e-7
 
     def __post_init__(self) -> None:
         for name in ("y_max", "u_max", "sigma_y", "q_u", "q_d"):
@@ -146,6 +165,13 @@ class LQGDesign:
         size = self.a.shape[0]
         return np.linalg.eigvals(self.a @ (np.eye(size) - np.outer(self.l, self.c)))
 
+    def closed_loop_poles(self) -> np.ndarray:
+        """The loop's poles with the model as the plant, by the separation principle:
+        the regulator's, the estimator's, and the plant's delay line (``n`` at 0).
+        """
+        delay = np.zeros(self.model.latency_frames)
+        return np.concatenate([self.regulator_poles(), self.estimator_poles(), delay])
+
     def controller(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
         """The linear controller from the measured ``y`` (px) to dV (V), unsaturated, as
         ``(A, B, C, D)``: ``x[k+1] = A x + B y``, ``dV = C x + D y`` (positive feedback:
@@ -156,6 +182,52 @@ class LQGDesign:
         m = np.eye(size) - np.outer(self.l, self.c)
         acl = self.a + np.outer(self.b, f)
         return acl @ m, acl @ self.l, f @ m, float(f @ self.l)
+
+
+def loop_margins(design: LQGDesign, model: LinearModel | None = None) -> dict[str, float]:
+    """Margins of the loop broken at the plant's input, with ``model`` as the plant
+    (None: the design's own): the phase margin (degrees) at the gain crossover (rad/s),
+    and the range of extra loop gains for which the loop stays stable (a log grid of
+    0.01 to 100, 1 % resolution; the plant is a double integrator, so there is a lower
+    as well as an upper limit). Uses python-control.
+    """
+    import control
+
+    model = model or design.model
+    ac, bc, cc, dc = design.controller()
+    ctrl = control.ss(ac, bc[:, None], cc[None, :], dc, model.ts)
+    plant = control.ss(model.a, model.b[:, None], model.c[None, :], 0.0, model.ts)
+    if model.latency_frames:
+        plant = plant * control.tf([1.0], [1.0] + [0.0] * model.latency_frames, model.ts)
+    loop = -ctrl * plant  # negative feedback: the controller's dV = +C y
+    # The crossover on a fine grid up to Nyquist (the lowest one, where |L| falls to 1).
+    w = np.logspace(-2.0, math.log10(math.pi / model.ts), 20000)
+    resp = np.asarray(loop(np.exp(1j * w * model.ts))).reshape(-1)
+    crossings = np.flatnonzero((np.abs(resp[:-1]) >= 1.0) & (np.abs(resp[1:]) < 1.0))
+    if crossings.size == 0:
+        raise ValueError("the loop gain never crosses 1 below the Nyquist frequency")
+    wc = float(w[crossings[0]])
+    pm = 180.0 + math.degrees(float(np.angle(resp[crossings[0]])))
+
+    def stable(k: float) -> bool:
+        return bool(np.max(np.abs(control.poles(control.feedback(k * loop)))) < 1.0)
+
+    gains = np.logspace(-2.0, 2.0, 921)
+    i = int(np.argmin(np.abs(gains - 1.0)))
+    if not stable(gains[i]):
+        raise ValueError("the nominal loop (gain 1) is unstable")
+    lo = i
+    while lo > 0 and stable(gains[lo - 1]):
+        lo -= 1
+    hi = i
+    while hi < gains.size - 1 and stable(gains[hi + 1]):
+        hi += 1
+    return {
+        "phase_margin_deg": float(pm),
+        "crossover_rad_s": float(wc),
+        "gain_low": float(gains[lo]),
+        "gain_high": float(gains[hi]),
+    }
 
 
 def design_lqg(model: LinearModel | None = None, weights: LQGWeights | None = None) -> LQGDesign:
