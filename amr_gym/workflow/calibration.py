@@ -6,7 +6,8 @@ dead-zone), with lateral offset ``e`` (left positive) and heading error ``psi``:
 ``M(s) = 1 / (tau s + 1)`` is the motors' lag and ``turn_gain = 2 motor_gain / b``. The
 camera turns the pose into a centroid, to first order ``y = c_e e + c_psi psi`` (pixels;
 ``c_e`` px/m and ``c_psi`` px/rad are measured on the camera model by central
-differences), and the frame reaches the controller ``n`` frames late. Hence
+differences: :func:`amr_gym.plants.linearisation.camera_sensitivities`), and the frame
+reaches the controller ``n`` frames late. Hence
 
     G_kin(s) = turn_gain (c_psi s + c_e v) / (s^2 (tau s + 1)) exp(-s n Ts),
 
