@@ -11,7 +11,8 @@ checks it):
 - :mod:`amr_gym.world`: tracks, camera, renderer;
 - :mod:`amr_gym.plants`: the robot on a track, behind one interface, and its registry;
 - :mod:`amr_gym.envs`: the Gymnasium envs (registered here);
-- :mod:`amr_gym.baselines`: the controllers (P, lead, PID, PPO) behind one protocol;
+- :mod:`amr_gym.baselines`: the controllers (P, lead, PID, LQG, PPO; the feed-forward
+  floor) behind one protocol;
 - :mod:`amr_gym.bench`: scoring, evaluation, protocol, leaderboard;
 - :mod:`amr_gym.workflow`: the paper's identification, design, calibration and reports;
 - :mod:`amr_gym.train`: training of learned entries;

@@ -115,7 +115,8 @@ def test_cli_evaluate_writes_csv_and_json(tmp_path, capsys):
 
 
 def test_cli_rejects_unknown_policy(tmp_path):
-    with pytest.raises(SystemExit, match="entry 'pid9': expected one of P, lead, PID, PPO"):
+    expected = "entry 'pid9': expected one of P, lead, PID, LQG, PPO, feedforward"
+    with pytest.raises(SystemExit, match=expected):
         main(["evaluate", "--policy", "pid9", "--out", str(tmp_path)])
 
 

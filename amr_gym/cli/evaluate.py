@@ -17,7 +17,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--policy",
         default="lead",
-        help="a built-in entry (P, lead, PID, PPO; p is P), "
+        help="a built-in entry (P, lead, PID, LQG, PPO, feedforward; p is P), "
         "'path/to/file.py:callable' or an SB3 model zip (default: lead)",
     )
     parser.add_argument(
