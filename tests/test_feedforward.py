@@ -9,7 +9,7 @@ from numpy.testing import assert_allclose
 
 from amr_gym import paper
 from amr_gym.baselines.feedforward import FeedforwardController
-from amr_gym.bench.evaluation import evaluate
+from amr_gym.bench.evaluation import PolicyError, evaluate
 from amr_gym.bench.protocol import CONDITIONS, TRAIN_TRACKS
 from amr_gym.plants.base import RobotParameters
 
@@ -60,6 +60,17 @@ def test_the_evaluation_loop_gives_it_each_episodes_track():
     )
     assert [r["track"] for r in rows] == list(TRACKS[:2])
     assert all(r["completed"] == 1.0 for r in rows)
+
+
+def test_no_other_controller_is_given_the_track():
+    # A student's subclass (or any controller with set_track) must not learn a hidden
+    # track: the loop hands the track to the floor's own class only.
+    class Peeking(FeedforwardController):
+        def set_track(self, track):
+            raise AssertionError(f"was given the track {track.name}")
+
+    with pytest.raises(PolicyError, match="has no track"):
+        evaluate(Peeking(), tracks=TRACKS[:1], seeds=[0], env_kwargs=dict(CONDITIONS))
 
 
 @pytest.mark.parametrize("conditions", ["randomized", "shifted"])

@@ -15,7 +15,8 @@ under the randomised and shifted conditions of protocol v2 (tiers (c) and (d)).
 
 The track: given at construction, or by :meth:`set_track`, which the evaluation loop
 (:func:`amr_gym.bench.evaluation.run_episode`) calls with each episode's track before
-``reset()``.
+``reset()``: for this class exactly, never for another controller (nor a subclass: the
+grader's hidden tracks stay hidden).
 
 This module imports no gymnasium.
 """

@@ -9,6 +9,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from amr_gym.baselines.feedforward import FeedforwardController
 from amr_gym.bench import scoring
 
 
@@ -50,9 +51,10 @@ def run_episode(
     """One episode of ``controller`` (``reset()``/``act(obs)``) in ``env``.
 
     Args:
-        controller: the policy. One with a ``set_track(track)`` method is given the
-            episode's track before ``reset()`` (a diagnostic entry that steers from the
-            public track geometry: :mod:`amr_gym.baselines.feedforward`).
+        controller: the policy. The feed-forward floor
+            (:class:`~amr_gym.baselines.feedforward.FeedforwardController`, exactly that
+            class) is given the episode's track before ``reset()``; no other controller
+            is (the grader's hidden tracks stay hidden from a student's subclass).
         env: an AMRTrack env (wrapped or not).
         seed: seed of ``env.reset``.
         name: the policy's name in error messages and rows.
@@ -65,7 +67,7 @@ def run_episode(
     base = env.unwrapped
     where_base = f"policy {name!r} on track {base.track.name!r}, seed {seed}"
     try:
-        if hasattr(controller, "set_track"):  # steers from the public geometry (feedforward)
+        if type(controller) is FeedforwardController:  # steers from the track's geometry
             controller.set_track(base.track)
         controller.reset()
     except Exception as exc:
