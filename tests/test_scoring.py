@@ -118,7 +118,10 @@ def test_cli_rejects_unknown_policy(tmp_path, capsys):
     with pytest.raises(SystemExit) as info:
         main(["evaluate", "--policy", "pid9", "--out", str(tmp_path)])
     assert info.value.code == 2
-    assert "entry 'pid9': expected one of P, lead, PID, PPO" in capsys.readouterr().err
+    assert (
+        "entry 'pid9': expected one of P, lead, PID, LQG, PPO, feedforward"
+        in capsys.readouterr().err
+    )
 
 
 def test_cli_evaluate_takes_the_leaderboard_entries(tmp_path):

@@ -32,10 +32,14 @@ _BATCHED_KWARGS += ("camera", "physics_substeps", "max_episode_steps", "num_thre
 
 def can_batch(controller, env_kwargs: dict[str, Any] | None = None) -> bool:
     """Whether :func:`evaluate_batched` runs ``controller`` under ``env_kwargs`` batched."""
+    from amr_gym.envs.amr_track_vector import BATCHED_PLANTS
+
     kwargs = dict(env_kwargs or {})
+    if kwargs.get("plant") not in (None, *BATCHED_PLANTS):
+        return False
     if kwargs.get("obs_mode", "centroid") != "centroid":
         return False
-    if kwargs.get("centroid_method", "fast") != "fast" or kwargs.get("render_mode"):
+    if kwargs.get("centroid_method") not in (None, "fast") or kwargs.get("render_mode"):
         return False
     kwargs.pop("obs_mode", None), kwargs.pop("centroid_method", None)
     kwargs.pop("render_mode", None)

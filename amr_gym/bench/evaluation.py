@@ -9,6 +9,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from amr_gym.baselines.feedforward import FeedforwardController
 from amr_gym.bench import scoring
 
 
@@ -108,7 +109,10 @@ def run_episode(
     """One episode of ``controller`` (``reset()``/``act(obs)``) in ``env``.
 
     Args:
-        controller: the policy.
+        controller: the policy. The feed-forward floor
+            (:class:`~amr_gym.baselines.feedforward.FeedforwardController`, exactly that
+            class) is given the episode's track before ``reset()``; no other controller
+            is (the grader's hidden tracks stay hidden from a student's subclass).
         env: an AMRTrack env (wrapped or not).
         seed: seed of ``env.reset``.
         name: the policy's name in error messages and rows.
@@ -121,6 +125,8 @@ def run_episode(
     base = env.unwrapped
     where_base = f"policy {name!r} on track {base.track.name!r}, seed {seed}"
     try:
+        if type(controller) is FeedforwardController:  # steers from the track's geometry
+            controller.set_track(base.track)
         controller.reset()
     except Exception as exc:
         raise PolicyError(f"{where_base}: reset() raised {type(exc).__name__}: {exc}") from exc
