@@ -214,10 +214,9 @@ def _rollout(env, steps, action_seed=0):
 
 @pytest.mark.parametrize("clone", [pickle.loads, copy.deepcopy], ids=["pickle", "deepcopy"])
 def test_mid_episode_copy_continues_the_same_physics(clone):
-    """A pickled or copied env continues the same episode. Not bit for bit: pymunk's
-    copies do not carry the joints' cached (warm-start) impulses, so the first solves
-    after the copy differ in the 7th digit (a known limitation, see the module doc of
-    :mod:`amr_gym.plants.dynamic`); the continuation agrees within 0.01 px and 10 um.
+    """A pickled or copied env continues the same episode bit for bit: the drive pickles
+    no pymunk object and replays the episode's voltages into a fresh space (pymunk's own
+    copies would lose the joints' warm-start impulses; see :mod:`amr_gym.plants.dynamic`).
     """
     env = gym.make("AMRTrack-v0", plant="dynamic", start_offset_px=10.0).unwrapped
     env.reset(seed=5)
@@ -225,8 +224,7 @@ def test_mid_episode_copy_continues_the_same_physics(clone):
     twin = clone(pickle.dumps(env)) if clone is pickle.loads else clone(env)
     ours, theirs = np.array(_rollout(env, 60, 1)), np.array(_rollout(twin, 60, 1))
     assert ours.shape == theirs.shape and len(ours) >= 10
-    assert_allclose(theirs[:, 0], ours[:, 0], atol=0.01)
-    assert_allclose(theirs[:, 2], ours[:, 2], atol=1e-5)
+    assert ours.tobytes() == theirs.tobytes()
 
 
 _ROLLOUT = """

@@ -47,10 +47,12 @@ Modelling choices:
   is a :class:`~amr_gym.plants.kinematic.KinematicRobot` whose drive is
   :class:`RigidBodyDrive` (same frames queue, ``latency_frames``, ``TrackCamera``).
 
-Known limitation: pickling or copying the plant (pymunk pickles its spaces) keeps every
-body's state but not the joints' cached impulses that pymunk's solver warm-starts from,
-so a copy's continuation agrees with the original's to about 1e-7, not bit for bit.
-Rollouts from a seed are bit-identical in any process.
+Pickling and copying: pymunk pickles a space's bodies but not the joints' cached impulses
+its solver warm-starts from, so a pickled space would continue differently in the last
+bits. :class:`RigidBodyDrive` therefore pickles no pymunk object: it keeps the start of the
+episode and the voltages it was given since, and a copy rebuilds its space and replays
+them (deterministic, so the copy continues bit for bit; at most one episode of steps,
+about a second).
 
 This module imports no gymnasium.
 """
@@ -167,6 +169,7 @@ class RigidBodyDrive:
         speed at ``V_nominal``), wheels rolling, solver state cleared.
         """
         self._build()
+        self._history: list = [(pose, speed)]  # the episode so far, for pickling
         v = self.params.steady_speed(paper.V_NOMINAL) if speed is None else float(speed)
         chassis = self.chassis
         chassis.position = (pose.x, pose.y)
@@ -213,6 +216,7 @@ class RigidBodyDrive:
 
     def step_voltages(self, v_right: float | None, v_left: float | None) -> None:
         """Hold the motor voltages (None: motor disconnected) for one control period."""
+        self._history.append((v_right, v_left))
         sat = paper.V_MAX
         volts = tuple(
             None if v is None else min(max(float(v), -sat), sat) for v in (v_right, v_left)
@@ -234,6 +238,20 @@ class RigidBodyDrive:
     def step(self, dv: float) -> None:
         """Apply ``V_nominal + dv`` to the right motor and ``V_nominal - dv`` to the left."""
         self.step_voltages(paper.V_NOMINAL + dv, paper.V_NOMINAL - dv)
+
+    _PYMUNK = ("space", "chassis", "rail", "right", "left", "caster")
+
+    def __getstate__(self) -> dict:
+        """Everything but the pymunk objects (rebuilt by replaying :attr:`_history`)."""
+        return {k: v for k, v in self.__dict__.items() if k not in self._PYMUNK}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        history = self._history
+        (pose, speed), steps = history[0], history[1:]
+        self.reset(pose, speed)
+        for v_right, v_left in steps:
+            self.step_voltages(v_right, v_left)
 
 
 def _substeps_public(drive: RigidBodyDrive, a_r, b_r, a_l, b_l) -> list[float]:
