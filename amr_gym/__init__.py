@@ -26,7 +26,7 @@ from gymnasium.envs.registration import register, registry
 
 from amr_gym import _compat
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 #: Steps of the registered time limit: 300 s, nine nominal laps of `competition`.
 MAX_EPISODE_STEPS = 6000

@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import sys
 import time
 from pathlib import Path
 
@@ -30,6 +31,9 @@ from amr_gym.world.geometry import Polyline
 from amr_gym.world.painted import sample_line
 from amr_gym.world.track import Track
 from amr_gym.world.tracks import oval_track
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _sections import markers, write_section  # noqa: E402
 
 #: Targets of the issue, as ratios to CartPole-v1 (or absolute steps/s for the raster).
 TARGETS = {"identified": 0.5, "kinematic fast": 0.2}
@@ -149,7 +153,9 @@ def main(argv: list[str] | None = None) -> int:
         results[name] = steps_per_second(env, policy, args.steps, args.repeats)
         print(f"{name:40s} {results[name]:10.0f} steps/s", flush=True)
     cart = results["CartPole-v1"]
+    begin, end = markers("bench_step")
     lines = [
+        begin,
         "# Step rate of AMRTrack-v0",
         "",
         "Regenerate with `python benchmarks/bench_step.py` (one core, lead compensator, best "
@@ -188,11 +194,10 @@ def main(argv: list[str] | None = None) -> int:
         f"{big / small:.2f} x the rate on 100 points (the camera takes a fixed window of "
         "its own resampled line and a grid of markings; the projection onto the track is a "
         "local search).",
-        "",
+        end,
     ]
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text("\n".join(lines) + "\n")
-    print(f"wrote {args.out}")
+    print(f"wrote {write_section(args.out, 'bench_step', chr(10).join(lines))}")
     return 0
 
 
