@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import sys
 import time
 from pathlib import Path
 
@@ -26,6 +27,9 @@ import numpy as np
 
 import amr_gym  # noqa: F401  (registers AMRTrack-v0)
 from amr_gym.baselines.classical import LeadCompensator
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _sections import markers, write_section  # noqa: E402
 
 #: Heading of this script's section in results/benchmarks.md.
 HEADING = "## Step rate under conditions (benchmarks/bench_conditions.py)"
@@ -93,26 +97,6 @@ def section(rows: list[tuple[str, float, int]], steps: int, repeats: int) -> str
     return "\n".join(lines)
 
 
-def replace_section(path: Path, text: str) -> None:
-    """Put ``text`` in place of this script's section of ``path`` (or append it), keeping
-    everything else; written all or nothing.
-    """
-    old = path.read_text() if path.exists() else ""
-    if HEADING in old:
-        head, _, rest = old.partition(HEADING)
-        nxt = rest.find("\n## ")
-        tail = rest[nxt + 1 :] if nxt >= 0 else ""
-        new = head + text + ("\n" + tail if tail else "")
-    else:
-        new = old.rstrip("\n") + "\n\n" + text
-    tmp = path.with_suffix(".tmp")
-    with open(tmp, "w") as f:
-        f.write(new)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
 def main(argv: list[str] | None = None) -> int:
     """Measure every case and write the section."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -127,7 +111,8 @@ def main(argv: list[str] | None = None) -> int:
         rows.append((name, rate, resets))
         print(f"{name}: {rate:.0f} steps/s ({resets} resets)")
     text = section(rows, args.steps, args.repeats)
-    replace_section(args.out, text)
+    begin, end = markers("bench_conditions")
+    write_section(args.out, "bench_conditions", f"{begin}\n{text.rstrip()}\n{end}")
     print(text)
     return 0
 

@@ -18,7 +18,6 @@ import argparse
 import os
 import platform
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -29,6 +28,7 @@ import amr_gym  # noqa: F401  (registers AMRTrack-v0)
 from amr_gym.world.disturbances import DISTURBANCE_PRESETS
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _sections import markers, write_section  # noqa: E402
 from bench_step import lead_policy, steps_per_second  # noqa: E402
 
 TARGET = 3000.0
@@ -54,25 +54,6 @@ def camera_breakdown(preset: str, calls: int = 2000) -> dict[str, float]:
             cam.measure(pose, s, 0.02, "raster", frame=k)
         out[f"camera raster centroid, {name}"] = (time.perf_counter() - t0) / calls * 1e6
     return out
-
-
-def write_section(path: Path, lines: list[str]) -> None:
-    """Replace (or append) this benchmark's section of ``path``, all or nothing."""
-    text = path.read_text() if path.exists() else ""
-    start = text.find(HEADING)
-    if start >= 0:
-        end = text.find("\n#", start + len(HEADING))
-        rest = text[end + 1 :] if end >= 0 else ""
-        text = text[:start] + "\n".join(lines) + "\n" + ("\n" + rest if rest else "")
-    else:
-        text = text.rstrip("\n") + "\n\n" + "\n".join(lines) + "\n"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -127,7 +108,9 @@ def main(argv: list[str] | None = None) -> int:
     for part, us in camera_breakdown("paper").items():
         lines.append(f"| {part} | {us:.1f} |")
     lines.append("")
-    write_section(args.out, lines)
+    begin, end = markers("bench_disturbances")
+    text = "\n".join([begin, *lines]).rstrip() + "\n" + end
+    write_section(args.out, "bench_disturbances", text)
     print(f"wrote its section of {args.out}")
     return 0
 

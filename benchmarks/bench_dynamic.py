@@ -24,14 +24,14 @@ import gymnasium as gym
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from _sections import markers, write_section  # noqa: E402
 from bench_step import lead_policy, steps_per_second  # noqa: E402
 
 import amr_gym  # noqa: E402,F401  (registers AMRTrack-v0)
-from amr_gym.bench.scoring import write_atomic  # noqa: E402
 
 #: The issue's target, as a ratio to CartPole-v1.
 TARGET = 0.1
-BEGIN, END = "<!-- bench_dynamic: begin -->", "<!-- bench_dynamic: end -->"
+BEGIN, END = markers("bench_dynamic")
 
 
 def rates(steps: int, repeats: int) -> dict[str, float]:
@@ -144,17 +144,6 @@ def section(r: dict[str, float], shares: list[tuple[str, float]], steps: int, re
     return "\n".join(lines)
 
 
-def write_section(path: Path, text: str) -> Path:
-    """Replace this script's section of ``path`` (or append it), keeping the rest."""
-    old = path.read_text(encoding="utf-8") if path.exists() else ""
-    if BEGIN in old and END in old:
-        head, rest = old.split(BEGIN, 1)
-        new = head + text + rest.split(END, 1)[1]
-    else:
-        new = old.rstrip("\n") + ("\n\n" if old else "") + text + "\n"
-    return write_atomic(path, new)
-
-
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark and the profile, print and write the section."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -164,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     text = section(rates(args.steps, args.repeats), profile(args.steps), args.steps, args.repeats)
     print(text)
-    print(f"wrote {write_section(args.out, text)}")
+    print(f"wrote {write_section(args.out, 'bench_dynamic', text)}")
     return 0
 
 

@@ -43,7 +43,10 @@ from amr_gym.baselines.batched import BatchLead
 from amr_gym.baselines.classical import LeadCompensator
 from amr_gym.bench.scoring import write_atomic
 
-START, END = "<!-- bench_vector: start -->", "<!-- bench_vector: end -->"
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _sections import markers, write_section  # noqa: E402
+
+START, END = markers("bench_vector")
 #: Tracks of the step-rate rows: ones on which the lead keeps the line for the timed
 #: steps, so that the env and the bare kernels do the same work (a robot that loses the
 #: line is reset by its scalar plant in Python, 0.1-0.3 ms each: an env whose robots fail
@@ -393,13 +396,7 @@ def main(argv: list[str] | None = None) -> int:
         trained = train_to_good_policy(args.run, not args.reuse_run, start)
     print("trained", trained, flush=True)
     section = report(args, rates, trainer, mem, evals, trained, (start, load()))
-    text = args.out.read_text(encoding="utf-8") if args.out.exists() else ""
-    if START in text and END in text:
-        head, rest = text.split(START, 1)
-        text = head + section + rest.split(END, 1)[1].lstrip("\n")
-    else:
-        text = text.rstrip("\n") + "\n\n" + section
-    write_atomic(args.out, text)
+    write_section(args.out, "bench_vector", section.rstrip("\n"))
     print(section)
     return 0
 
