@@ -382,7 +382,7 @@ def test_the_compiled_threshold_is_the_numpy_composition_thresholded():
     )
     cam = TrackCamera(track)
     cam.set_floor(params.draw(np.random.default_rng(2), track))
-    view = cam._floor
+    view = cam._floor_view()
     for s in (1.0, 9.0, 17.0):
         pose = track.reference.pose_at(s, 0.03, 0.1)
         base = TrackCamera(track).image(pose)[40:200, 60:260].copy()

@@ -316,6 +316,7 @@ class TrackCamera:
             self.footprint_radius,
         )
         self._floor = None  # a FloorView once a disturbed floor is set (set_floor)
+        self._floor_pending = None  # a floor set but not needed yet (see _floor_view)
 
     def set_floor(self, floor) -> None:
         """The floor's disturbances from now on (a
@@ -326,15 +327,23 @@ class TrackCamera:
         (:mod:`amr_gym.world.floor`); the fast centroid does not (polygon moments of the
         painted line only).
         """
-        if floor is None or floor.empty:
-            self._floor = None
-            return
-        self._floor = FloorView(self, floor, RASTER_SUPERSAMPLE, _RASTER_PAD, _BOTTOM_EDGE)
+        self._floor = None
+        self._floor_pending = None if floor is None or floor.empty else floor
+
+    def _floor_view(self):
+        """The :class:`~amr_gym.world.floor.FloorView` of the floor set, built on the first
+        frame that needs it (the fast centroid never does, so a floor costs it nothing).
+        """
+        if self._floor is None and self._floor_pending is not None:
+            self._floor = FloorView(
+                self, self._floor_pending, RASTER_SUPERSAMPLE, _RASTER_PAD, _BOTTOM_EDGE
+            )
+        return self._floor
 
     @property
     def floor(self):
         """The floor's disturbances in effect (None: the nominal floor)."""
-        return None if self._floor is None else self._floor.floor
+        return self._floor_pending
 
     def with_params(self, params: CameraParameters) -> TrackCamera:
         """The camera ``params`` on the same track, sharing this one's per-track work (the
@@ -450,10 +459,11 @@ class TrackCamera:
         if method == "fast":
             area, cu, cv = self._fast(pose, s, lateral)
         elif method == "raster":
-            if self._floor is None:
+            view = self._floor_view()
+            if view is None:
                 area, cu, cv = self._raster(pose, s, lateral)
             else:
-                area, cu, cv = self._floor.raster(pose, s, frame)
+                area, cu, cv = view.raster(pose, s, frame)
         elif method == "threshold":
             image = self.image(pose, frame=frame)
             _, binary = cv2.threshold(image, THRESHOLD_GRAY, 1, cv2.THRESH_BINARY)
@@ -549,6 +559,7 @@ class TrackCamera:
             poly = clip_half_plane(poly, *front)
             if len(poly) >= 3:
                 fill_polygon(gray, apply_homography(hom, poly) * scale, PAINT_GRAY, antialias=True)
-        if self._floor is not None:
-            return self._floor.image_overlay(gray, pose, hom, tuple(scale), frame)
+        view = self._floor_view()
+        if view is not None:
+            return view.image_overlay(gray, pose, hom, tuple(scale), frame)
         return gray
