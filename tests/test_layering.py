@@ -34,6 +34,7 @@ ALLOWED: dict[str, set[str]] = {
 #: Layers that import no gymnasium (STYLE: the parts without Gymnasium).
 PLAIN = ("paper", "world", "plants", "workflow.identification", "workflow.design")
 PLAIN += ("workflow.calibration", "bench.scoring")
+PLAIN += ("bench.stats", "bench.stats_report")
 
 
 def _module_name(path: Path) -> str:

@@ -5,6 +5,9 @@ and the leaderboard.
 - :mod:`~amr_gym.bench.evaluation`: one loop for every entry;
 - :mod:`~amr_gym.bench.protocol`: the train / validation / test split;
 - :mod:`~amr_gym.bench.leaderboard`: every entry through the protocol, and its reports.
+- :mod:`~amr_gym.bench.stats`: rliable's statistics over tracks and runs (score matrices,
+  normalisation, stratified bootstrap, probability of improvement, power);
+- :mod:`~amr_gym.bench.stats_report`: their Markdown report and figures (``summarise``).
 
 May import: :mod:`amr_gym.paper`, :mod:`amr_gym.world`, :mod:`amr_gym.plants`,
 :mod:`amr_gym.envs`, :mod:`amr_gym.baselines`.
