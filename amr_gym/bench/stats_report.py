@@ -109,12 +109,19 @@ def _mean(scores: np.ndarray) -> np.ndarray:
     return np.array([float(np.mean(scores))])
 
 
-def _estimate_rows(sm: ScoreMatrices, reps: int, seed: int) -> list[str]:
+def _estimates(sm: ScoreMatrices, reps: int, seed: int) -> dict[str, tuple]:
+    mats = {**sm.scores, "error, px": sm.error_px}
+    return {k: interval_estimates(m, reps=reps, seed=seed) for k, m in mats.items()}
+
+
+def _improvements(sm: ScoreMatrices, reps: int, seed: int) -> dict[str, tuple]:
+    return {s: improvement_probabilities(sm.scores[s], reps=reps, seed=seed) for s in SCORES}
+
+
+def _estimate_rows(sm: ScoreMatrices, est: dict[str, tuple]) -> list[str]:
     lines = ["| entry | score | metric | estimate | 95 % CI |", "|---|---|---|---|---|"]
-    blocks = [(s, sm.scores[s], METRICS, 3) for s in SCORES]
-    blocks.append(("error, px", sm.error_px, METRICS[:3], 1))
-    for score, mats, metric_names, digits in blocks:
-        point, ci = interval_estimates(mats, reps=reps, seed=seed)
+    for score, (point, ci) in est.items():
+        metric_names, digits = (METRICS, 3) if score in SCORES else (METRICS[:3], 1)
         for entry in sm.entries:
             for k, metric in enumerate(metric_names):
                 lo, hi = ci[entry][:, k]
@@ -125,13 +132,12 @@ def _estimate_rows(sm: ScoreMatrices, reps: int, seed: int) -> list[str]:
     return lines
 
 
-def _poi_rows(sm: ScoreMatrices, reps: int, seed: int) -> list[str]:
+def _poi_rows(poi: dict[str, tuple]) -> list[str]:
     lines = [
         "| X | Y | score | P(X > Y) | 95 % CI | resampled |",
         "|---|---|---|---|---|---|",
     ]
-    for score in SCORES:
-        point, ci, tasks = improvement_probabilities(sm.scores[score], reps=reps, seed=seed)
+    for score, (point, ci, tasks) in poi.items():
         for key, p in point.items():
             x, y = key.split(",")
             unit = "tasks and runs" if tasks[key] else "runs only"
@@ -170,7 +176,15 @@ def _power_rows(
     return lines
 
 
-def _figures(sm: ScoreMatrices, out_dir: Path, reps: int, seed: int) -> list[Path]:
+def _figures(
+    sm: ScoreMatrices,
+    out_dir: Path,
+    est: dict[str, tuple],
+    poi: dict[str, tuple],
+    classical: Sequence[str],
+    reps: int,
+    seed: int,
+) -> list[Path]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -179,7 +193,7 @@ def _figures(sm: ScoreMatrices, out_dir: Path, reps: int, seed: int) -> list[Pat
 
     files = []
     for score in SCORES:
-        point, ci = interval_estimates(sm.scores[score], reps=reps, seed=seed)
+        point, ci = est[score]
         fig, _ = plot_utils.plot_interval_estimates(
             point, ci, metric_names=list(METRICS), algorithms=list(sm.entries),
             xlabel=f"{score} score",
@@ -198,11 +212,13 @@ def _figures(sm: ScoreMatrices, out_dir: Path, reps: int, seed: int) -> list[Pat
         ax.legend([*sm.entries], fontsize=8)
     files.append(_save(fig, out_dir / "profiles.png"))
     plt.close(fig)
-    point, ci, _ = improvement_probabilities(sm.scores["tracking"], reps=reps, seed=seed)
+    point, ci, _ = poi["tracking"]
+    keys = [k for k in point if k.split(",")[0] not in classical and k.split(",")[1] in classical]
+    point = {k: point[k] for k in keys or point}  # learned over classical, if any
     fig = plt.figure(figsize=(5, 0.35 * len(point) + 1))
     plot_utils.plot_probability_of_improvement(
         {k: np.array([v]) for k, v in point.items()},
-        {k: v.reshape(2, 1) for k, v in ci.items()}, ax=fig.gca(),
+        {k: ci[k].reshape(2, 1) for k in point}, ax=fig.gca(),
         xlabel="P(X > Y), tracking score",
     )  # fmt: skip
     files.append(_save(fig, out_dir / "improvement_tracking.png"))
@@ -251,7 +267,8 @@ def summarise(
         classical=classical,
     )  # fmt: skip
     out_dir = Path(out_dir)
-    figures = _figures(sm, out_dir, reps, seed)
+    est, poi = _estimates(sm, reps, seed), _improvements(sm, reps, seed)
+    figures = _figures(sm, out_dir, est, poi, classical, reps, seed)
     shapes = ", ".join(f"{e} {len(r)} x {len(sm.tasks)}" for e, r in sm.runs.items())
     norm = (
         f"0 = {reference}, 1 = best of {', '.join(c for c in classical if c in sm.runs)} per track"
@@ -273,14 +290,14 @@ def summarise(
         "",
         "## Aggregate scores",
         "",
-        *_estimate_rows(sm, reps, seed),
+        *_estimate_rows(sm, est),
         "",
         "## Probability of improvement",
         "",
         "P(X > Y): the probability that X scores higher than Y on a random track, averaged "
         "over tracks (a tie counts one half).",
         "",
-        *_poi_rows(sm, reps, seed),
+        *_poi_rows(poi),
         "",
         "## How many tracks and seeds",
         "",
