@@ -196,7 +196,7 @@ def _figures(
         point, ci = est[score]
         fig, _ = plot_utils.plot_interval_estimates(
             point, ci, metric_names=list(METRICS), algorithms=list(sm.entries),
-            xlabel=f"{score} score",
+            xlabel=f"{score} score", xlabel_y_coordinate=-0.35,
         )  # fmt: skip
         files.append(_save(fig, out_dir / f"intervals_{score}.png"))
         plt.close(fig)
@@ -209,7 +209,7 @@ def _figures(
             prof, taus, performance_profile_cis=prof_ci, ax=ax,
             xlabel=rf"{score} score ($\tau$)", ylabel=r"fraction of runs x tracks $> \tau$",
         )  # fmt: skip
-        ax.legend([*sm.entries], fontsize=8)
+        ax.legend(ax.get_lines()[: len(sm.entries)], list(sm.entries), fontsize=8)
     files.append(_save(fig, out_dir / "profiles.png"))
     plt.close(fig)
     point, ci, _ = poi["tracking"]
