@@ -266,6 +266,7 @@ class KinematicRobot:
         self._time = 0.0
         self._motors_ideal, self._frames_ideal = world.motors_ideal, world.frames_ideal
         self._level0, self._sag = world.battery_start, world.battery_sag_per_min
+        self._motor_gain = robot.motor_gain
         self._gain_r = 1.0 + 0.5 * world.asymmetry
         self._gain_l = 1.0 - 0.5 * world.asymmetry
         self._drop = world.frame_drop
@@ -281,9 +282,14 @@ class KinematicRobot:
         (:meth:`World.battery_level`, the same arithmetic) and motor asymmetry.
         """
         level = max(self._level0 - self._sag * self._time / 60.0, 0.0)
-        robot = self.robot
-        right = wheel_speed_target(level * (paper.V_NOMINAL + dv), robot) * self._gain_r
-        left = wheel_speed_target(level * (paper.V_NOMINAL - dv), robot) * self._gain_l
+        # wheel_speed_target, inlined (the same operations): this runs every step.
+        v_max, dead_zone, gain = paper.V_MAX, self.robot.dead_zone, self._motor_gain
+        v = min(max(level * (paper.V_NOMINAL + dv), -v_max), v_max)
+        excess = abs(v) - dead_zone
+        right = (0.0 if excess <= 0.0 else math.copysign(excess * gain, v)) * self._gain_r
+        v = min(max(level * (paper.V_NOMINAL - dv), -v_max), v_max)
+        excess = abs(v) - dead_zone
+        left = (0.0 if excess <= 0.0 else math.copysign(excess * gain, v)) * self._gain_l
         return right, left
 
     def _step_world(self, dv: float) -> None:
