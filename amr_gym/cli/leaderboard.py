@@ -58,9 +58,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _ppo_seed_section() -> list[str]:
-    from amr_gym.baselines.ppo import SHIPPED_MODEL
+    """The shipped PPO's training seeds (``results/ppo/seeds.md`` of the checkout, written
+    by ``python -m amr_gym.train.seeds``), where there is one.
+    """
+    import amr_gym
 
-    path = SHIPPED_MODEL.parent / "seeds.md"
+    path = Path(amr_gym.__file__).resolve().parents[1] / "results" / "ppo" / "seeds.md"
     return [path.read_text(encoding="utf-8")] if path.exists() else []
 
 

@@ -33,7 +33,7 @@ from amr_gym.bench.protocol import default_protocol
 from amr_gym.train.ppo import DEFAULT_CONFIG
 from amr_gym.utils import atomic
 
-RESULTS = Path(__file__).resolve().parent.parent / "results" / "ppo"
+RESULTS = Path(__file__).resolve().parents[2] / "results" / "ppo"  # the checkout's results/ppo
 
 SEED_COLUMNS = (
     "seed",
