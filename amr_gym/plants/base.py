@@ -18,6 +18,8 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from amr_gym import paper
+from amr_gym.utils.checks import is_int as _is_int
+from amr_gym.utils.checks import is_real as _is_real
 from amr_gym.world.geometry import LocalCoordinates, Pose
 from amr_gym.world.track import Track
 
@@ -31,18 +33,6 @@ _ROBOT_BOUNDS = (
     ("metres_per_pixel", 1.0, "m"),
     ("motor_time_constant", 10.0, "s"),
 )
-
-
-def _is_real(value) -> bool:
-    """A Python or numpy int or float, not a bool."""
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
-        value, (bool, np.bool_)
-    )
-
-
-def _is_int(value) -> bool:
-    """A Python or numpy integer, not a bool."""
-    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
 
 
 @dataclass(frozen=True)

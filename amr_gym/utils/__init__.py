@@ -1,4 +1,5 @@
-"""Small helpers every layer may use (atomic files and result sets).
+"""Small helpers every layer may use: atomic files and result sets (:mod:`atomic`), the
+parameter dataclasses' type checks (:mod:`checks`).
 
-May import: nothing of amr_gym (the standard library only; numpy and matplotlib lazily).
+May import: nothing of amr_gym (the standard library and numpy; matplotlib lazily).
 """

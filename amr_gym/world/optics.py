@@ -13,6 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from amr_gym import paper
+from amr_gym.utils.checks import is_int as _is_int
+from amr_gym.utils.checks import is_real as _is_real
 
 #: Depth along the optical axis below which floor points are cut off before projecting,
 #: metres (every point of the image lies much farther; this only keeps the maths finite).
@@ -28,18 +30,6 @@ _CAMERA_BOUNDS = (
     ("mount_x", -1.0, 1.0, "m"),
     ("focal_px", 1.0, 1e5, "px"),
 )
-
-
-def _is_real(value) -> bool:
-    """A Python or numpy int or float, not a bool."""
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
-        value, (bool, np.bool_)
-    )
-
-
-def _is_int(value) -> bool:
-    """A Python or numpy integer, not a bool."""
-    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
 
 
 @dataclass(frozen=True)
