@@ -224,14 +224,15 @@ def test_same_seed_same_training(tmp_path):
 
 @pytest.mark.slow
 def test_default_config_learns_to_beat_lead(tmp_path, request):
-    # The real learning check (a few minutes): the shipped config, half its budget.
+    # The real learning check (about a minute): the default config, 300k of its 1M steps
+    # (every seed tried had 100 % validation laps by then).
     if "slow" not in (request.config.getoption("markexpr") or ""):
         pytest.skip("a few minutes of training: run with -m slow")
     from amr_gym.baselines import LeadCompensator
     from amr_gym.bench.protocol import VALIDATION_TRACKS
 
     config = train_ppo.load_config()
-    config["total_timesteps"] = 150_000
+    config["total_timesteps"] = 300_000
     train_ppo.train(config, tmp_path, progress_bar=False)
     policy = PPOPolicy(tmp_path / "best_model.zip")
     kwargs = {"plant": tiny_protocol().plant, **CONDITIONS}

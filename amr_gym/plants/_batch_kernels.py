@@ -53,6 +53,7 @@ from amr_gym.world._kernels import (
     _wrap_angle,
     _wrap_s,
     line_centroid,
+    njit,
     polyline_project,
     polyline_sample,
 )
@@ -68,7 +69,7 @@ IS_LINE, IY, IDY, IX, IPY, ITHETA, IS, ILAT, IHE = range(9)
 LTIME, LS, LPROGRESS, LSTART = range(4)
 
 
-@numba.njit(cache=True)
+@njit
 def wheel_speed_target(voltage: float, v_max: float, dead_zone: float, gain: float) -> float:
     """:func:`amr_gym.plants.kinematic.wheel_speed_target`."""
     v = _py_min(_py_max(voltage, -v_max), v_max)
@@ -78,7 +79,7 @@ def wheel_speed_target(voltage: float, v_max: float, dead_zone: float, gain: flo
     return math.copysign(excess * gain, v)
 
 
-@numba.njit(cache=True)
+@njit
 def lap_update(
     i: int,
     s: float,
@@ -108,7 +109,7 @@ def lap_update(
     return d
 
 
-@numba.njit(parallel=True, cache=True)
+@njit(parallel=True)
 def kinematic_step(
     active, dv, track_id,
     vertices, segments, vertex_off, segment_off, closed, length, lap_length,
@@ -169,7 +170,7 @@ def kinematic_step(
         )
 
 
-@numba.njit(parallel=True, cache=True)
+@njit(parallel=True)
 def identified_step(
     active, dv, track_id,
     vertices, segments, vertex_off, segment_off, closed, length, lap_length,
@@ -217,7 +218,7 @@ def identified_step(
         )
 
 
-@numba.njit(cache=True)
+@njit
 def reward_terms(
     active, advance, centroid, dv, visible, constants, two, terms, reward
 ):  # fmt: skip

@@ -24,6 +24,7 @@ This module imports no gymnasium.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import control as ct
@@ -212,8 +213,15 @@ class Margins:
 
 
 def margins(loop: ct.TransferFunction) -> Margins:
-    """Every gain and phase margin of ``loop`` (``control.stability_margins``)."""
-    gm, pm, _, wpc, wgc, _ = ct.stability_margins(loop, returnall=True)
+    """Every gain and phase margin of ``loop`` (``control.stability_margins``).
+
+    python-control says when it computes them from the frequency response instead of the
+    polynomial (a badly conditioned model, e.g. one identified on the dynamic plant);
+    that is its method, not a problem of the result, so the note is not passed on.
+    """
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", "stability_margins: Falling back", UserWarning)
+        gm, pm, _, wpc, wgc, _ = ct.stability_margins(loop, returnall=True)
     gm = np.atleast_1d(np.asarray(gm, dtype=float))
     with np.errstate(divide="ignore"):
         gm_db = 20.0 * np.log10(gm)

@@ -192,14 +192,13 @@ def solve_member(values: np.ndarray) -> dict | None:
         motor_time_constant=drawn["motor_time_constant"],
         latency_frames=latency,
     )
-    camera = replace(
-        CameraParameters(),
-        height=drawn["height"],
-        mount_x=drawn["mount_x"],
-        focal_px=drawn["focal_px"],
-        tilt=0.5 * math.pi - 0.02,
-    )
-    try:
+    try:  # the tilt is solved below; the start only has to be a camera that can exist
+        camera = replace(
+            CameraParameters(),
+            height=drawn["height"],
+            mount_x=drawn["mount_x"],
+            focal_px=drawn["focal_px"],
+        )
         speed, camera = cal.solve_speed_and_tilt(fit, robot, camera)
     except ValueError:
         return None

@@ -72,8 +72,12 @@ def identification_numbers(plant: str, seed: int = 0) -> dict:
         mag, ph = identification.frequency_mismatch(
             res.g_ol, reference, CROSSOVER_BAND, res.delay_s
         )
-        lead_loop = design.paper_lead_z() * res.hg_ol
-        m = design.margins(lead_loop)
+        try:  # a model far from the paper's (the dynamic plant's) can defeat the design
+            m = design.margins(design.paper_lead_z() * res.hg_ol)
+            redesign = _design_on(res.g_ol)
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            out[label] = {"completed": True, "samples": int(data.r.size), "error": str(exc)}
+            continue
         out[label] = {
             "completed": True,
             "samples": int(data.r.size),
@@ -93,7 +97,7 @@ def identification_numbers(plant: str, seed: int = 0) -> dict:
             "max_phase_err_deg": float(np.max(np.abs(ph))),
             "lead_pm_deg": m.pm_deg,
             "lead_upper_gm_db": m.upper_gm_db,
-            **_design_on(res.g_ol),
+            **redesign,
         }
     return {"numbers": out, "results": results}
 

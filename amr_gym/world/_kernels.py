@@ -49,9 +49,9 @@ SEGMENT_X, SEGMENT_Y, SEGMENT_DX, SEGMENT_DY, SEGMENT_LENGTH = 0, 1, 2, 3, 4
 _TWO_PI = 2.0 * math.pi
 
 
-def njit(func):
-    """``numba.njit(cache=True)(func)``, or ``numba.njit(func)`` where numba can cache
-    nowhere.
+def njit(func=None, **options):
+    """``numba.njit(cache=True, **options)(func)``, or without ``cache`` where numba can
+    cache nowhere; ``@njit`` or ``@njit(parallel=True)``.
 
     numba looks for a cache directory when the function is decorated: ``NUMBA_CACHE_DIR``,
     then ``__pycache__`` beside the module, then the user's cache directory, each tried by
@@ -59,12 +59,14 @@ def njit(func):
     ...: no locator available ...")``. That is a read-only install, not a reason to fail:
     the kernel is then compiled in each process (about 2 s for all of them).
     """
+    if func is None:
+        return lambda f: njit(f, **options)
     try:
-        return numba.njit(cache=True)(func)
+        return numba.njit(cache=True, **options)(func)
     except RuntimeError as exc:
         if "no locator available" not in str(exc):
             raise
-        return numba.njit(func)
+        return numba.njit(**options)(func)
 
 
 # ----------------------------------------------------------------------------------------

@@ -32,9 +32,9 @@ from __future__ import annotations
 import math
 
 import cv2
-import numba
 import numpy as np
 
+from amr_gym.world._kernels import njit
 from amr_gym.world.disturbances import MIN_ILLUMINATION, FloorDisturbances
 from amr_gym.world.painted import FLOOR_GRAY, PAINT_GRAY, THRESHOLD_GRAY, SampledLine
 from amr_gym.world.polygons import (
@@ -378,7 +378,7 @@ def _light_bounds(light: tuple[float, ...], h: int, w: int) -> tuple[float, floa
     return min(values), max(max(values), MIN_ILLUMINATION)  # as clamped
 
 
-@numba.njit(cache=True)
+@njit
 def _threshold_moments(
     base, gains, light, dimmest, brightest, noise, ny, nx, mask, threshold, noise_max
 ) -> tuple[float, float, float]:
@@ -422,7 +422,7 @@ def _threshold_moments(
     return m00, m10, m01
 
 
-@numba.njit(cache=True)
+@njit
 def _row_light(a, b, c, d, e, f, v) -> tuple[float, float]:
     """The light along image row ``v``, ``alpha u + beta``: exact for a camera without
     roll (``d = 0``, the depth constant along a row); with ``d != 0`` the light is not
