@@ -6,10 +6,7 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import pickle
-import subprocess
-import sys
 import warnings
 from dataclasses import astuple
 
@@ -203,17 +200,8 @@ for preset in ("randomized", "shifted"):
 """
 
 
-def test_same_seed_same_world_and_rollout_in_any_process():
-    outputs = set()
-    for hash_seed in ("1", "77"):
-        out = subprocess.run(
-            [sys.executable, "-c", _ROLLOUT],
-            env={**os.environ, "PYTHONHASHSEED": hash_seed},
-            capture_output=True,
-            text=True,
-            check=True,
-        )
-        outputs.add(out.stdout.strip())
+def test_same_seed_same_world_and_rollout_in_any_process(outputs_across_processes):
+    outputs = outputs_across_processes(_ROLLOUT, hash_seeds=("1", "77"))
     assert len(outputs) == 1
     lines = next(iter(outputs)).splitlines()
     assert [line.split()[0] for line in lines] == ["randomized", "shifted"]

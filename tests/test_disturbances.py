@@ -10,9 +10,6 @@ arithmetic ``220 (1 - darkness) > 128``.
 
 import json
 import math
-import os
-import subprocess
-import sys
 import zlib
 
 import gymnasium as gym
@@ -297,14 +294,8 @@ print(digest.hexdigest())
 """
 
 
-def test_same_seed_same_world_and_images_in_any_process():
-    digests = set()
-    for hash_seed in ("1", "2"):
-        env = {**os.environ, "PYTHONHASHSEED": hash_seed}
-        out = subprocess.run(
-            [sys.executable, "-c", _ROLLOUT], env=env, capture_output=True, text=True, check=True
-        )
-        digests.add(out.stdout.strip())
+def test_same_seed_same_world_and_images_in_any_process(outputs_across_processes):
+    digests = outputs_across_processes(_ROLLOUT)
     assert len(digests) == 1 and len(next(iter(digests))) == 64
 
 

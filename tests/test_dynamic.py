@@ -5,10 +5,7 @@ the env's usual contracts (checkers, determinism, pickling).
 
 import copy
 import math
-import os
 import pickle
-import subprocess
-import sys
 import warnings
 
 import gymnasium as gym
@@ -245,14 +242,8 @@ print(digest.hexdigest())
 """
 
 
-def test_same_seed_same_trajectory_in_any_process():
-    digests = set()
-    for hash_seed in ("1", "2"):
-        env = {**os.environ, "PYTHONHASHSEED": hash_seed}
-        out = subprocess.run(
-            [sys.executable, "-c", _ROLLOUT], env=env, capture_output=True, text=True, check=True
-        )
-        digests.add(out.stdout.strip())
+def test_same_seed_same_trajectory_in_any_process(outputs_across_processes):
+    digests = outputs_across_processes(_ROLLOUT)
     assert len(digests) == 1 and len(next(iter(digests))) == 64
 
 

@@ -67,6 +67,7 @@ import numpy as np
 from scipy.linalg import solve_discrete_are
 
 from amr_gym import paper
+from amr_gym.baselines.pid import gain_interval
 from amr_gym.plants.identified import identified_state_space
 from amr_gym.plants.linearisation import LinearModel, kinematic_model
 
@@ -212,21 +213,12 @@ def loop_margins(design: LQGDesign, model: LinearModel | None = None) -> dict[st
     def stable(k: float) -> bool:
         return bool(np.max(np.abs(control.poles(control.feedback(k * loop)))) < 1.0)
 
-    gains = np.logspace(-2.0, 2.0, 921)
-    i = int(np.argmin(np.abs(gains - 1.0)))
-    if not stable(gains[i]):
-        raise ValueError("the nominal loop (gain 1) is unstable")
-    lo = i
-    while lo > 0 and stable(gains[lo - 1]):
-        lo -= 1
-    hi = i
-    while hi < gains.size - 1 and stable(gains[hi + 1]):
-        hi += 1
+    low, high = gain_interval(stable, np.logspace(-2.0, 2.0, 921))
     return {
         "phase_margin_deg": float(pm),
         "crossover_rad_s": float(wc),
-        "gain_low": float(gains[lo]),
-        "gain_high": float(gains[hi]),
+        "gain_low": low,
+        "gain_high": high,
     }
 
 

@@ -44,7 +44,7 @@ This module imports no gymnasium.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -147,12 +147,22 @@ def stable_gain_range(
     b, a = plant_polynomials(ts)
     den_loop = np.polymul(den, a)
     num_loop = np.polymul(num, b)
-    gains = np.logspace(-2.0, 2.0, 1841)
 
     def stable(k: float) -> bool:
         char = np.polyadd(den_loop, k * num_loop)
         return bool(np.max(np.abs(np.roots(char))) < 1.0)
 
+    return gain_interval(stable, np.logspace(-2.0, 2.0, 1841))
+
+
+def gain_interval(stable: Callable[[float], bool], gains: np.ndarray) -> tuple[float, float]:
+    """The interval of ``gains`` (ascending) around 1 on which ``stable(k)`` holds,
+    scanned outwards from the grid point nearest 1; an end of the grid where no limit is
+    found.
+
+    Raises:
+        ValueError: the nominal loop (the point nearest 1) is unstable.
+    """
     i = int(np.argmin(np.abs(gains - 1.0)))
     if not stable(gains[i]):
         raise ValueError("the nominal loop (k = 1) is unstable")

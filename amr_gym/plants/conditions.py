@@ -56,10 +56,8 @@ import numpy as np
 from amr_gym.plants.base import RobotParameters
 from amr_gym.plants.ensemble import load_ensemble
 from amr_gym.world.camera import CameraParameters
+from amr_gym.world.disturbances import DISTURBANCE_PRESETS  # the names a condition may use
 
-#: Image disturbance presets a condition may name (``amr_gym.world.disturbances``; the env
-#: passes the name on).
-DISTURBANCE_PRESETS: tuple[str, ...] = ("none", "mild", "paper", "strong")
 #: Where a condition's robot comes from.
 ROBOT_SOURCES: tuple[str, ...] = ("nominal", "ensemble")
 #: Largest probability of a late or a dropped frame.
