@@ -296,23 +296,32 @@ def test_the_stated_conflict_g_ol_asks_for_an_unphysical_resistance():
     assert physical.quality.crossover_deg > free.quality.crossover_deg + 10
 
 
-def test_fast_path_is_the_public_path_bit_for_bit(monkeypatch):
-    """The sub-step loop on Chipmunk's accessors gives exactly the public API's results."""
+@pytest.mark.parametrize("patched", [False, True], ids=["dry", "patch"])
+def test_fast_path_is_the_public_path_bit_for_bit(monkeypatch, patched):
+    """The sub-step loop on Chipmunk's accessors gives exactly the public API's results,
+    with a friction patch under the robot's path too.
+    """
     import amr_gym.plants.dynamic as dynamic
+    from amr_gym.world.friction import FrictionPatch
 
     def run():
         drive = RigidBodyDrive()
+        if patched:
+            drive.friction_patches = (FrictionPatch(1.5, 0.0, 0.3, 2.0, 1.0, 0.05),)
         drive.reset(Pose(0.0, 0.0, 0.0))
         out = []
         for k in range(60):
             drive.step(0.8 * math.sin(0.3 * k))
             pose = drive.pose
             out.append((pose.x, pose.y, pose.theta, drive.turn_rate, *drive.rim_speeds))
+            out[-1] += (*drive.grip_scales, drive.lateral_speed)
         return out
 
     fast = run()
     monkeypatch.setattr(dynamic, "FAST_PATH", False)
     assert run() == fast
+    on_patch = [row for row in fast if row[6] < 1.0]
+    assert bool(on_patch) == patched and all(abs(row[-1]) < 1e-6 for row in fast) != patched
 
 
 def test_leaderboard_cli_runs_on_the_dynamic_plant(tmp_path):
@@ -329,6 +338,7 @@ def test_leaderboard_cli_runs_on_the_dynamic_plant(tmp_path):
 
 @pytest.mark.parametrize("conditions", ["randomized", "shifted"])
 def test_conditions_are_refused_not_silently_kinematic(conditions):
-    # The kinematic plant's worlds would replace the rigid body by the unicycle.
-    with pytest.raises(ValueError, match="plant='dynamic' takes no conditions"):
+    # The kinematic plant's worlds would replace the rigid body by the unicycle; the
+    # dynamic plant takes friction patches and noise only (tests/test_dynamic_slip.py).
+    with pytest.raises(ValueError, match="plant='dynamic' does not apply these conditions: robot"):
         gym.make("AMRTrack-v0", plant="dynamic", conditions=conditions)

@@ -15,6 +15,7 @@ from amr_gym.envs import _validation as check
 from amr_gym.plants import PLANTS as _PLANT_SPECS
 from amr_gym.plants import RobotParameters, make_plant, plant_spec
 from amr_gym.plants.conditions import Conditions, World, check_plant, resolve_conditions
+from amr_gym.plants.drivetrain import DynamicParameters
 from amr_gym.plants.kinematic import DEFAULT_SUBSTEPS
 from amr_gym.world.camera import METHODS, CameraParameters
 from amr_gym.world.disturbances import DisturbanceParameters, resolve_disturbances
@@ -150,6 +151,8 @@ class AMRTrackEnv(gym.Env):
 
     | ``conditions``         | ``"nominal"``   | a preset, ``Conditions`` or ``World`` (below)|
     | ``disturbances``       | ``None``        | floor disturbances: a preset name or params  |
+    | ``dynamics``           | ``None``        | ``DynamicParameters`` or a dict of its       |
+    |                        |                 | fields (``plant="dynamic"`` only)            |
     ``None`` for the last three means the plant's default; a plant without a camera
     (``"identified"``) refuses them. ``laps > 1`` needs a closed track. Integers may be
     Python or numpy integers, never ``bool``. ``camera.width_px`` must be the paper's 320:
@@ -170,6 +173,15 @@ class AMRTrackEnv(gym.Env):
     ``"strong"``) is drawn into the floor from the world's ``disturbance_seed``: the image
     observation, the raster and threshold centroids and ``render()`` see it; the fast
     centroid does not (then only ``obs_mode="image"`` and ``render()`` show them).
+    The dynamic plant applies friction patches (``Conditions(friction_patches=...)``, a
+    ``World``'s ``friction_patches``, the preset ``"slippery"``: floor regions where the
+    tyres grip less, :mod:`amr_gym.world.friction`) and the noise, and refuses every other
+    effect; the kinematic and identified plants, which have no tyre friction, refuse
+    friction patches.
+
+    ``dynamics`` (``plant="dynamic"``, opt-in): the rigid-body robot's physical parameters
+    (:class:`~amr_gym.plants.drivetrain.DynamicParameters`: mass, inertia, motors,
+    friction...); None is its defaults.
 
     ``disturbances`` (kinematic, opt-in): ``None`` (the nominal floor), a name of
     :data:`~amr_gym.world.disturbances.DISTURBANCE_PRESETS` (``"none"``, ``"mild"``,
@@ -196,7 +208,8 @@ class AMRTrackEnv(gym.Env):
       Opt-in, same version (the default rollouts are unchanged bit for bit): the
       ``conditions`` keyword (robots of the calibration ensemble, motor asymmetry,
       battery sag, latency jitter, dropped frames, noise), the ``disturbances`` keyword
-      (shadows, floor flaws, worn paint, light, pixel noise), ``plant="dynamic"``; and
+      (shadows, floor flaws, worn paint, light, pixel noise), ``plant="dynamic"`` with
+      its ``dynamics`` keyword and friction patches (``conditions="slippery"``); and
       stricter inputs (actions and arguments that are not what the spaces and tables
       say raise; stepping a finished or closed env raises ``ResetNeeded`` /
       ``ClosedEnvironmentError``).
@@ -219,6 +232,7 @@ class AMRTrackEnv(gym.Env):
         physics_substeps: int | None = None,
         conditions: str | Conditions | World = "nominal",
         disturbances: str | DisturbanceParameters | None = None,
+        dynamics: DynamicParameters | dict | None = None,
     ) -> None:
         spec = plant_spec(plant)
         self.conditions = resolve_conditions(conditions)
@@ -227,7 +241,6 @@ class AMRTrackEnv(gym.Env):
                 f"plant={plant!r} takes no conditions yet (its robot is its own parameter "
                 "set, not RobotParameters): use conditions='nominal', or plant='kinematic'"
             )
-        check_plant(self.conditions, spec.camera)
         if (
             isinstance(self.conditions, Conditions)
             and self.conditions.robots == "ensemble"
@@ -244,6 +257,13 @@ class AMRTrackEnv(gym.Env):
         if obs_mode == "image" and not spec.camera:
             raise ValueError(f"obs_mode='image' needs a plant with a camera, got plant={plant!r}")
         options = _plant_options(spec, camera, centroid_method, physics_substeps)
+        if dynamics is not None:
+            if plant != "dynamic":
+                raise ValueError(
+                    "dynamics= sets the dynamic plant's DynamicParameters: it needs "
+                    f"plant='dynamic', got plant={plant!r}"
+                )
+            options["params"] = check.parameters("dynamics", dynamics, DynamicParameters)
         #: The camera the conditions perturb (None: the plant's default).
         self._camera_params = options.get("camera")
         if isinstance(track, str):
@@ -270,6 +290,15 @@ class AMRTrackEnv(gym.Env):
         self.measurement_noise_px = float(measurement_noise_px)
         self._noise_px = self.measurement_noise_px
         self.robot = check.parameters("robot", robot, RobotParameters) or RobotParameters()
+        check_plant(
+            self.conditions,
+            spec.camera,
+            spec.effects,
+            plant=plant,
+            robot=self.robot,
+            camera_params=self._camera_params or CameraParameters(),
+            track=track,
+        )
         self.render_mode = render_mode
         self.obs_mode = obs_mode
 
@@ -378,7 +407,9 @@ class AMRTrackEnv(gym.Env):
             return None
         world = self.conditions
         if isinstance(world, Conditions):
-            world = world.draw(self.np_random.spawn(1)[0], self.robot, self._camera_params)
+            world = world.draw(
+                self.np_random.spawn(1)[0], self.robot, self._camera_params, self.track
+            )
         self._noise_px = math.hypot(self.measurement_noise_px, world.measurement_noise_px)
         self._normals: list[float] = []
         self._nominal_step_length = world.robot.nominal_speed * paper.TS

@@ -38,6 +38,10 @@ class PlantSpec:
         conditions: whether it takes the worlds of ``conditions=``
             (:mod:`amr_gym.plants.conditions`) at reset; a plant that does not raises
             for any conditions but ``"nominal"``.
+        effects: the condition effects it applies (names of
+            :data:`amr_gym.plants.conditions.EFFECTS`), if it declares them; None: every
+            effect but ``friction_patches`` with a camera, the robot and the noise without
+            (:func:`amr_gym.plants.conditions.check_plant`).
     """
 
     name: str
@@ -45,6 +49,7 @@ class PlantSpec:
     camera: bool
     summary: str
     conditions: bool = True
+    effects: tuple[str, ...] | None = None
 
     def load(self) -> type:
         """The plant class."""
@@ -73,7 +78,7 @@ PLANTS: dict[str, PlantSpec] = {
             "amr_gym.plants.dynamic:DynamicRobot",
             camera=True,
             summary="rigid body in pymunk: DC motors, Coulomb friction, tyres that slip",
-            conditions=False,
+            effects=("measurement_noise_px", "friction_patches"),
         ),
     )
 }

@@ -11,13 +11,17 @@ Presets (:data:`PRESETS`):
   dropped frames, stronger measurement noise, and the ``"paper"`` image disturbances;
 - ``"shifted"``: beyond it: an ensemble robot with its speed, motor lag, wheel base and
   latency pushed out by the stated factors (its linearisation no longer fits ``G_ol``),
-  larger asymmetry, sag, jitter, drops and noise, and ``"strong"`` disturbances.
+  larger asymmetry, sag, jitter, drops and noise, and ``"strong"`` disturbances;
+- ``"slippery"`` (dynamic plant only): one friction patch on a curve of the track, its
+  friction 3-8 % of the floor's (ice, oil on a polished floor: the least that makes the
+  dynamic robot skid on ``competition``; results/dynamic/README.md).
 
 Or a :class:`Conditions` of one's own (validated at construction), or a fixed
 :class:`World` (the same world every episode: :func:`world_from_info` recreates the one
 an episode drew).
 
-Effects (all in the kinematic plant, :class:`amr_gym.plants.kinematic.KinematicRobot`):
+Effects (all but the last in the kinematic plant,
+:class:`~amr_gym.plants.kinematic.KinematicRobot`):
 
 - motor asymmetry ``a``: the right motor's gain times ``1 + a/2``, the left's ``1 - a/2``
   (two motors of one model differ by a few percent);
@@ -30,12 +34,17 @@ Effects (all in the kinematic plant, :class:`amr_gym.plants.kinematic.KinematicR
   the newest frame that arrived;
 - measurement noise: Gaussian on the centroid, combined with the env's
   ``measurement_noise_px`` as ``hypot(env, world)`` and drawn, as that one is, from the
-  env's ``np_random``.
+  env's ``np_random``;
+- friction patches (:mod:`amr_gym.world.friction`; the dynamic plant only, the one with
+  tyre friction): floor rectangles where the tyres' friction coefficient is scaled by
+  ``mu_scale``; fixed, or drawn along the track (:class:`FrictionPatchRanges`) after
+  every other number of the world, so that conditions without patches draw what they drew.
 
 The identified plant takes the drawn robot (its curvature voltage
 ``kappa b (V_nominal - dead_zone) / 2``, speed and pixel scale) and the noise; it has no
 motors or frames, so conditions with asymmetry, sag, jitter, drops or disturbances raise
-there (:func:`check_plant`).
+there (:func:`check_plant`). The dynamic plant applies friction patches and noise only
+(its robot is its own parameter set); the kinematic and identified plants refuse patches.
 
 Draws: at every reset the env spawns a child generator of its ``np_random``
 (``Generator.spawn``, which leaves the parent's stream untouched: the start offset and
@@ -57,6 +66,7 @@ from amr_gym.plants.base import RobotParameters
 from amr_gym.plants.ensemble import load_ensemble
 from amr_gym.world.camera import CameraParameters
 from amr_gym.world.disturbances import DISTURBANCE_PRESETS  # the names a condition may use
+from amr_gym.world.friction import FrictionPatch, FrictionPatchRanges
 
 #: Where a condition's robot comes from.
 ROBOT_SOURCES: tuple[str, ...] = ("nominal", "ensemble")
@@ -82,6 +92,9 @@ class World:
         disturbances: an image disturbance preset, or None.
         seed: seed of the episode's frame jitter and drops.
         disturbance_seed: seed of the image disturbances.
+        friction_patches: floor patches where the tyres grip less
+            (:class:`~amr_gym.world.friction.FrictionPatch`; only the dynamic plant has
+            tyre friction).
     """
 
     robot: RobotParameters
@@ -96,6 +109,7 @@ class World:
     disturbances: str | None = None
     seed: int = 0
     disturbance_seed: int = 0
+    friction_patches: tuple[FrictionPatch, ...] = ()
 
     def __post_init__(self) -> None:
         if not isinstance(self.robot, RobotParameters):
@@ -115,6 +129,7 @@ class World:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
                 raise ValueError(f"{name} must be an integer >= 0, got {value!r}")
+        _check_patches(self.friction_patches)
 
     @property
     def frames_ideal(self) -> bool:
@@ -152,6 +167,11 @@ def world_from_info(info: dict) -> World:
     data["robot"] = RobotParameters(**data["robot"])
     if data.get("camera") is not None:
         data["camera"] = CameraParameters(**data["camera"])
+    if "friction_patches" in data:
+        patches = data["friction_patches"]
+        if not isinstance(patches, (list, tuple)) or not all(isinstance(p, dict) for p in patches):
+            raise ValueError(f"friction_patches must be a list of dicts, got {patches!r}")
+        data["friction_patches"] = tuple(FrictionPatch(**p) for p in patches)
     names = {f.name for f in fields(World)}
     unknown = set(data) - names
     if unknown:
@@ -179,6 +199,10 @@ class Conditions:
         frame_drop: probability that a frame is lost.
         measurement_noise_px: std of the centroid noise, pixels.
         disturbances: an image disturbance preset (:data:`DISTURBANCE_PRESETS`) or None.
+        friction_patches: None, fixed patches (a tuple of
+            :class:`~amr_gym.world.friction.FrictionPatch`, the same every episode) or a
+            :class:`~amr_gym.world.friction.FrictionPatchRanges` drawn along the track
+            (dynamic plant only).
     """
 
     robots: str = "nominal"
@@ -193,6 +217,7 @@ class Conditions:
     frame_drop: float = 0.0
     measurement_noise_px: tuple[float, float] = (0.0, 0.0)
     disturbances: str | None = None
+    friction_patches: FrictionPatchRanges | tuple[FrictionPatch, ...] | None = None
 
     def __post_init__(self) -> None:
         if self.robots not in ROBOT_SOURCES:
@@ -209,20 +234,36 @@ class Conditions:
         _check("frame_drop", self.frame_drop, 0.0, MAX_FRAME_PROBABILITY)
         _check_pair("measurement_noise_px", self.measurement_noise_px, 0.0, 50.0)
         _check_disturbances(self.disturbances)
+        if not isinstance(self.friction_patches, (FrictionPatchRanges, type(None))):
+            _check_patches(self.friction_patches)
+
+    @property
+    def has_friction_patches(self) -> bool:
+        """Whether some episode may have a friction patch."""
+        patches = self.friction_patches
+        if isinstance(patches, FrictionPatchRanges):
+            return patches.count[1] > 0
+        return bool(patches)
 
     @property
     def is_nominal(self) -> bool:
         """Whether every episode is today's robot exactly (nothing to draw)."""
-        return self == Conditions()
+        return (
+            not self.has_friction_patches and replace(self, friction_patches=None) == Conditions()
+        )
 
     def draw(
         self,
         rng: np.random.Generator,
         robot: RobotParameters | None = None,
         camera: CameraParameters | None = None,
+        track=None,
     ) -> World:
         """One world; ``robot`` and ``camera`` are the env's (used when ``robots`` is
-        ``"nominal"``). Every number comes from ``rng``, in a fixed order.
+        ``"nominal"``), ``track`` the one :class:`FrictionPatchRanges` places patches on
+        (needed only then). Every number comes from ``rng``, in a fixed order (the
+        patches' last, so that the other draws are those of the same conditions without
+        patches).
         """
         member = None
         robot = robot or RobotParameters()
@@ -251,7 +292,18 @@ class Conditions:
             disturbances=self.disturbances,
             seed=int(rng.integers(2**63)),
             disturbance_seed=int(rng.integers(2**63)),
+            friction_patches=self._draw_patches(rng, track),
         )
+
+    def _draw_patches(self, rng: np.random.Generator, track) -> tuple[FrictionPatch, ...]:
+        patches = self.friction_patches
+        if patches is None:
+            return ()
+        if not isinstance(patches, FrictionPatchRanges):
+            return patches
+        if track is None:
+            raise ValueError("friction patch ranges are placed along a track: pass track=")
+        return patches.draw(rng, track)
 
 
 def resolve_conditions(value) -> Conditions | World | None:
@@ -278,25 +330,112 @@ def resolve_conditions(value) -> Conditions | World | None:
     return None if value.is_nominal else value
 
 
-def check_plant(conditions: Conditions | World | None, camera: bool) -> None:
-    """Raise if a plant without motors and frames (``camera=False``: the identified one)
-    is asked for effects it cannot have.
+#: The effects of a condition, as :func:`check_plant` names them.
+EFFECTS: tuple[str, ...] = (
+    "robot",
+    "camera",
+    "asymmetry",
+    "battery",
+    "latency_jitter/frame_drop",
+    "measurement_noise_px",
+    "disturbances",
+    "friction_patches",
+)
+
+
+def condition_effects(
+    conditions: Conditions | World,
+    robot: RobotParameters | None = None,
+    camera: CameraParameters | None = None,
+) -> list[str]:
+    """The effects (:data:`EFFECTS`) in which ``conditions`` differ from the nominal world
+    of an env with ``robot`` and ``camera`` (a World's robot and camera count when they
+    differ from those; with ``robot=None`` they are not compared).
     """
-    if conditions is None or camera:
+    c = conditions
+    out = []
+    if isinstance(c, World):
+        if robot is not None and c.robot != robot:
+            out.append("robot")
+        if c.camera is not None and c.camera != camera:
+            out.append("camera")
+    else:
+        scales = (c.speed_scale, c.motor_lag_scale, c.wheel_base_scale)
+        same = c.robots == "nominal" and all(pair == (1.0, 1.0) for pair in scales)
+        if not (same and c.extra_latency_frames == (0, 0)):
+            out.append("robot")
+    if c.asymmetry != 0.0:
+        out.append("asymmetry")
+    if isinstance(c, World):
+        battery = not c.motors_ideal
+        noise = c.measurement_noise_px != 0.0
+        patches = bool(c.friction_patches)
+    else:
+        battery = c.battery_start != (1.0, 1.0) or c.battery_sag_per_min != (0.0, 0.0)
+        noise = c.measurement_noise_px != (0.0, 0.0)
+        patches = c.has_friction_patches
+    if battery:
+        out.append("battery")
+    if c.latency_jitter or c.frame_drop:
+        out.append("latency_jitter/frame_drop")
+    if noise:
+        out.append("measurement_noise_px")
+    if c.disturbances not in (None, "none"):
+        out.append("disturbances")
+    if patches:
+        out.append("friction_patches")
+    return out
+
+
+def check_plant(
+    conditions: Conditions | World | None,
+    camera: bool,
+    supported: tuple[str, ...] | None = None,
+    *,
+    plant: str | None = None,
+    robot: RobotParameters | None = None,
+    camera_params: CameraParameters | None = None,
+    track=None,
+) -> None:
+    """Raise if a plant is asked for effects it cannot have (or, given ``track``, for
+    friction patches that cannot be placed on it).
+
+    Args:
+        conditions: the env's resolved conditions (None: nominal).
+        camera: whether the plant has motors, frames and an image (``False``: the
+            identified plant).
+        supported: the effects (:data:`EFFECTS`) the plant applies, if it declares them
+            (the dynamic plant); None: a plant without tyre friction, every effect but
+            ``friction_patches`` with ``camera``, the robot and the noise without.
+        plant: the plant's name, for the message.
+        robot: the env's robot, which a World's must equal when ``supported`` lacks
+            ``"robot"``.
+        camera_params: the env's camera, likewise.
+        track: the env's track.
+    """
+    if conditions is None:
         return
-    unsupported = []
-    if conditions.asymmetry != 0.0:
-        unsupported.append("asymmetry")
-    if isinstance(conditions, World):
-        if not conditions.motors_ideal:
-            unsupported.append("battery")
-    elif conditions.battery_start != (1.0, 1.0) or conditions.battery_sag_per_min != (0.0, 0.0):
-        unsupported.append("battery_start/battery_sag_per_min")
-    if conditions.latency_jitter or conditions.frame_drop:
-        unsupported.append("latency_jitter/frame_drop")
-    if conditions.disturbances not in (None, "none"):
-        unsupported.append("disturbances")
-    if unsupported:
+    patches = getattr(conditions, "friction_patches", None)
+    if track is not None and isinstance(patches, FrictionPatchRanges):
+        patches.check_track(track)
+    name = "this plant" if plant is None else f"plant={plant!r}"
+    if supported is not None:
+        effects = condition_effects(conditions, robot, camera_params)
+        unsupported = [e for e in effects if e not in supported]
+        if unsupported:
+            raise ValueError(
+                f"{name} does not apply these conditions: {', '.join(unsupported)} (it "
+                f"applies {', '.join(supported)} only; its robot is its own parameter set)"
+            )
+        return
+    effects = condition_effects(conditions)
+    if "friction_patches" in effects:
+        raise ValueError(
+            f"{name} has no tyre friction, so friction_patches do not apply to it: use "
+            "plant='dynamic' (or no friction patches)"
+        )
+    unsupported = [e for e in effects if e not in ("robot", "camera", "measurement_noise_px")]
+    if unsupported and not camera:
         raise ValueError(
             "the identified plant has no motors, frames or image: these conditions do not "
             f"apply to it: {', '.join(unsupported)} (it takes the drawn robot and "
@@ -326,6 +465,14 @@ def _check_pair(name: str, pair, lo: float, hi: float, integer: bool = False) ->
         raise ValueError(
             f"{name} must be a (low, high) tuple of {kind} with {lo} <= low <= high <= {hi}, "
             f"got {pair!r}"
+        )
+
+
+def _check_patches(patches) -> None:
+    if not (isinstance(patches, tuple) and all(isinstance(p, FrictionPatch) for p in patches)):
+        raise TypeError(
+            "friction_patches must be a tuple of FrictionPatch (or, in Conditions, a "
+            f"FrictionPatchRanges or None), got {patches!r}"
         )
 
 
@@ -364,8 +511,20 @@ PRESETS: dict[str, Conditions] = {
         measurement_noise_px=(3.0, 8.0),
         disturbances="strong",
     ),
+    # A slippery patch on a curve, for the dynamic plant (results/dynamic/README.md): its
+    # mu of 0.02-0.05 (ice, oil on a polished floor) is below the 0.05 g the loop asks for.
+    "slippery": Conditions(
+        friction_patches=FrictionPatchRanges(
+            count=(1, 1),
+            length=(2.0, 3.0),
+            width=(1.5, 1.5),
+            mu_scale=(0.03, 0.08),
+            placement="curves",
+        ),
+    ),
 }
 
 
-__all__ = ["DISTURBANCE_PRESETS", "PRESETS", "Conditions", "World", "check_plant"]
-__all__ += ["resolve_conditions", "world_from_info"]
+__all__ = ["DISTURBANCE_PRESETS", "EFFECTS", "PRESETS", "Conditions", "World", "check_plant"]
+__all__ += ["FrictionPatch", "FrictionPatchRanges", "condition_effects", "resolve_conditions"]
+__all__ += ["world_from_info"]

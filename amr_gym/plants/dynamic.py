@@ -40,6 +40,14 @@ Modelling choices:
   solver applies implicitly, so a wheel whose drive force is below it stays still. The
   dead-zone comes from that, not from a formula: ``dead_zone = F_c R r / (N k)``
   (:attr:`DynamicParameters.dead_zone`, 0.09 V with the defaults).
+- **Friction patches** (opt-in, a condition: :mod:`amr_gym.world.friction`): where a
+  wheel's contact point lies on a patch, its tyre's ``max_force`` is ``mu_scale mu N``,
+  looked up at each sub-step from the contact point at its start (the friction circle
+  shrinks; nothing else changes). Off every patch the limit is ``mu N`` exactly, so a run
+  is bit for bit the run without patches until a wheel reaches one. The caster's and the
+  wheels' rolling resistance stay (rolling, not sliding, friction). Of the other
+  conditions the plant applies none (the env adds the measurement noise): its robot is
+  :class:`DynamicParameters`, not a drawn :class:`RobotParameters`.
 - **Integration**: ``Space.step(ts / substeps)`` at a fixed rate (200 Hz by default), the
   voltages held over the control period (zero-order hold); ``SOLVER_ITERATIONS``
   iterations of pymunk's impulse solver.
@@ -60,6 +68,7 @@ This module imports no gymnasium.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import pymunk
 
@@ -73,7 +82,11 @@ from amr_gym.plants.base import RobotParameters
 from amr_gym.plants.drivetrain import DynamicParameters
 from amr_gym.plants.kinematic import DEFAULT_SUBSTEPS, KinematicRobot
 from amr_gym.world.camera import CameraParameters
+from amr_gym.world.friction import FrictionPatch, friction_scale
 from amr_gym.world.geometry import Pose, wrap_angle
+
+if TYPE_CHECKING:
+    from amr_gym.plants.conditions import World
 
 #: Iterations of pymunk's solver per sub-step (10: the closed-form tests hold as well
 #: as with 20 or 100, at 3.5 us a sub-step instead of 5.5).
@@ -144,6 +157,10 @@ class RigidBodyDrive:
         self.ts = float(ts)
         self.substeps = substeps
         self.dt = self.ts / substeps
+        #: The floor's friction patches (:mod:`amr_gym.world.friction`), none by default.
+        self.friction_patches: tuple[FrictionPatch, ...] = ()
+        #: The factor on ``mu`` under the right and left tyres at the last sub-step.
+        self.grip_scales = (1.0, 1.0)
         self.reset(Pose(0.0, 0.0, 0.0))
 
     def _build(self) -> None:
@@ -177,6 +194,7 @@ class RigidBodyDrive:
         chassis.velocity = (v * math.cos(pose.theta), v * math.sin(pose.theta))
         chassis.angular_velocity = 0.0
         self._u = [v, v]
+        self.grip_scales = (1.0, 1.0)
         self.voltages: tuple[float | None, float | None] = (paper.V_NOMINAL, paper.V_NOMINAL)
 
     @property
@@ -239,6 +257,19 @@ class RigidBodyDrive:
         """Apply ``V_nominal + dv`` to the right motor and ``V_nominal - dv`` to the left."""
         self.step_voltages(paper.V_NOMINAL + dv, paper.V_NOMINAL - dv)
 
+    def tyre_limits(self, x: float, y: float, angle: float) -> tuple[float, float]:
+        """Friction limits ``mu_scale mu N`` of the right and left tyres, N, with the axle's
+        midpoint at ``(x, y)`` and the chassis at ``angle`` (sets :attr:`grip_scales`).
+        """
+        hb = 0.5 * self.robot.wheel_base
+        c, s = math.cos(angle), math.sin(angle)
+        patches = self.friction_patches
+        right = friction_scale(patches, x + s * hb, y - c * hb)
+        left = friction_scale(patches, x - s * hb, y + c * hb)
+        self.grip_scales = (right, left)
+        grip = self.params.friction * self.params.wheel_load
+        return grip * right, grip * left
+
     _PYMUNK = ("space", "chassis", "rail", "right", "left", "caster")
 
     def __getstate__(self) -> dict:
@@ -260,7 +291,13 @@ def _substeps_public(drive: RigidBodyDrive, a_r, b_r, a_l, b_l) -> list[float]:
     right, left = drive.right.body, drive.left.body
     u_r, u_l = drive._u
     kick = dt / drive.params.wheel_mass
+    patches = bool(drive.friction_patches)
     for _ in range(drive.substeps):
+        if patches:
+            x, y = chassis.position
+            drive.right.tyre.max_force, drive.left.tyre.max_force = drive.tyre_limits(
+                x, y, chassis.angle
+            )
         # pymunk moves the bodies before it solves the joints: the wheels are held along
         # the heading after that move, so the two tyres' lateral constraints agree
         # (along the heading before it, they fight).
@@ -296,7 +333,14 @@ def _substeps_cffi(drive: RigidBodyDrive, a_r, b_r, a_l, b_l) -> list[float]:
     u_r, u_l = drive._u
     kick = dt / drive.params.wheel_mass
     heading = lib.cpBodyGetAngle(chassis)
+    tyres = drive.right.tyre._constraint, drive.left.tyre._constraint
+    patches = bool(drive.friction_patches)
     for k in range(drive.substeps):
+        if patches:
+            p = lib.cpBodyGetPosition(chassis)
+            f_r, f_l = drive.tyre_limits(p.x, p.y, lib.cpBodyGetAngle(chassis))
+            lib.cpConstraintSetMaxForce(tyres[0], f_r)
+            lib.cpConstraintSetMaxForce(tyres[1], f_l)
         # The chassis's angle is last sub-step's heading: pymunk moved it to exactly that
         # (``a + w dt``; no bias velocities with ``max_bias = 0``).
         heading = heading + lib.cpBodyGetAngularVelocity(chassis) * dt
@@ -349,3 +393,28 @@ class DynamicRobot(KinematicRobot):
         self.drive = RigidBodyDrive(self.robot, params, ts, substeps)
         self.params = self.drive.params
         self.reset()
+
+    def reset(self, offset_px: float = 0.0, world: World | None = None) -> None:
+        """:meth:`KinematicRobot.reset` with the world's friction patches on the floor.
+
+        Raises:
+            ValueError: a world with effects this plant does not apply (anything but
+                friction patches and measurement noise, or another robot or camera).
+        """
+        patches: tuple[FrictionPatch, ...] = ()
+        if world is not None:
+            from amr_gym.plants import PLANTS
+            from amr_gym.plants.conditions import check_plant
+
+            spec = PLANTS["dynamic"]
+            check_plant(
+                world,
+                spec.camera,
+                spec.effects,
+                plant=spec.name,
+                robot=self._base_robot,
+                camera_params=self._base_camera.params,
+            )
+            patches = world.friction_patches
+        self.drive.friction_patches = patches
+        super().reset(offset_px)

@@ -145,6 +145,31 @@ def _leaderboard_rows(out: Path) -> list[str]:
     ]
 
 
+def _slip_section() -> list[str]:
+    from amr_gym.workflow import dynamic_slip as slip
+
+    return [
+        "`conditions=World(robot, friction_patches=(FrictionPatch(...),))` (or the preset "
+        '`conditions="slippery"`, one patch drawn on a curve with `mu_scale` 0.03-0.08): '
+        "each tyre's friction limit is `mu_scale mu N` where its contact point lies on "
+        f"the patch. One patch {slip.PATCH_LENGTH:g} m x {slip.PATCH_WIDTH:g} m on the "
+        "line, one lap from the start, seed 0 (`amr_gym/workflow/dynamic_slip.py`):",
+        "",
+        *slip.slip_rows(),
+        "",
+        "At the nominal 0.80 m/s the curves ask for "
+        f"{slip.demand_g(1 / 0.31):.3f} g (first curve, R = 3.2 m) and "
+        f"{slip.demand_g(1.75):.3f} g (tight loop, R = 1.75 m), the controllers' "
+        "weaving up to about 0.05 g: a floor that is merely wet (mu 0.3) or even greasy "
+        "(0.06) does not make this slow robot skid. Only near-ice friction (mu below about "
+        "0.045) does: the tyres slide sideways, the lateral acceleration is capped at "
+        "`mu g` (tests/test_dynamic_slip.py), the camera loses the line, and the lead "
+        "loses the lap it completes on a dry floor. The lead weaves more in the tight "
+        "loop than P and slides there first; P has already lost the line there.",
+        "",
+    ]
+
+
 def write_report(out_dir: str | Path = "results") -> Path:
     """Write ``dynamic/README.md`` and ``dynamic/bode.png`` under ``out_dir``."""
     out = Path(out_dir) / "dynamic"
@@ -217,6 +242,9 @@ def write_report(out_dir: str | Path = "results") -> Path:
         "outcome holds on this plant too: P loses the line entering the tight loop, "
         "the lead completes the lap.",
         "",
+        "## A slippery patch on a curve (a condition), reported as it is",
+        "",
+        *_slip_section(),
         "## Leaderboard on this plant",
         "",
         *_leaderboard_rows(out),
