@@ -164,8 +164,10 @@ def _slip_section() -> list[str]:
         "(0.06) does not make this slow robot skid. Only near-ice friction (mu below about "
         "0.045) does: the tyres slide sideways, the lateral acceleration is capped at "
         "`mu g` (tests/test_dynamic_slip.py), the camera loses the line, and the lead "
-        "loses the lap it completes on a dry floor. The lead weaves more in the tight "
-        "loop than P and slides there first; P has already lost the line there.",
+        "loses the lap it completes on a dry floor. On the first curve P skids off at mu "
+        "0.03 where the lead still holds the line; in the tight loop only the lead is "
+        "affected: P loses the line there on a dry floor too (at s = 28.4 m), a second "
+        "and a half after it reaches the patch.",
         "",
     ]
 

@@ -6,6 +6,7 @@
 - :mod:`~amr_gym.world.families`: the seeded track families (``"<family>-<seed>"``);
 - :mod:`~amr_gym.world.roads`: their building blocks, validity rules and statistics;
 - :mod:`~amr_gym.world.camera`: the pinhole webcam and the line's centroid;
+- :mod:`~amr_gym.world.friction`: floor patches where the tyres grip less (a condition);
 - :mod:`~amr_gym.world.render`: the top-down picture;
 - :mod:`~amr_gym.world._kernels`: the compiled hot paths of the camera and the projection.
 
