@@ -101,7 +101,7 @@ def test_overlapping_patches_take_the_most_slippery():
 
 def _lead_run(conditions=None, steps=900):
     """Lead on ``competition``, dynamic plant: per step the observation, the pose, the
-    sideways slide and the tyres' friction factors."""
+    sideways slide, the tyres' smaller friction factor, the centre of mass's velocity."""
     kwargs = {} if conditions is None else {"conditions": conditions}
     env = gym.make("AMRTrack-v0", plant="dynamic", **kwargs)
     obs, _ = env.reset(seed=0)
@@ -113,7 +113,7 @@ def _lead_run(conditions=None, steps=900):
         obs, reward, terminated, truncated, info = env.step(lead.act(obs))
         pose = drive.pose
         rows.append((float(obs[0]), reward, pose.x, pose.y, pose.theta, drive.lateral_speed))
-        rows[-1] += (min(drive.grip_scales),)
+        rows[-1] += (min(drive.grip_scales), max(drive.grip_scales), *drive.chassis.velocity)
         if terminated or truncated:
             break
     return np.array(rows), info
@@ -127,10 +127,11 @@ def _loop_world(mu_scale: float) -> World:
 def test_off_the_patch_nothing_changes_and_on_it_the_robot_skids():
     """Bit for bit the dry run until a wheel reaches the patch in the tight loop; there,
     with ``mu = 0.03`` (below the loop's demand), the robot slides sideways, leaves the
-    dry path, and loses the line that it holds on the dry floor."""
+    dry path, and loses the line that it holds on the dry floor; its centre of mass never
+    accelerates more than the patch's friction allows."""
     dry, dry_info = _lead_run(steps=1000)
     wet, wet_info = _lead_run(_loop_world(0.05), steps=1000)
-    first = int(np.argmax(wet[:, -1] < 1.0))  # the first step that ends on the patch
+    first = int(np.argmax(wet[:, 6] < 1.0))  # the first step that ends on the patch
     assert 300 < first < len(wet)
     # The step before may have had a sub-step on the patch; the ones before that not.
     assert wet[: first - 1].tobytes() == dry[: first - 1].tobytes()
@@ -138,6 +139,13 @@ def test_off_the_patch_nothing_changes_and_on_it_the_robot_skids():
     n = min(len(dry), len(wet))
     assert np.hypot(*(wet[:n, 2:4] - dry[:n, 2:4]).T).max() > 0.2  # metres off the path
     assert dry_info["laps_completed"] == 1 and wet_info["laps_completed"] == 0
+    # Both wheels on the patch at both ends of a period: friction caps the acceleration.
+    params, scale = DynamicParameters(), 0.05
+    on = (wet[1:, 7] == scale) & (wet[:-1, 7] == scale)
+    accel = np.hypot(*np.diff(wet[:, 8:10], axis=0).T)[on] / paper.TS
+    bound = (2 * scale * params.friction * params.wheel_load + params.caster_drag) / params.mass
+    assert on.sum() > 20 and accel.max() <= bound * (1 + 1e-9)
+    assert accel.max() > 0.8 * bound  # and the slide uses it
 
 
 def test_a_patch_the_robot_never_reaches_changes_nothing():
@@ -157,8 +165,21 @@ def test_the_slippery_preset_draws_a_patch_on_a_curve_and_reports_it_for_replay(
     assert abs(local.lateral) < 1e-6 and abs(track.curvature_at(local.s)) > 0.3
     world = world_from_info(drawn)
     assert world.friction_patches == (FrictionPatch(**patch),)
-    assert env.reset(seed=1)[1]["conditions"] == info["conditions"]
     assert env.reset(seed=2)[1]["conditions"] != info["conditions"]
+    assert env.reset(seed=1)[1]["conditions"] == info["conditions"]
+    replay = gym.make("AMRTrack-v0", plant="dynamic", conditions=world)
+    runs = []
+    for e in (env, replay):
+        obs, _ = e.reset(seed=1)
+        lead, out = LeadCompensator(), []
+        lead.reset()
+        for _ in range(1000):
+            obs, reward, terminated, truncated, _ = e.step(lead.act(obs))
+            out.append((obs.tobytes(), reward, min(e.unwrapped.sim.drive.grip_scales)))
+            if terminated or truncated:
+                break
+        runs.append(out)
+    assert runs[0] == runs[1] and min(r[2] for r in runs[0]) < 1.0  # it met the patch
 
 
 def test_existing_presets_draw_what_they_drew_and_report_no_patches():
