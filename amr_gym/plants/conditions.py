@@ -67,6 +67,7 @@ from amr_gym.plants.ensemble import load_ensemble
 from amr_gym.world.camera import CameraParameters
 from amr_gym.world.disturbances import DISTURBANCE_PRESETS  # the names a condition may use
 from amr_gym.world.friction import FrictionPatch, FrictionPatchRanges
+from amr_gym.world.track import Track
 
 #: Where a condition's robot comes from.
 ROBOT_SOURCES: tuple[str, ...] = ("nominal", "ensemble")
@@ -257,7 +258,7 @@ class Conditions:
         rng: np.random.Generator,
         robot: RobotParameters | None = None,
         camera: CameraParameters | None = None,
-        track=None,
+        track: Track | None = None,
     ) -> World:
         """One world; ``robot`` and ``camera`` are the env's (used when ``robots`` is
         ``"nominal"``), ``track`` the one :class:`FrictionPatchRanges` places patches on
@@ -295,7 +296,9 @@ class Conditions:
             friction_patches=self._draw_patches(rng, track),
         )
 
-    def _draw_patches(self, rng: np.random.Generator, track) -> tuple[FrictionPatch, ...]:
+    def _draw_patches(
+        self, rng: np.random.Generator, track: Track | None
+    ) -> tuple[FrictionPatch, ...]:
         patches = self.friction_patches
         if patches is None:
             return ()
@@ -395,7 +398,7 @@ def check_plant(
     plant: str | None = None,
     robot: RobotParameters | None = None,
     camera_params: CameraParameters | None = None,
-    track=None,
+    track: Track | None = None,
 ) -> None:
     """Raise if a plant is asked for effects it cannot have (or, given ``track``, for
     friction patches that cannot be placed on it).

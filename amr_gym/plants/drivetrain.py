@@ -60,7 +60,8 @@ class DynamicParameters:
             about 0.2 A of no-load current times the torque constant at low speed. Static
             friction is taken equal to it (no Stribeck peak).
         viscous_torque: viscous friction at the motor shaft, N m per rad/s.
-        friction: tyre-floor friction coefficient ``mu`` (rubber on a painted hall floor).
+        friction: tyre-floor friction coefficient ``mu`` (rubber on a painted hall floor);
+            a friction patch (:mod:`amr_gym.world.friction`) scales it where it lies.
         rolling_resistance: rolling-resistance coefficient of the wheels and the caster.
 
     Derived quantities are properties (never stored twice).

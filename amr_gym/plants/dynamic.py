@@ -2,8 +2,9 @@
 
 The env's ``plant="dynamic"``. The kinematic plant (:mod:`amr_gym.plants.kinematic`)
 assumes wheels that never slip on a body without inertia; this one integrates forces.
-Its parameters, with their sources, are :class:`~amr_gym.plants.drivetrain.DynamicParameters`;
-its closed forms (steady states, coasting) are :mod:`amr_gym.plants.drivetrain`.
+Its parameters, with their sources, are :class:`~amr_gym.plants.drivetrain.DynamicParameters`
+(the env's ``dynamics=``); its closed forms (steady states, coasting) are
+:mod:`amr_gym.plants.drivetrain`.
 
 Modelling choices:
 
