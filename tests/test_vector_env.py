@@ -1,6 +1,8 @@
 """The native vector env (amr_gym/envs/amr_track_vector.py) against the scalar env, and
 its SB3 adapter (amr_gym/train/vec_env.py)."""
 
+from dataclasses import dataclass
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -10,6 +12,8 @@ import amr_gym
 from amr_gym.baselines.classical import LeadCompensator
 from amr_gym.baselines.ppo import FeatureConfig, PolicyFeatures
 from amr_gym.envs.amr_track_vector import AMRTrackVectorEnv
+from amr_gym.plants import RobotParameters
+from amr_gym.plants.conditions import PRESETS, Conditions, World
 from amr_gym.world.tracks import BUILTIN_TRACKS
 
 NOISY = {"measurement_noise_px": 1.0, "start_offset_px": 10.0}
@@ -41,6 +45,15 @@ class MixedPolicy:
         self.leads[i].reset()
 
 
+def assert_same_conditions(info, scalar_info, i, where):
+    """The world sub-env i drew at its reset is the scalar env's (or neither drew one)."""
+    if "conditions" in scalar_info:
+        assert info["_conditions"][i], where
+        assert info["conditions"][i] == scalar_info["conditions"], where
+    else:
+        assert "conditions" not in info or not info["_conditions"][i], where
+
+
 def lockstep(plant, tracks, gains, steps, max_episode_steps, mode="next_step", **kwargs):
     """Step the vector env and one scalar gym.make env per sub-env side by side; assert
     bit-identical obs, rewards, terminations, truncations and info; return the ends seen.
@@ -56,12 +69,15 @@ def lockstep(plant, tracks, gains, steps, max_episode_steps, mode="next_step", *
         autoreset_mode=mode,
         **kwargs,
     )
+    conditions = kwargs.pop("conditions", "nominal")
+    each = conditions if isinstance(conditions, list) else [conditions]
     scalars = [
         gym.make(
             "AMRTrack-v0",
             plant=plant,
             track=tracks[i % len(tracks)],
             max_episode_steps=max_episode_steps,
+            conditions=each[i % len(each)],
             **kwargs,
         )
         for i in range(n)
@@ -71,6 +87,7 @@ def lockstep(plant, tracks, gains, steps, max_episode_steps, mode="next_step", *
         o, inf = env.reset(seed=11 + i)
         assert obs[i].tobytes() == o.tobytes()
         assert all(info[k][i] == inf[k] for k in INFO_KEYS)
+        assert_same_conditions(info, inf, i, "reset")
     policy = MixedPolicy(gains)
     restart = [False] * n
     ends = {"lap": 0, "line_lost": 0, "time_limit": 0}
@@ -79,12 +96,13 @@ def lockstep(plant, tracks, gains, steps, max_episode_steps, mode="next_step", *
         obs, reward, term, trunc, info = venv.step(action)
         assert obs.dtype == np.float32 and venv.observation_space.contains(obs)
         for i, env in enumerate(scalars):
+            where = f"step {k}, sub-env {i} ({tracks[i % len(tracks)]})"
             if restart[i] and mode == "next_step":
                 o, inf = env.reset()
                 r, te, tr = 0.0, False, False
+                assert_same_conditions(info, inf, i, where)
             else:
                 o, r, te, tr, inf = env.step(action[i])
-            where = f"step {k}, sub-env {i} ({tracks[i % len(tracks)]})"
             if te or tr:
                 end = "time_limit" if not te else ("lap" if inf["line_visible"] else "line_lost")
                 ends[end] += 1
@@ -94,6 +112,7 @@ def lockstep(plant, tracks, gains, steps, max_episode_steps, mode="next_step", *
                 final = {key: info["final_info"][key][i] for key in INFO_KEYS}
                 assert final == {key: inf[key] for key in INFO_KEYS}, where
                 o, inf = env.reset()
+                assert_same_conditions(info, inf, i, where)
             assert obs[i].tobytes() == o.tobytes(), where
             assert (reward[i], term[i], trunc[i]) == (r, te, tr), where
             if not (mode == "same_step" and (te or tr)):
@@ -249,11 +268,92 @@ def test_sb3_vec_env_learns_and_answers_attributes():
     "kwargs, match",
     [
         ({"plant": "dynamic"}, "plant='dynamic' is not batched"),
-        ({"conditions": "randomized"}, "conditions and disturbances are not batched"),
-        ({"disturbances": "paper"}, "conditions and disturbances are not batched"),
+        ({"disturbances": "paper"}, "disturbances='paper' is not batched"),
+        ({"conditions": "shifted", "centroid_method": "raster"}, "centroid_method='raster'"),
+        ({"conditions": "randomized", "obs_mode": "image"}, "obs_mode='image' is not batched"),
+        ({"conditions": "randomized", "plant": "identified"}, "identified plant has no motors"),
+        ({"conditions": []}, "conditions list is empty"),
+        ({"conditions": "windy"}, "unknown conditions 'windy'"),
     ],
 )
 def test_what_is_not_batched_says_so(kwargs, match):
     # Never a silent kinematic kernel for the rigid body, nor a nominal robot for a drawn one.
     with pytest.raises(ValueError, match=match):
         gym.make_vec("AMRTrack-v0", num_envs=2, vectorization_mode="vector_entry_point", **kwargs)
+
+
+# ---------------------------------------------------------------------- conditions
+def drawn_world(preset, seed=4):
+    """A fixed World drawn from ``preset`` (the same world every episode)."""
+    return PRESETS[preset].draw(np.random.default_rng(seed))
+
+
+#: Robot and noise only: what the identified plant takes of a world.
+IDENTIFIED_CONDITIONS = Conditions(
+    robots="ensemble",
+    speed_scale=(0.9, 1.1),
+    wheel_base_scale=(0.9, 1.1),
+    measurement_noise_px=(0.5, 3.0),
+)
+
+
+@pytest.mark.parametrize(
+    ("plant", "conditions"),
+    [
+        ("kinematic", "randomized"),
+        ("kinematic", "shifted"),
+        ("identified", IDENTIFIED_CONDITIONS),
+    ],
+)
+def test_conditions_sub_env_i_is_the_scalar_env(plant, conditions):
+    """Each sub-env draws its own world at each reset, as the scalar env does: same
+    obs, rewards, ends, info and info["conditions"], resets included.
+    """
+    ends = lockstep(plant, ["oval", "competition"], [1.0, 1.0, -1.5], 300, 150,
+                    conditions=conditions, **NOISY)  # fmt: skip
+    assert ends["line_lost"] >= 1 and ends["time_limit"] >= 1, ends
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("plant", "conditions"),
+    [
+        ("kinematic", "randomized"),
+        ("kinematic", "shifted"),
+        ("kinematic", "fixed-shifted"),
+        ("identified", IDENTIFIED_CONDITIONS),
+        ("identified", "fixed-robot"),
+    ],
+)
+def test_conditions_on_every_track_bit_for_bit(plant, conditions):
+    if conditions == "fixed-shifted":  # late and lost frames, asymmetry, sag, latency + 1
+        conditions = drawn_world("shifted")
+        assert not (conditions.frames_ideal or conditions.motors_ideal)
+    elif conditions == "fixed-robot":
+        world = drawn_world("randomized")
+        conditions = World(robot=world.robot, member=world.member, measurement_noise_px=2.0)
+    gains = [1.0, 1.0, 1.0, 1.0, -1.5, 1.0, 0.4, 1.0]
+    ends = lockstep(plant, TRACKS, gains, 700, 300, conditions=conditions, **NOISY)
+    assert ends["line_lost"] >= 1 and ends["time_limit"] + ends["lap"] >= 1, ends
+
+
+@pytest.mark.parametrize("mode", ["next_step", "same_step"])
+def test_a_list_of_conditions_one_per_sub_env(mode):
+    conditions = ["randomized", "nominal", drawn_world("shifted", seed=7)]
+    ends = lockstep("kinematic", ["oval"], [1.0, 1.0, 1.0, -1.5], 250, 120, mode=mode,
+                    conditions=conditions, **NOISY)  # fmt: skip
+    assert ends["line_lost"] >= 1, ends
+
+
+@dataclass(frozen=True)
+class WindyWorld(World):
+    """A world with an effect the batch kernels do not know."""
+
+    wind: float = 0.0
+
+
+def test_a_world_field_the_kernels_do_not_know_raises():
+    calm = WindyWorld(robot=RobotParameters())
+    AMRTrackVectorEnv(num_envs=2, conditions=calm)  # at its default: nothing to apply
+    with pytest.raises(ValueError, match="WindyWorld field 'wind' is not batched yet"):
+        AMRTrackVectorEnv(num_envs=2, conditions=WindyWorld(robot=RobotParameters(), wind=1.0))

@@ -10,11 +10,13 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from amr_gym import paper
+from amr_gym.envs import _vector_conditions as vc
 from amr_gym.envs import _vector_tables
 from amr_gym.envs._vector_random import SubEnvRandom
 from amr_gym.envs.amr_track import DV_MAX, EFFORT_WEIGHT, FAILURE_REWARD, AMRTrackEnv
 from amr_gym.plants import _batch_kernels as bk
 from amr_gym.plants import plant_spec
+from amr_gym.plants.conditions import Conditions
 from amr_gym.world import geometry
 
 _HALF_WIDTH = paper.IMAGE_WIDTH_PX / 2
@@ -45,8 +47,22 @@ class AMRTrackVectorEnv(VectorEnv):
 
     Batched: ``plant="identified"`` and ``plant="kinematic"`` with ``obs_mode="centroid"``
     and ``centroid_method="fast"``. The image observation, the raster and threshold
-    centroids and rendering draw images one robot at a time: they raise here; use
-    ``vectorization_mode="sync"`` for them.
+    centroids, explicit ``disturbances=`` and rendering draw images one robot at a time:
+    they raise here; use ``vectorization_mode="sync"`` for them.
+
+    ## Conditions
+    ``conditions`` (:mod:`amr_gym.plants.conditions`): a preset, a ``Conditions`` or a
+    ``World`` for every sub-env, or a list of them cycled over the sub-envs like
+    ``track``. Each sub-env draws its world at each of its resets as the scalar env does
+    (a child generator spawned from its ``np_random``; the scalar plant's own ``reset``
+    places the robot), and the kernels apply the world's robot, camera, motor asymmetry,
+    battery sag, latency, latency jitter, dropped frames and noise with the scalar
+    plant's arithmetic: sub-env i stays the scalar env bit for bit, reset ``info
+    ["conditions"]`` included. A condition's image disturbances (``"randomized"``,
+    ``"shifted"``) change nothing the fast centroid sees, so they are exact too; the
+    vector env does not draw their floor (0.1 s a reset), so its reset info has no
+    ``"disturbances"`` (the world's ``disturbance_seed`` recreates it). A ``World`` or
+    ``Conditions`` field the kernels do not know raises unless it keeps its default.
 
     ## Spaces
     ``single_action_space = Box(-3.5, 3.5, (1,), float32)``,
@@ -80,7 +96,7 @@ class AMRTrackVectorEnv(VectorEnv):
     ## Arguments
     The scalar env's (``plant``, ``track``, ``laps``, ``start_offset_px``,
     ``measurement_noise_px``, ``robot``, ``obs_mode``, ``camera``, ``centroid_method``,
-    ``physics_substeps``, ``render_mode``), validated by it, plus ``num_envs``,
+    ``physics_substeps``, ``conditions``, ``render_mode``), validated by it, plus ``num_envs``,
     ``max_episode_steps`` (None: no time limit), ``autoreset_mode``,
     ``track_sampling`` (``"cycle"`` or ``"random"``) and ``num_threads`` (threads of the
     kernel's ``prange``, default 1; None: numba's setting. More pays only on idle cores:
@@ -157,10 +173,10 @@ class AMRTrackVectorEnv(VectorEnv):
                 f"plant={plant!r} is not batched (only {', '.join(BATCHED_PLANTS)} have "
                 f"compiled batch kernels): use {_SYNC}"
             )
-        if not (isinstance(conditions, str) and conditions == "nominal") or disturbances:
+        if disturbances is not None:
             raise ValueError(
-                "conditions and disturbances are not batched yet (each sub-env would draw "
-                f"its own robot and floor): use {_SYNC}"
+                f"disturbances={disturbances!r} is not batched (a floor is seen only by the "
+                f"raster and threshold centroids and images): use {_SYNC}"
             )
         if plant == "kinematic" and centroid_method not in (None, "fast"):
             raise ValueError(
@@ -180,10 +196,16 @@ class AMRTrackVectorEnv(VectorEnv):
         )
         self.num_envs = int(num_envs)
         self.tracks = _vector_tables.track_list(track, self.num_envs)
+        self.conditions = vc.conditions_list(conditions, self.num_envs)
         self._packed = _vector_tables.pack_tracks(
             self.tracks, lambda t: AMRTrackEnv(track=t, **kwargs)
         )
         first = self._packed.envs[0]
+        for value in vc.distinct(self.conditions):  # the scalar env's checks of each
+            if value is not None:
+                AMRTrackEnv(track=first.track, conditions=value, **kwargs)
+        self._camera_params = first._camera_params
+        self._drawn = np.array([c is not None for c in self.conditions], dtype=np.bool_)
         self.plant_name, self.laps = first.plant_name, first.laps
         self.start_offset_px = first.start_offset_px
         self.measurement_noise_px = first.measurement_noise_px
@@ -203,10 +225,9 @@ class AMRTrackVectorEnv(VectorEnv):
 
     # ------------------------------------------------------------------ construction
     def _constants(self) -> None:
-        robot, sim = self.robot, self._packed.envs[0].sim
+        sim = self._packed.envs[0].sim
         self._search = (geometry._LOCAL_HALF_WINDOW, geometry._MAX_WINDOW_SHIFTS)
         self._reward_constants = (
-            robot.nominal_speed * paper.TS,
             paper.REFERENCE_PX,
             _HALF_WIDTH,
             EFFORT_WEIGHT,
@@ -214,27 +235,36 @@ class AMRTrackVectorEnv(VectorEnv):
             FAILURE_REWARD,
         )
         if self._kinematic:
-            drive = sim.drive
-            self._motor = (paper.V_NOMINAL, paper.V_MAX, robot.dead_zone, robot.motor_gain)
-            self._drive = (drive._wheel_base, drive.dt, drive._decay, drive._mean_gap)
-            self._substeps = drive.substeps
-            self._min_pixels = float(sim.camera.params.min_line_pixels)
+            self._motor = (paper.V_NOMINAL, paper.V_MAX)
+            self._dt, self._substeps = sim.drive.dt, sim.drive.substeps
         else:
             p = sim.plant
             self._model = (p._a11, p._a12, p._a21, p._a22, p._b1, p._b2)
-            self._curvature = (robot.wheel_base, paper.V_NOMINAL - robot.dead_zone)
-            self._step_length = robot.nominal_speed * sim.ts
 
     def _allocate(self) -> None:
         n = self.num_envs
         self._track_id = self._packed.track_id.copy()
         if self._kinematic:
             self._state = np.zeros((n, 8))
+            self._robots = np.zeros((n, 14))
+            self._frame_state = np.zeros((n, 5), dtype=np.int64)
             depth = self.robot.latency_frames + 1
-            self._frames = np.zeros((n, depth, 5))
+            self._frames = np.zeros((n, depth, bk.FRAME_COLUMNS))
             self._visible_frames = np.zeros((n, depth), dtype=np.bool_)
+            self._footprints = np.zeros((n, 4, 2))
+            self._planes = np.zeros((n, 4, 3))
+            self._homographies = np.zeros((n, 3, 3))
+            width = vc.UNIFORM_BLOCK if self._drawn.any() else 1
+            self._uniforms = np.zeros((n, width))
+            self._frame_rngs: list = [None] * n
+            self._cameras: list = [None] * n
         else:
             self._state = np.zeros((n, 9))
+            self._robots = np.zeros((n, 4))
+        self._step_length = np.zeros(n)
+        self._noise = np.full(n, self.measurement_noise_px)
+        self._normals = vc.EpisodeNormals(n)
+        self._world_info = np.full(n, None, dtype=object)
         self._lap = np.zeros((n, 4))
         self._n_laps = np.zeros(n, dtype=np.int64)
         self._lap_times = np.full((n, self.laps), np.nan)
@@ -251,6 +281,14 @@ class AMRTrackVectorEnv(VectorEnv):
         self._needs_reset = np.zeros(n, dtype=np.bool_)
         self._random = SubEnvRandom(n, self.measurement_noise_px)
         self._two = 2.0
+
+    def _frame_depth(self, depth: int) -> None:
+        """Room for ``depth`` frames per robot (a world with more latency grows it)."""
+        have = self._frames.shape[1]
+        if depth > have:
+            pad = ((0, 0), (0, depth - have))
+            self._frames = np.pad(self._frames, (*pad, (0, 0)))
+            self._visible_frames = np.pad(self._visible_frames, pad)
 
     # ------------------------------------------------------------------ properties
     @property
@@ -282,24 +320,23 @@ class AMRTrackVectorEnv(VectorEnv):
         offset = 0.0
         if self.start_offset_px > 0.0:
             offset = float(rng.uniform(-self.start_offset_px, self.start_offset_px))
+        world = self._draw_world(i, rng)
         sim = env.sim
-        sim.reset(offset)
+        if world is None:
+            sim.reset(offset)
+        else:
+            sim.reset(offset, world)
         local = sim.local
+        self._step_length[i] = sim.robot.nominal_speed * paper.TS
         if self._kinematic:
-            pose, drive = sim.drive.pose, sim.drive
-            self._state[i] = (
-                pose.x, pose.y, pose.theta, drive.v_right, drive.v_left,
-                local.s, local.lateral, local.heading_error,
-            )  # fmt: skip
-            m = sim.measurement
-            self._frames[i] = (pose.x, pose.y, pose.theta, local.s, m.centroid_px)
-            self._visible_frames[i] = m.visible
+            self._reset_kinematic(i, sim, world)
         else:
             pose = sim.pose
             self._state[i] = (
                 sim.s, sim.plant._y, sim.plant._dy, pose.x, pose.y, pose.theta,
                 local.s, local.lateral, local.heading_error,
             )  # fmt: skip
+            self._robots[i] = vc.identified_row(sim)
         self._centroid[i] = sim.centroid_px
         self._visible[i] = bool(sim.line_visible)
         self._lap[i] = (0.0, env.track.start_s, 0.0, 0.0)
@@ -311,10 +348,52 @@ class AMRTrackVectorEnv(VectorEnv):
         self._terms[i] = 0.0
         self._reward[i] = 0.0
         measured = self._centroid[i]
-        if self.measurement_noise_px > 0.0:
+        if self._drawn[i]:
+            if self._noise[i] > 0.0:
+                measured += (
+                    self._noise[i] * self._normals.take(np.array([i]), self._random.generators)[0]
+                )
+        elif self.measurement_noise_px > 0.0:
             measured += float(rng.normal(0.0, self.measurement_noise_px))
             self._random.refill(i)
         self._measured[i] = min(max(measured, 0.0), _WIDTH)
+
+    def _draw_world(self, i: int, rng: np.random.Generator):
+        """Sub-env ``i``'s world of this episode (``AMRTrackEnv._draw_world``), or None."""
+        world = self.conditions[i]
+        if world is None:
+            return None
+        if isinstance(world, Conditions):
+            world = world.draw(rng.spawn(1)[0], self.robot, self._camera_params)
+            vc.check_known(world)
+        self._noise[i] = vc.noise_px(self.measurement_noise_px, world)
+        self._normals.start(i)
+        self._world_info[i] = world.to_info()
+        return world
+
+    def _reset_kinematic(self, i: int, sim, world) -> None:
+        """Sub-env ``i``'s rows from its kinematic plant, just reset."""
+        pose, drive, local = sim.drive.pose, sim.drive, sim.local
+        self._state[i] = (
+            pose.x, pose.y, pose.theta, drive.v_right, drive.v_left,
+            local.s, local.lateral, local.heading_error,
+        )  # fmt: skip
+        row, frame_state = vc.kinematic_row(sim, world)
+        self._robots[i], self._frame_state[i] = row, frame_state
+        latency, ideal = frame_state[bk.FS_LATENCY], frame_state[bk.FS_IDEAL]
+        self._frame_depth(latency + 1 if ideal else latency + 3)
+        m = sim.measurement
+        self._frames[i, : latency + 1 if ideal else 1] = (
+            pose.x, pose.y, pose.theta, local.s, m.centroid_px, -1.0,
+        )  # fmt: skip
+        self._visible_frames[i] = m.visible
+        camera = sim.camera
+        args = camera._kernel_args
+        self._footprints[i], self._planes[i], self._homographies[i] = args[5], args[6], args[7]
+        self._cameras[i] = camera
+        if not ideal:
+            self._frame_rngs[i] = np.random.default_rng(world.seed)
+            self._uniforms[i] = self._frame_rngs[i].random(vc.UNIFORM_BLOCK)
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
         """Reset every sub-env (or those of ``options["reset_mask"]``); see Seeding."""
@@ -343,7 +422,7 @@ class AMRTrackVectorEnv(VectorEnv):
         for i in np.flatnonzero(mask):
             self._reset_one(int(i), seeds[i])
         self._needs_reset[mask] = False
-        return self._obs(), self._info(mask)
+        return self._obs(), self._info(mask, reset=mask)
 
     # ------------------------------------------------------------------ step
     def _actions(self, actions) -> np.ndarray:
@@ -378,9 +457,15 @@ class AMRTrackVectorEnv(VectorEnv):
         tables = (pk.vertices, pk.segments, pk.vertex_off, pk.segment_off, pk.closed, pk.length)
         tables += (pk.lap_length,)
         if self._kinematic:
+            if self._drawn.any():
+                spent = np.flatnonzero(self._frame_state[:, bk.FS_UPOS] >= vc.UNIFORM_BLOCK)
+                for i in spent:  # the scalar plant's next block of 256
+                    self._uniforms[i] = self._frame_rngs[i].random(vc.UNIFORM_BLOCK)
+                self._frame_state[spent, bk.FS_UPOS] = 0
             bk.kinematic_step(
-                active, dv, self._track_id, *tables, *pk.camera[:7], *pk.camera[7:],
-                self._min_pixels, self._motor, self._drive, self._substeps, self._search,
+                active, dv, self._track_id, *tables, *pk.camera[:7], self._footprints,
+                self._planes, self._homographies, self._robots, self._frame_state,
+                self._uniforms, self._motor, self._dt, self._substeps, self._search,
                 paper.TS, self.laps, self._state, self._frames, self._visible_frames,
                 self._lap, self._n_laps, self._lap_times, self._advance,
             )  # fmt: skip
@@ -392,10 +477,9 @@ class AMRTrackVectorEnv(VectorEnv):
             self._visible[active] = visible[active]
         else:
             bk.identified_step(
-                active, dv, self._track_id, *tables, self._model, self._curvature,
-                self.robot.metres_per_pixel, self._step_length, self._search, paper.TS,
-                self.laps, self._state, self._lap, self._n_laps, self._lap_times,
-                self._advance,
+                active, dv, self._track_id, *tables, self._model, self._robots,
+                self._search, paper.TS, self.laps, self._state, self._lap, self._n_laps,
+                self._lap_times, self._advance,
             )  # fmt: skip
             c = paper.REFERENCE_PX + self._state[:, bk.IY]
             self._centroid[active] = c[active]
@@ -405,9 +489,8 @@ class AMRTrackVectorEnv(VectorEnv):
         """The scalar camera's centroid of a frame without the line (rare: the episode
         ends with it).
         """
-        x, y, theta, s, _ = self._frames[i, 0]
-        camera = self._packed.envs[self._track_id[i]].sim.camera
-        return camera.measure(geometry.Pose(x, y, theta), s).centroid_px
+        x, y, theta, s = self._frames[i, 0, :4]
+        return self._cameras[i].measure(geometry.Pose(x, y, theta), s).centroid_px
 
     def step(self, actions):
         """Apply ``dV = actions[i, 0]`` to every robot for 0.05 s (see Autoreset)."""
@@ -422,13 +505,21 @@ class AMRTrackVectorEnv(VectorEnv):
         active = ~restart if restart is not None else np.ones(self.num_envs, dtype=np.bool_)
         self._simulate(active, dv)
         bk.reward_terms(
-            active, self._advance, self._centroid, dv, self._visible, self._reward_constants,
-            self._two, self._terms, self._reward,
+            active, self._advance, self._step_length, self._centroid, dv, self._visible,
+            self._reward_constants, self._two, self._terms, self._reward,
         )  # fmt: skip
         idx = np.flatnonzero(active)
         self._dv[idx] = dv[idx]
         measured = self._centroid[idx]
-        if self.measurement_noise_px > 0.0:
+        if self._drawn.any():
+            noisy = self._drawn[idx] & (self._noise[idx] > 0.0)
+            drawn = idx[noisy]
+            z = self._normals.take(drawn, self._random.generators)
+            measured[noisy] = measured[noisy] + self._noise[drawn] * z
+            nominal = ~self._drawn[idx]
+            if self.measurement_noise_px > 0.0 and nominal.any():
+                measured[nominal] += self._random.normals(idx[nominal])
+        elif self.measurement_noise_px > 0.0:
             measured = measured + self._random.normals(idx)
         measured = np.where(0.0 > measured, 0.0, measured)  # min(max(m, 0), 320)
         self._measured[idx] = np.where(_WIDTH < measured, _WIDTH, measured)
@@ -448,12 +539,12 @@ class AMRTrackVectorEnv(VectorEnv):
             for i in np.flatnonzero(restart):
                 self._reset_one(int(i), None)
             self._needs_reset = done
-            return self._obs(), reward, terminated, truncated, self._info()
+            return self._obs(), reward, terminated, truncated, self._info(reset=restart)
         if mode == AutoresetMode.SAME_STEP and done.any():
             final_obs, final_info = self._obs(), self._info(done)
             for i in np.flatnonzero(done):
                 self._reset_one(int(i), None)
-            info = self._info()
+            info = self._info(reset=done)
             objs = np.full(self.num_envs, None, dtype=object)
             for i in np.flatnonzero(done):
                 objs[i] = final_obs[i]
@@ -467,8 +558,10 @@ class AMRTrackVectorEnv(VectorEnv):
     def _obs(self) -> np.ndarray:
         return self._measured.astype(np.float32)[:, None]
 
-    def _info(self, mask: np.ndarray | None = None) -> dict[str, Any]:
-        """The scalar env's info of every sub-env (or those of ``mask``), batched."""
+    def _info(self, mask: np.ndarray | None = None, reset=None) -> dict[str, Any]:
+        """The scalar env's info of every sub-env (or those of ``mask``), batched; the
+        sub-envs of ``reset`` have just been reset (their ``conditions``, if drawn).
+        """
         mask = np.ones(self.num_envs, dtype=np.bool_) if mask is None else mask
         s = self._state
         cols = (bk.KS, bk.KLAT, bk.KHE) if self._kinematic else (bk.IS, bk.ILAT, bk.IHE)
@@ -499,6 +592,10 @@ class AMRTrackVectorEnv(VectorEnv):
             terms[key] = _masked(self._terms[:, k], mask)
             terms[f"_{key}"] = mask.copy()
         info["reward_terms"], info["_reward_terms"] = terms, mask.copy()
+        if reset is not None and self._drawn.any():
+            drawn = reset & self._drawn
+            if drawn.any():
+                info["conditions"], info["_conditions"] = _masked(self._world_info, drawn), drawn
         return info
 
     def close_extras(self, **kwargs: Any) -> None:

@@ -21,9 +21,11 @@ point counts share one call. Each robot has a track index.
 Robot state layout (one row per robot):
 
 - kinematic ``state``: ``x, y, theta, v_right, v_left, s, lateral, heading_error``; its
-  ``frames`` ``(N, latency + 1, 5)`` hold ``x, y, theta, s, centroid`` of the frames
-  taken (oldest first; ``centroid`` NaN when the line was out of view, which the caller
-  fills in with :meth:`TrackCamera.measure`), ``visible`` ``(N, latency + 1)``;
+  ``frames`` ``(N, depth, 6)`` hold ``x, y, theta, s, centroid, arrival`` of the frames
+  taken (``centroid`` NaN when the line was out of view, which the caller fills in with
+  :meth:`TrackCamera.measure`; slot 0 is the frame the controller gets), ``visible``
+  ``(N, depth)``; each robot's parameters (its drawn world's: ``RP_*``, ``FS_*``) and
+  camera rows;
 - identified ``state``: ``s_line, y, dy, x, y, theta, s, lateral, heading_error``;
 - lap counter ``laps``: ``steps, s, progress, lap_start``, with ``n_laps`` and
   ``lap_times`` ``(N, laps)``.
@@ -65,6 +67,18 @@ if "NUMBA_THREADING_LAYER" not in os.environ:
 KX, KY, KTHETA, KVR, KVL, KS, KLAT, KHE = range(8)
 #: Columns of the identified state.
 IS_LINE, IY, IDY, IX, IPY, ITHETA, IS, ILAT, IHE = range(9)
+#: Columns of the kinematic robots' parameters (one row per robot, set at its reset).
+(
+    RP_DEAD_ZONE, RP_GAIN, RP_WHEEL_BASE, RP_DECAY, RP_MEAN_GAP, RP_LEVEL0, RP_SAG,
+    RP_GAIN_R, RP_GAIN_L, RP_DROP, RP_LATE, RP_MIN_PIXELS, RP_RADIUS, RP_TIME,
+) = range(14)  # fmt: skip
+#: Columns of the kinematic robots' frame bookkeeping (integers).
+FS_LATENCY, FS_IDEAL, FS_STEP, FS_PENDING, FS_UPOS = range(5)
+#: Columns of a frame: pose, arc length, centroid (NaN: out of view), arrival step.
+FRAME_COLUMNS = 6
+#: Identified robots' parameters: wheel base, ``V_nominal - dead_zone``, metres per pixel,
+#: arc length of a step.
+IP_WHEEL_BASE, IP_HEADROOM, IP_MPP, IP_STEP_LENGTH = range(4)
 #: Columns of the lap-counter state.
 LTIME, LS, LPROGRESS, LSTART = range(4)
 
@@ -109,38 +123,65 @@ def lap_update(
     return d
 
 
+@njit
+def _push_frame(frames, visible, i, slot, x, y, theta, s, centroid, seen, arrival):
+    """Write a frame into ``frames[i, slot]``."""
+    frames[i, slot, 0], frames[i, slot, 1], frames[i, slot, 2] = x, y, theta
+    frames[i, slot, 3], frames[i, slot, 4], frames[i, slot, 5] = s, centroid, arrival
+    visible[i, slot] = seen
+
+
+@njit
+def _copy_frame(frames, visible, i, dst, src):
+    for c in range(frames.shape[2]):
+        frames[i, dst, c] = frames[i, src, c]
+    visible[i, dst] = visible[i, src]
+
+
 @njit(parallel=True)
 def kinematic_step(
     active, dv, track_id,
     vertices, segments, vertex_off, segment_off, closed, length, lap_length,
     edges, frames_table, frame_off, s0, ds, max_curvature, margin,
-    footprint, planes, homography, footprint_radius, min_line_pixels,
-    motor, drive, substeps, search, ts, laps,
+    footprints, planes, homographies, robots, frame_state, uniforms,
+    motor, dt, substeps, search, ts, laps,
     state, frames, visible, lap, n_laps, lap_times, advance,
 ):  # fmt: skip
     """One control period of every ``active`` robot on the kinematic plant.
 
-    ``motor`` is ``(v_nominal, v_max, dead_zone, motor_gain)``, ``drive`` is
-    ``(wheel_base, dt, decay, mean_gap)``, ``search`` the local projection's
-    ``(half_window, max_shifts)``. Updates ``state``, ``frames``, ``visible``, the lap
+    ``motor`` is ``(v_nominal, v_max)``, ``search`` the local projection's
+    ``(half_window, max_shifts)``; each robot's own parameters are its rows of ``robots``
+    (``RP_*`` columns), ``frame_state`` (``FS_*``) and of its camera's ``footprints``,
+    ``planes`` and ``homographies``. Updates ``state``, ``frames``, ``visible``, the lap
     counter, and writes each robot's signed progress into ``advance``.
+
+    Motors (:meth:`KinematicRobot._wheel_targets`): the targets of the battery's level
+    and the motors' asymmetry (level and gains 1.0 for a nominal robot, which leave the
+    target as it is, bit for bit). Frames (:meth:`KinematicRobot._step_world`): an ideal
+    robot keeps ``latency + 1`` frames, oldest first in slot 0; any other keeps the frame
+    the controller has in slot 0 and those in flight after it, each with its arrival step,
+    one uniform draw of ``uniforms`` per step deciding late or lost.
     """
-    v_nominal, v_max, dead_zone, gain = motor
-    wheel_base, dt, decay, mean_gap = drive
+    v_nominal, v_max = motor
     half_window, max_shifts = search
-    depth = frames.shape[1]
     for i in prange(active.shape[0]):
         if not active[i]:
             continue
         t = track_id[i]
         vt = vertices[vertex_off[t] : vertex_off[t + 1]]
         sg = segments[segment_off[t] : segment_off[t + 1]]
-        target_r = wheel_speed_target(v_nominal + dv[i], v_max, dead_zone, gain)
-        target_l = wheel_speed_target(v_nominal - dv[i], v_max, dead_zone, gain)
+        rp = robots[i]
+        dead_zone, gain = rp[RP_DEAD_ZONE], rp[RP_GAIN]
+        level = _py_max(rp[RP_LEVEL0] - rp[RP_SAG] * rp[RP_TIME] / 60.0, 0.0)
+        target_r = wheel_speed_target(level * (v_nominal + dv[i]), v_max, dead_zone, gain)
+        target_l = wheel_speed_target(level * (v_nominal - dv[i]), v_max, dead_zone, gain)
+        target_r, target_l = target_r * rp[RP_GAIN_R], target_l * rp[RP_GAIN_L]
         x, y, theta, vr, vl = drive_substeps(
             state[i, KX], state[i, KY], state[i, KTHETA], state[i, KVR], state[i, KVL],
-            target_r, target_l, wheel_base, dt, decay, mean_gap, substeps,
+            target_r, target_l, rp[RP_WHEEL_BASE], dt, rp[RP_DECAY], rp[RP_MEAN_GAP],
+            substeps,
         )  # fmt: skip
+        rp[RP_TIME] += ts
         theta = _wrap_angle(theta)
         s, lateral, heading_error, _ = polyline_project(
             vt, sg, closed[t], length[t], x, y, theta, state[i, KS], half_window, max_shifts
@@ -148,22 +189,41 @@ def kinematic_step(
         state[i, KX], state[i, KY], state[i, KTHETA] = x, y, theta
         state[i, KVR], state[i, KVL] = vr, vl
         state[i, KS], state[i, KLAT], state[i, KHE] = s, lateral, heading_error
-        area, cu, _ = line_centroid(
-            edges[frame_off[t] : frame_off[t + 1]],
-            frames_table[frame_off[t] : frame_off[t + 1]],
-            closed[t], s0[t], ds[t], footprint, planes, homography, max_curvature[t],
-            margin[t], footprint_radius, x, y, theta, s,
-        )  # fmt: skip
-        for k in range(depth - 1):
-            for c in range(5):
-                frames[i, k, c] = frames[i, k + 1, c]
-            visible[i, k] = visible[i, k + 1]
-        seen = area >= min_line_pixels
-        last = depth - 1
-        frames[i, last, 0], frames[i, last, 1], frames[i, last, 2] = x, y, theta
-        frames[i, last, 3] = s
-        frames[i, last, 4] = cu if seen else math.nan
-        visible[i, last] = seen
+        fs = frame_state[i]
+        latency = fs[FS_LATENCY]
+        arrival = -1
+        if fs[FS_IDEAL]:
+            take = True
+        else:
+            fs[FS_STEP] += 1
+            u = uniforms[i, fs[FS_UPOS]]
+            fs[FS_UPOS] += 1
+            take = u >= rp[RP_DROP]
+            arrival = fs[FS_STEP] + latency + (1 if u < rp[RP_LATE] else 0)
+        if take:
+            area, cu, _ = line_centroid(
+                edges[frame_off[t] : frame_off[t + 1]],
+                frames_table[frame_off[t] : frame_off[t + 1]],
+                closed[t], s0[t], ds[t], footprints[i], planes[i], homographies[i],
+                max_curvature[t], margin[t], rp[RP_RADIUS], x, y, theta, s,
+            )  # fmt: skip
+            seen = area >= rp[RP_MIN_PIXELS]
+            centroid = cu if seen else math.nan
+            if fs[FS_IDEAL]:
+                for k in range(latency):
+                    _copy_frame(frames, visible, i, k, k + 1)
+                _push_frame(frames, visible, i, latency, x, y, theta, s, centroid, seen, -1.0)
+            else:
+                fs[FS_PENDING] += 1
+                slot = fs[FS_PENDING]
+                _push_frame(frames, visible, i, slot, x, y, theta, s, centroid, seen, arrival)
+        if not fs[FS_IDEAL]:
+            # Arrivals keep capture order; the controller keeps the newest arrived.
+            while fs[FS_PENDING] > 0 and frames[i, 1, 5] <= fs[FS_STEP]:
+                _copy_frame(frames, visible, i, 0, 1)
+                for k in range(1, fs[FS_PENDING]):
+                    _copy_frame(frames, visible, i, k, k + 1)
+                fs[FS_PENDING] -= 1
         lap[i, LTIME] += 1.0
         advance[i] = lap_update(
             i, s, closed[t], length[t], lap_length[t], laps, lap, n_laps, lap_times, ts
@@ -174,17 +234,15 @@ def kinematic_step(
 def identified_step(
     active, dv, track_id,
     vertices, segments, vertex_off, segment_off, closed, length, lap_length,
-    model, curvature_factor, metres_per_pixel, step_length, search, ts, laps,
-    state, lap, n_laps, lap_times, advance,
+    model, robots, search, ts, laps, state, lap, n_laps, lap_times, advance,
 ):  # fmt: skip
     """One control period of every ``active`` robot on the identified plant
     (:meth:`amr_gym.plants.identified.IdentifiedRobot.step`, then its ``local``).
 
-    ``model`` is ``(a11, a12, a21, a22, b1, b2)``; ``curvature_factor`` is
-    ``(wheel_base, V_nominal - dead_zone)``; ``step_length`` the arc length of a step.
+    ``model`` is ``(a11, a12, a21, a22, b1, b2)``; each robot's row of ``robots`` its
+    ``IP_*`` parameters.
     """
     a11, a12, a21, a22, b1, b2 = model
-    wheel_base, headroom = curvature_factor
     half_window, max_shifts = search
     for i in prange(active.shape[0]):
         if not active[i]:
@@ -193,6 +251,8 @@ def identified_step(
         vt = vertices[vertex_off[t] : vertex_off[t + 1]]
         sg = segments[segment_off[t] : segment_off[t + 1]]
         closed_t, length_t = closed[t], length[t]
+        wheel_base, headroom = robots[i, IP_WHEEL_BASE], robots[i, IP_HEADROOM]
+        metres_per_pixel, step_length = robots[i, IP_MPP], robots[i, IP_STEP_LENGTH]
         s_line, before, dy = state[i, IS_LINE], state[i, IY], state[i, IDY]
         curvature = polyline_sample(vt, sg, closed_t, length_t, s_line)[3]
         u = dv[i] - 0.5 * curvature * wheel_base * headroom
@@ -220,18 +280,18 @@ def identified_step(
 
 @njit
 def reward_terms(
-    active, advance, centroid, dv, visible, constants, two, terms, reward
+    active, advance, step_length, centroid, dv, visible, constants, two, terms, reward
 ):  # fmt: skip
     """The env's four reward terms and their sum (``AMRTrackEnv.step``) of every active
-    robot. ``constants`` is ``(nominal_step_length, reference_px, half_width_px,
-    effort_weight, dv_max, failure_reward)``; ``terms`` (N, 4) gets progress, tracking,
-    effort and failure.
+    robot. ``step_length`` (N,) is each robot's nominal step length, ``constants``
+    ``(reference_px, half_width_px, effort_weight, dv_max, failure_reward)``; ``terms``
+    (N, 4) gets progress, tracking, effort and failure.
     """
-    step_length, reference, half_width, effort_weight, dv_max, failure_reward = constants
+    reference, half_width, effort_weight, dv_max, failure_reward = constants
     for i in range(active.shape[0]):
         if not active[i]:
             continue
-        progress = advance[i] / step_length
+        progress = advance[i] / step_length[i]
         error = centroid[i] - reference
         tracking = -_py_min(math.pow(error / half_width, two), 1.0)
         effort = -effort_weight * math.pow(dv[i] / dv_max, two)
