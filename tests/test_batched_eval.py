@@ -1,6 +1,7 @@
 """Batched evaluation (amr_gym/bench/batched.py) gives the scalar loop's episodes."""
 
 import math
+from dataclasses import dataclass
 
 import gymnasium as gym
 import numpy as np
@@ -12,6 +13,8 @@ from amr_gym.baselines.pid import PIDController
 from amr_gym.bench import protocol
 from amr_gym.bench.batched import can_batch, evaluate_batched, run_batched
 from amr_gym.bench.evaluation import PolicyError, evaluate, run_episode
+from amr_gym.plants import RobotParameters
+from amr_gym.plants.conditions import Conditions, World
 
 PROTOCOL = protocol.default_protocol()
 #: Held-out tracks of the protocol, a few: the test compares two implementations of the
@@ -105,3 +108,39 @@ class Broken:
 def test_bad_batched_actions_raise_policy_error():
     with pytest.raises(PolicyError, match="policy 'broken', step 2: act.. returned a non-finite"):
         run_batched(Broken(), [("oval", 0)], name="broken", env_kwargs={"plant": "identified"})
+
+
+#: Robot and noise only: conditions the identified plant takes.
+IDENTIFIED_CONDITIONS = Conditions(robots="ensemble", measurement_noise_px=(0.5, 3.0))
+
+
+@pytest.mark.parametrize(
+    ("plant", "conditions"),
+    [("kinematic", "randomized"), ("kinematic", "shifted"), ("identified", IDENTIFIED_CONDITIONS)],
+)
+def test_rows_under_conditions_are_the_scalar_rows(plant, conditions):
+    """Every episode draws its world from its seed, batched as in the scalar loop."""
+    kwargs = {**PROTOCOL.env_kwargs, "plant": plant, "conditions": conditions}
+    kwargs["max_episode_steps"] = 600
+    assert can_batch(PIDController(), kwargs)
+    scalar = evaluate(PIDController(), tracks=TRACKS, seeds=SEEDS, env_kwargs=kwargs, name="x")
+    batched = evaluate_batched(
+        PIDController(), tracks=TRACKS, seeds=SEEDS, env_kwargs=kwargs, name="x"
+    )
+    assert [list(r) for r in batched] == [list(r) for r in scalar]
+    for s, b in zip(scalar, batched, strict=True):
+        assert all(_same(s[k], b[k]) for k in s), (s, b)
+
+
+@dataclass(frozen=True)
+class WindyWorld(World):
+    """A world with an effect the batch kernels do not know."""
+
+    wind: float = 0.0
+
+
+def test_conditions_the_kernels_do_not_know_run_the_scalar_loop():
+    windy = WindyWorld(robot=RobotParameters(), wind=1.0)
+    assert not can_batch(LeadCompensator(), {"conditions": windy})
+    assert can_batch(LeadCompensator(), {"conditions": WindyWorld(robot=RobotParameters())})
+    assert not can_batch(LeadCompensator(), {"conditions": "windy"})  # the scalar loop's error

@@ -357,3 +357,25 @@ def test_a_world_field_the_kernels_do_not_know_raises():
     AMRTrackVectorEnv(num_envs=2, conditions=calm)  # at its default: nothing to apply
     with pytest.raises(ValueError, match="WindyWorld field 'wind' is not batched yet"):
         AMRTrackVectorEnv(num_envs=2, conditions=WindyWorld(robot=RobotParameters(), wind=1.0))
+
+
+def test_ppo_trains_on_the_vector_env_under_conditions():
+    """``train.ppo``'s native VecEnv with ``env.conditions = {"conditions": "randomized"}``:
+    every sub-env draws its own robot at each reset (the DR training of issue 14).
+    """
+    from stable_baselines3 import PPO
+
+    from amr_gym.train import ppo
+
+    config = ppo.load_config()
+    config["n_envs"], config["env"]["train_tracks"] = 4, 2
+    config["env"]["conditions"] = {**config["env"]["conditions"], "conditions": "randomized"}
+    venv = ppo.make_vec_env(config, seed=0, run_dir=None)
+    inner = venv.venv.vector_env
+    assert config["vec_env"] == "native" and inner.conditions == [PRESETS["randomized"]] * 4
+    venv.reset()
+    members = {d["member"] for d in inner._world_info}
+    assert len(members) == 4, members  # four robots of the ensemble
+    model = PPO("MlpPolicy", venv, n_steps=16, batch_size=32, n_epochs=1, seed=0, device="cpu")
+    model.learn(64)
+    assert model.num_timesteps == 64

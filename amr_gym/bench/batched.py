@@ -9,7 +9,9 @@ so :func:`run_batched` gives the :class:`~amr_gym.bench.evaluation.Episode` of
 :func:`~amr_gym.bench.evaluation.run_episode` and :func:`evaluate_batched` the rows of
 :func:`~amr_gym.bench.evaluation.evaluate` (``tests/test_batched_eval.py``). Entries that
 cannot act on a batch, and env settings the vector env does not batch (images, the raster
-centroid, keywords it does not know), fall back to the scalar loop.
+centroid, disturbances, condition fields it does not know, other keywords), fall back to
+the scalar loop. Conditions are batched: each episode draws its world from its seed as
+the scalar env does.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from amr_gym.bench.evaluation import Episode, PolicyError
 #: Keyword arguments the vector env batches (anything else: the scalar loop).
 _BATCHED_KWARGS = ("plant", "laps", "start_offset_px", "measurement_noise_px", "robot")
 _BATCHED_KWARGS += ("camera", "physics_substeps", "max_episode_steps", "num_threads")
+_BATCHED_KWARGS += ("conditions",)
 
 
 def can_batch(controller, env_kwargs: dict[str, Any] | None = None) -> bool:
@@ -43,7 +46,24 @@ def can_batch(controller, env_kwargs: dict[str, Any] | None = None) -> bool:
         return False
     kwargs.pop("obs_mode", None), kwargs.pop("centroid_method", None)
     kwargs.pop("render_mode", None)
-    return set(kwargs) <= set(_BATCHED_KWARGS) and as_batch(controller) is not None
+    if not set(kwargs) <= set(_BATCHED_KWARGS):
+        return False
+    if "conditions" in kwargs and not _batched_conditions(kwargs["conditions"]):
+        return False
+    return as_batch(controller) is not None
+
+
+def _batched_conditions(conditions) -> bool:
+    """Whether the vector env applies ``conditions`` (a bad value: False, and the scalar
+    loop raises its own error).
+    """
+    from amr_gym.envs._vector_conditions import conditions_list
+
+    try:
+        conditions_list(conditions, 1)
+    except (TypeError, ValueError):
+        return False
+    return True
 
 
 def run_batched(
