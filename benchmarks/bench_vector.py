@@ -9,7 +9,9 @@ for the absolute numbers). Rows:
 
 - *kernels, bare loop*: the batch kernels of :mod:`amr_gym.plants._batch_kernels` called
   on the env's own arrays in a Python loop, the lead compensator acting on the delivered
-  centroid: the limit of the env, reported as microseconds per robot and step;
+  centroid, on the env's number of kernel threads (``--threads``; before, numba's
+  default of every core, which flattered the kernels on an idle machine): the limit of
+  the env, reported as microseconds per robot and step;
 - *vector env*: ``gym.make_vec(..., vectorization_mode="vector_entry_point")``, the same
   robots, tracks and controller (batched lead, :class:`amr_gym.baselines.batched.BatchLead`);
 - *sync*: Gymnasium's ``SyncVectorEnv`` (what ``gym.make_vec(...,
@@ -52,6 +54,8 @@ START, END = markers("bench_vector")
 #: line is reset by its scalar plant in Python, 0.1-0.3 ms each: an env whose robots fail
 #: every hundred steps pays that, the bare kernels do not).
 TRACKS = ["competition", "oval"]
+#: Timings of the kernels and of the env, interleaved; the best of each is reported.
+REPEATS = 3
 
 
 def load() -> str:
@@ -61,7 +65,7 @@ def load() -> str:
 
 def vector_rates(plant: str, n: int, steps: int, threads: int) -> dict[str, float]:
     """Steps/s (robot steps) of the bare kernels, the vector env and the sync env."""
-    from amr_gym.plants import _batch_kernels as bk
+    import numba
 
     kwargs = dict(plant=plant, track=TRACKS, measurement_noise_px=1.0, start_offset_px=10.0)
     env = gym.make_vec("AMRTrack-v0", num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
@@ -83,19 +87,25 @@ def vector_rates(plant: str, n: int, steps: int, threads: int) -> dict[str, floa
         lead.reset(n)
         active = np.ones(n, dtype=np.bool_)
         centroid = venv._centroid.copy()
+        numba.set_num_threads(threads)  # the env's own threads (numba's default is all cores)
         t0 = time.perf_counter()
         for _ in range(steps):
             dv = lead.act(np.nan_to_num(centroid, nan=160.0)[:, None])[:, 0].astype(np.float64)
             venv._kernels(active, dv)
-            bk.reward_terms(
-                active, venv._advance, venv._centroid, dv, venv._visible,
-                venv._reward_constants, 2.0, venv._terms, venv._reward,
-            )  # fmt: skip
+            venv._finish(active, dv)  # bk.finish_step, after refilling spent noise blocks
             centroid = venv._centroid
-        return n * steps / (time.perf_counter() - t0)
+        rate = n * steps / (time.perf_counter() - t0)
+        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+        return rate
 
     run_kernels()  # compile / load the kernels
-    out = {"kernels": run_kernels(), "vector": run_env()}
+    # Interleaved, best of REPEATS each: a burst of load on a shared machine slows one
+    # timing, not the ratio.
+    kernels, vector = [], []
+    for _ in range(REPEATS):
+        kernels.append(run_kernels())
+        vector.append(run_env())
+    out = {"kernels": max(kernels), "vector": max(vector)}
     # gym.make_vec(..., "sync") with one track per sub-env: its SyncVectorEnv, built here.
     scalar = {k: v for k, v in kwargs.items() if k != "track"}
     fns = [

@@ -136,17 +136,25 @@ class EpisodeNormals:
     """
 
     def __init__(self, n: int) -> None:
-        self._block = np.zeros((n, NORMAL_BLOCK))
-        self._left = np.zeros(n, dtype=np.int64)
+        self.block = np.zeros((n, NORMAL_BLOCK))
+        self.left = np.zeros(n, dtype=np.int64)
 
     def start(self, i: int) -> None:
         """Forget sub-env ``i``'s block (its episode starts)."""
-        self._left[i] = 0
+        self.left[i] = 0
+
+    def refill_spent(self, mask: np.ndarray, generators: list) -> None:
+        """Draw a block for each sub-env of ``mask`` that has none left (the compiled step,
+        :func:`amr_gym.plants._batch_kernels.finish_step`, counts ``left`` down).
+        """
+        for i in np.flatnonzero(mask & (self.left == 0)):
+            self.block[i] = generators[i].standard_normal(NORMAL_BLOCK)
+            self.left[i] = NORMAL_BLOCK
 
     def take(self, idx: np.ndarray, generators: list) -> np.ndarray:
         """The next standard normal of each sub-env in ``idx``."""
-        for i in idx[self._left[idx] == 0]:
-            self._block[i] = generators[i].standard_normal(NORMAL_BLOCK)
-            self._left[i] = NORMAL_BLOCK
-        self._left[idx] -= 1
-        return self._block[idx, self._left[idx]]
+        for i in idx[self.left[idx] == 0]:
+            self.block[i] = generators[i].standard_normal(NORMAL_BLOCK)
+            self.left[i] = NORMAL_BLOCK
+        self.left[idx] -= 1
+        return self.block[idx, self.left[idx]]

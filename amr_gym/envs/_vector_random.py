@@ -24,8 +24,8 @@ class SubEnvRandom:
         self.sigma = float(sigma)
         self.generators: list[np.random.Generator | None] = [None] * n
         self.seeds: list[int | None] = [None] * n
-        self._block = np.zeros((n, NOISE_BLOCK))
-        self._pos = np.full(n, -1, dtype=np.int64)  # -1: no block drawn
+        self.block = np.zeros((n, NOISE_BLOCK))
+        self.pos = np.full(n, -1, dtype=np.int64)  # -1: no block drawn
         self._state: list[dict | None] = [None] * n
 
     def start_episode(self, i: int, seed: int | None) -> np.random.Generator:
@@ -34,28 +34,28 @@ class SubEnvRandom:
         """
         if seed is not None:
             self.generators[i], self.seeds[i] = seeding.np_random(seed)
-            self._pos[i] = -1
+            self.pos[i] = -1
         elif self.generators[i] is None:
             self.generators[i], self.seeds[i] = seeding.np_random()
-        elif self._pos[i] >= 0:
+        elif self.pos[i] >= 0:
             rng = self.generators[i]
             rng.bit_generator.state = self._state[i]
-            if self._pos[i] > 0:
-                rng.normal(0.0, self.sigma, size=int(self._pos[i]))
-            self._pos[i] = -1
+            if self.pos[i] > 0:
+                rng.normal(0.0, self.sigma, size=int(self.pos[i]))
+            self.pos[i] = -1
         return self.generators[i]
 
     def refill(self, i: int) -> None:
         """Draw sub-env ``i``'s next block of normals (after the reset's own draws)."""
         rng = self.generators[i]
         self._state[i] = rng.bit_generator.state
-        self._block[i] = rng.normal(0.0, self.sigma, size=NOISE_BLOCK)
-        self._pos[i] = 0
+        self.block[i] = rng.normal(0.0, self.sigma, size=NOISE_BLOCK)
+        self.pos[i] = 0
 
-    def normals(self, idx: np.ndarray) -> np.ndarray:
-        """The next normal draw of each sub-env in ``idx``."""
-        for i in idx[self._pos[idx] >= NOISE_BLOCK]:
+    def refill_spent(self, mask: np.ndarray) -> None:
+        """Draw the next block of each sub-env of ``mask`` whose block is used up (the
+        compiled step, :func:`amr_gym.plants._batch_kernels.finish_step`, reads ``block``
+        at ``pos`` and advances ``pos``).
+        """
+        for i in np.flatnonzero(mask & (self.pos >= NOISE_BLOCK)):
             self.refill(int(i))
-        out = self._block[idx, self._pos[idx]]
-        self._pos[idx] += 1
-        return out

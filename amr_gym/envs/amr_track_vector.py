@@ -264,12 +264,14 @@ class AMRTrackVectorEnv(VectorEnv):
         self._step_length = np.zeros(n)
         self._noise = np.full(n, self.measurement_noise_px)
         self._normals = vc.EpisodeNormals(n)
+        self._noise_mode = np.zeros(n, dtype=np.int8)  # see bk.finish_step
         self._world_info = np.full(n, None, dtype=object)
         self._lap = np.zeros((n, 4))
         self._n_laps = np.zeros(n, dtype=np.int64)
         self._lap_times = np.full((n, self.laps), np.nan)
         self._lap_tuples = np.empty(n, dtype=object)
         self._lap_tuples[:] = [()] * n
+        self._laps_seen = np.zeros(n, dtype=np.int64)  # laps in _lap_tuples
         self._advance = np.zeros(n)
         self._centroid = np.zeros(n)
         self._visible = np.ones(n, dtype=np.bool_)
@@ -343,12 +345,15 @@ class AMRTrackVectorEnv(VectorEnv):
         self._n_laps[i] = 0
         self._lap_times[i] = np.nan
         self._lap_tuples[i] = ()
+        self._laps_seen[i] = 0
         self._elapsed[i] = 0
         self._dv[i] = 0.0
         self._terms[i] = 0.0
         self._reward[i] = 0.0
         measured = self._centroid[i]
+        self._noise_mode[i] = 0
         if self._drawn[i]:
+            self._noise_mode[i] = 2 if self._noise[i] > 0.0 else 0
             if self._noise[i] > 0.0:
                 measured += (
                     self._noise[i] * self._normals.take(np.array([i]), self._random.generators)[0]
@@ -356,6 +361,7 @@ class AMRTrackVectorEnv(VectorEnv):
         elif self.measurement_noise_px > 0.0:
             measured += float(rng.normal(0.0, self.measurement_noise_px))
             self._random.refill(i)
+            self._noise_mode[i] = 1
         self._measured[i] = min(max(measured, 0.0), _WIDTH)
 
     def _draw_world(self, i: int, rng: np.random.Generator):
@@ -442,10 +448,10 @@ class AMRTrackVectorEnv(VectorEnv):
         return np.where(DV_MAX < dv, DV_MAX, dv)
 
     def _simulate(self, active: np.ndarray, dv: np.ndarray) -> None:
-        if self.num_threads is None:
+        before = numba.get_num_threads()
+        if self.num_threads is None or before == self.num_threads:
             self._kernels(active, dv)
             return
-        before = numba.get_num_threads()
         numba.set_num_threads(self.num_threads)
         try:
             self._kernels(active, dv)
@@ -492,6 +498,25 @@ class AMRTrackVectorEnv(VectorEnv):
         x, y, theta, s = self._frames[i, 0, :4]
         return self._cameras[i].measure(geometry.Pose(x, y, theta), s).centroid_px
 
+    def _finish(self, active: np.ndarray, dv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Rewards, observations, terminations and truncations of the active sub-envs,
+        in one compiled call (:func:`amr_gym.plants._batch_kernels.finish_step`).
+        """
+        if self._noise_mode.any():
+            self._random.refill_spent(active & (self._noise_mode == 1))
+            self._normals.refill_spent(active & (self._noise_mode == 2), self._random.generators)
+        terminated = np.empty(self.num_envs, dtype=np.bool_)
+        truncated = np.empty(self.num_envs, dtype=np.bool_)
+        limit = 0 if self.max_episode_steps is None else self.max_episode_steps
+        bk.finish_step(
+            active, self._advance, self._step_length, self._centroid, dv, self._visible,
+            self._reward_constants, self._two, self._noise_mode, self._noise,
+            self._random.block, self._random.pos, self._normals.block, self._normals.left,
+            _WIDTH, self._n_laps, self.laps, self._elapsed, limit, self._terms,
+            self._reward, self._dv, self._measured, terminated, truncated,
+        )  # fmt: skip
+        return terminated, truncated
+
     def step(self, actions):
         """Apply ``dV = actions[i, 0]`` to every robot for 0.05 s (see Autoreset)."""
         dv = self._actions(actions)
@@ -504,36 +529,14 @@ class AMRTrackVectorEnv(VectorEnv):
         restart = self._needs_reset.copy() if mode == AutoresetMode.NEXT_STEP else None
         active = ~restart if restart is not None else np.ones(self.num_envs, dtype=np.bool_)
         self._simulate(active, dv)
-        bk.reward_terms(
-            active, self._advance, self._step_length, self._centroid, dv, self._visible,
-            self._reward_constants, self._two, self._terms, self._reward,
-        )  # fmt: skip
-        idx = np.flatnonzero(active)
-        self._dv[idx] = dv[idx]
-        measured = self._centroid[idx]
-        if self._drawn.any():
-            noisy = self._drawn[idx] & (self._noise[idx] > 0.0)
-            drawn = idx[noisy]
-            z = self._normals.take(drawn, self._random.generators)
-            measured[noisy] = measured[noisy] + self._noise[drawn] * z
-            nominal = ~self._drawn[idx]
-            if self.measurement_noise_px > 0.0 and nominal.any():
-                measured[nominal] += self._random.normals(idx[nominal])
-        elif self.measurement_noise_px > 0.0:
-            measured = measured + self._random.normals(idx)
-        measured = np.where(0.0 > measured, 0.0, measured)  # min(max(m, 0), 320)
-        self._measured[idx] = np.where(_WIDTH < measured, _WIDTH, measured)
-        for i in idx[self._n_laps[idx] > 0]:
+        terminated, truncated = self._finish(active, dv)
+        for i in np.flatnonzero(self._n_laps != self._laps_seen):
             # Whole periods, rounded as the scalar env's info["lap_times"].
             self._lap_tuples[i] = tuple(
                 round(x, 9) for x in self._lap_times[i, : self._n_laps[i]].tolist()
             )
-        terminated = active & ((self._n_laps >= self.laps) | ~self._visible)
-        self._elapsed[idx] += 1
-        truncated = np.zeros(self.num_envs, dtype=np.bool_)
-        if self.max_episode_steps is not None:
-            truncated = active & (self._elapsed >= self.max_episode_steps)
-        reward = np.where(active, self._reward, 0.0)
+            self._laps_seen[i] = self._n_laps[i]
+        reward = self._reward.copy()
         done = terminated | truncated
         if restart is not None:
             for i in np.flatnonzero(restart):
@@ -584,12 +587,13 @@ class AMRTrackVectorEnv(VectorEnv):
             "dv": self._dv,
         }
         info: dict[str, Any] = {}
+        full = bool(mask.all())
         for key, value in values.items():
-            info[key] = _masked(value, mask)
+            info[key] = value.copy() if full else _masked(value, mask)
             info[f"_{key}"] = mask.copy()
         terms: dict[str, Any] = {}
         for k, key in enumerate(TERMS):
-            terms[key] = _masked(self._terms[:, k], mask)
+            terms[key] = self._terms[:, k].copy() if full else _masked(self._terms[:, k], mask)
             terms[f"_{key}"] = mask.copy()
         info["reward_terms"], info["_reward_terms"] = terms, mask.copy()
         if reset is not None and self._drawn.any():

@@ -279,17 +279,28 @@ def identified_step(
 
 
 @njit
-def reward_terms(
-    active, advance, step_length, centroid, dv, visible, constants, two, terms, reward
+def finish_step(
+    active, advance, step_length, centroid, dv, visible, constants, two,
+    noise_mode, noise, env_normals, env_pos, episode_normals, episode_left, width,
+    n_laps, laps, elapsed, max_steps,
+    terms, reward, dv_out, measured, terminated, truncated,
 ):  # fmt: skip
-    """The env's four reward terms and their sum (``AMRTrackEnv.step``) of every active
-    robot. ``step_length`` (N,) is each robot's nominal step length, ``constants``
+    """The rest of ``AMRTrackEnv.step`` for every active robot, after the plant's step:
+    the four reward terms and their sum, the noisy clipped observation, termination and
+    the time limit (inactive robots: reward 0, neither terminated nor truncated).
+
+    ``step_length`` (N,) is each robot's nominal step length, ``constants``
     ``(reference_px, half_width_px, effort_weight, dv_max, failure_reward)``; ``terms``
-    (N, 4) gets progress, tracking, effort and failure.
+    (N, 4) gets progress, tracking, effort and failure. Noise (``noise_mode``): 0 none;
+    1 the next of the robot's block of normals of the env's std (``env_normals``, read at
+    ``env_pos``, which advances); 2 ``noise`` times the next of its episode's standard
+    normals (``episode_normals``, taken from the end: ``episode_left`` counts down).
+    The caller refills a spent block first. ``max_steps`` <= 0: no time limit.
     """
     reference, half_width, effort_weight, dv_max, failure_reward = constants
     for i in range(active.shape[0]):
         if not active[i]:
+            reward[i], terminated[i], truncated[i] = 0.0, False, False
             continue
         progress = advance[i] / step_length[i]
         error = centroid[i] - reference
@@ -298,3 +309,15 @@ def reward_terms(
         failure = 0.0 if visible[i] else failure_reward
         terms[i, 0], terms[i, 1], terms[i, 2], terms[i, 3] = progress, tracking, effort, failure
         reward[i] = progress + tracking + effort + failure
+        dv_out[i] = dv[i]
+        m = centroid[i]
+        if noise_mode[i] == 1:
+            m = m + env_normals[i, env_pos[i]]
+            env_pos[i] += 1
+        elif noise_mode[i] == 2:
+            episode_left[i] -= 1
+            m = m + noise[i] * episode_normals[i, episode_left[i]]
+        measured[i] = _py_min(_py_max(m, 0.0), width)
+        terminated[i] = n_laps[i] >= laps or not visible[i]
+        elapsed[i] += 1
+        truncated[i] = max_steps > 0 and elapsed[i] >= max_steps
