@@ -144,3 +144,21 @@ def test_conditions_the_kernels_do_not_know_run_the_scalar_loop():
     assert not can_batch(LeadCompensator(), {"conditions": windy})
     assert can_batch(LeadCompensator(), {"conditions": WindyWorld(robot=RobotParameters())})
     assert not can_batch(LeadCompensator(), {"conditions": "windy"})  # the scalar loop's error
+
+
+def test_a_reused_vector_env_gives_the_first_runs_episodes():
+    """run_batched reuses the last vector env on the same tracks and settings; resetting
+    it with the episodes' seeds makes it a fresh one (another entry ran in between).
+    """
+    from amr_gym.bench import batched
+
+    episodes = [("oval", 1), ("competition", 2)]
+    kwargs = {"plant": "kinematic", "conditions": "randomized", "max_episode_steps": 200}
+    first = run_batched(PIDController(), episodes, env_kwargs=kwargs)
+    env = batched._LAST_ENV[0][1]
+    run_batched(LeadCompensator(), episodes, env_kwargs=kwargs)
+    again = run_batched(PIDController(), episodes, env_kwargs=kwargs)
+    assert batched._LAST_ENV[0][1] is env
+    for a, b in zip(first, again, strict=True):
+        assert a.row == b.row
+        np.testing.assert_array_equal(a.centroid_px, b.centroid_px)

@@ -87,14 +87,8 @@ def run_batched(
     kwargs = dict(env_kwargs or {})
     limit = kwargs.pop("max_episode_steps", gym.spec("AMRTrack-v0").max_episode_steps)
     n = len(episodes)
-    env = gym.make_vec(
-        "AMRTrack-v0",
-        num_envs=n,
-        vectorization_mode="vector_entry_point",
-        track=[t for t, _ in episodes],
-        max_episode_steps=limit if limit is not None else amr_gym.MAX_EPISODE_STEPS,
-        **kwargs,
-    )
+    limit = limit if limit is not None else amr_gym.MAX_EPISODE_STEPS
+    env = _vector_env([t for t, _ in episodes], kwargs, limit)
     venv = env.unwrapped
     try:
         batch.reset(n)
@@ -124,7 +118,6 @@ def run_batched(
             finals[i] = {key: info[key][i] for key in ("total_progress", "laps_completed")}
             finals[i]["lap_times"] = info["lap_times"][i]
         running &= ~done
-    env.close()
     out = []
     for i, (_, seed) in enumerate(episodes):
         m = int(steps[i])
@@ -158,6 +151,36 @@ def run_batched(
             )
         )
     return out
+
+
+#: The vector env of the last :func:`run_batched` call and its key: the next call on the
+#: same tracks and settings (a leaderboard scores every entry on the same episodes) reuses
+#: it instead of building the tracks' cameras again. ``reset(seed=[...])`` restarts every
+#: sub-env (generators, worlds, plants), so a reused env steps exactly as a new one.
+_LAST_ENV: list = []
+
+
+def _vector_env(tracks: list, kwargs: dict[str, Any], limit: int):
+    """The native vector env of ``tracks`` (the last one if it has the same key)."""
+    key = None
+    if all(isinstance(t, str) for t in tracks):
+        key = (tuple(tracks), tuple(sorted(kwargs.items())), limit)
+        try:
+            hash(key)
+        except TypeError:  # a dict among the settings: no reuse
+            key = None
+    if key is not None and _LAST_ENV and _LAST_ENV[0][0] == key:
+        return _LAST_ENV[0][1]
+    env = gym.make_vec(
+        "AMRTrack-v0",
+        num_envs=len(tracks),
+        vectorization_mode="vector_entry_point",
+        track=tracks,
+        max_episode_steps=limit,
+        **kwargs,
+    )
+    _LAST_ENV[:] = [] if key is None else [(key, env)]
+    return env
 
 
 def _checked(batch, obs: np.ndarray, name: str, k: int) -> np.ndarray:
