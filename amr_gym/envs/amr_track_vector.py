@@ -263,7 +263,7 @@ class AMRTrackVectorEnv(VectorEnv):
             self._robots = np.zeros((n, 4))
         self._step_length = np.zeros(n)
         self._noise = np.full(n, self.measurement_noise_px)
-        self._normals = vc.EpisodeNormals(n)
+        self._normals = vc.EpisodeNormals(n if self._drawn.any() else 0)  # none if nominal
         self._noise_mode = np.zeros(n, dtype=np.int8)  # see bk.finish_step
         self._world_info = np.full(n, None, dtype=object)
         self._lap = np.zeros((n, 4))
@@ -504,7 +504,9 @@ class AMRTrackVectorEnv(VectorEnv):
         """
         if self._noise_mode.any():
             self._random.refill_spent(active & (self._noise_mode == 1))
-            self._normals.refill_spent(active & (self._noise_mode == 2), self._random.generators)
+            if self._drawn.any():
+                spent = active & (self._noise_mode == 2)
+                self._normals.refill_spent(spent, self._random.generators)
         terminated = np.empty(self.num_envs, dtype=np.bool_)
         truncated = np.empty(self.num_envs, dtype=np.bool_)
         limit = 0 if self.max_episode_steps is None else self.max_episode_steps
