@@ -11,7 +11,7 @@ from gymnasium.vector.utils import batch_space
 
 from amr_gym import paper
 from amr_gym.envs import _vector_conditions as vc
-from amr_gym.envs import _vector_tables
+from amr_gym.envs import _vector_info, _vector_tables
 from amr_gym.envs._vector_random import SubEnvRandom
 from amr_gym.envs.amr_track import DV_MAX, EFFORT_WEIGHT, FAILURE_REWARD, AMRTrackEnv
 from amr_gym.plants import _batch_kernels as bk
@@ -22,7 +22,7 @@ from amr_gym.world import geometry
 _HALF_WIDTH = paper.IMAGE_WIDTH_PX / 2
 _WIDTH = float(paper.IMAGE_WIDTH_PX)
 #: The reward terms, in the order of the batch kernel's columns.
-TERMS = ("progress", "tracking", "effort", "failure")
+TERMS = _vector_info.TERMS
 _SYNC = 'gym.make_vec("AMRTrack-v0", num_envs, vectorization_mode="sync", ...)'
 
 
@@ -142,7 +142,7 @@ class AMRTrackVectorEnv(VectorEnv):
             raise ValueError(
                 f"max_episode_steps must be None or an integer >= 1, got {max_episode_steps!r}"
             )
-        mode = _autoreset_mode(autoreset_mode)
+        mode = _vector_info.autoreset_mode(autoreset_mode)
         if track_sampling not in ("cycle", "random"):
             raise ValueError(
                 f"unknown track_sampling {track_sampling!r}: expected 'cycle' or 'random'"
@@ -567,67 +567,7 @@ class AMRTrackVectorEnv(VectorEnv):
         """The scalar env's info of every sub-env (or those of ``mask``), batched; the
         sub-envs of ``reset`` have just been reset (their ``conditions``, if drawn).
         """
-        mask = np.ones(self.num_envs, dtype=np.bool_) if mask is None else mask
-        s = self._state
-        cols = (bk.KS, bk.KLAT, bk.KHE) if self._kinematic else (bk.IS, bk.ILAT, bk.IHE)
-        lap_length = self._packed.lap_length[self._track_id]
-        n_laps = self._n_laps
-        frac = self._lap[:, bk.LPROGRESS] / lap_length - n_laps
-        lap_progress = np.where(n_laps >= self.laps, 1.0, _clip01(frac))
-        total = _clip01(self._lap[:, bk.LPROGRESS] / (self.laps * lap_length))
-        values = {
-            "centroid_px": self._centroid,
-            "tracking_error_px": self._centroid - paper.REFERENCE_PX,
-            "lateral_error_m": s[:, cols[1]],
-            "heading_error_rad": s[:, cols[2]],
-            "s_m": s[:, cols[0]],
-            "line_visible": self._visible,
-            "lap_progress": lap_progress,
-            "total_progress": total,
-            "laps_completed": n_laps,
-            "lap_times": self._lap_tuples,
-            "dv": self._dv,
-        }
-        info: dict[str, Any] = {}
-        full = bool(mask.all())
-        for key, value in values.items():
-            info[key] = value.copy() if full else _masked(value, mask)
-            info[f"_{key}"] = mask.copy()
-        terms: dict[str, Any] = {}
-        for k, key in enumerate(TERMS):
-            terms[key] = self._terms[:, k].copy() if full else _masked(self._terms[:, k], mask)
-            terms[f"_{key}"] = mask.copy()
-        info["reward_terms"], info["_reward_terms"] = terms, mask.copy()
-        if reset is not None and self._drawn.any():
-            drawn = reset & self._drawn
-            if drawn.any():
-                info["conditions"], info["_conditions"] = _masked(self._world_info, drawn), drawn
-        return info
+        return _vector_info.batched_info(self, mask, reset)
 
     def close_extras(self, **kwargs: Any) -> None:
         """Nothing to release (no processes, no renderer)."""
-
-
-def _autoreset_mode(value) -> AutoresetMode:
-    """An :class:`AutoresetMode`, its value (``"NextStep"``) or its name (``"next_step"``)."""
-    if isinstance(value, AutoresetMode):
-        return value
-    for mode in AutoresetMode:
-        if isinstance(value, str) and value in (mode.value, mode.name, mode.name.lower()):
-            return mode
-    allowed = ", ".join(f"{m.name.lower()!r}" for m in AutoresetMode)
-    raise ValueError(f"unknown autoreset_mode {value!r}: expected an AutoresetMode or {allowed}")
-
-
-def _clip01(x: np.ndarray) -> np.ndarray:
-    """``min(max(x, 0.0), 1.0)`` element-wise, with Python's semantics."""
-    x = np.where(0.0 > x, 0.0, x)
-    return np.where(1.0 < x, 1.0, x)
-
-
-def _masked(value: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """A fresh copy of ``value`` with the entries outside ``mask`` zeroed (None)."""
-    out = value.copy()
-    if not mask.all():
-        out[~mask] = None if out.dtype == object else 0
-    return out
