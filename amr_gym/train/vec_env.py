@@ -84,7 +84,8 @@ class AMRTrackVecEnv(VecEnv):
         tracks: training track names; each episode's track is drawn from them with the
             sub-env's generator (``track_sampling="random"``), as
             :class:`~amr_gym.train.wrappers.TrackSamplingEnv` does.
-        env_kwargs: keyword arguments of the env (plant, noise, laps).
+        env_kwargs: keyword arguments of the env (plant, noise, laps, ``conditions``: each
+            sub-env then draws its own world at each reset).
         features: the policy's pre-processing.
         max_episode_steps: the time limit.
         shaping: weights of :class:`~amr_gym.train.wrappers.PolicyObservation`
