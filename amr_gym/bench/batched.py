@@ -9,7 +9,9 @@ so :func:`run_batched` gives the :class:`~amr_gym.bench.evaluation.Episode` of
 :func:`~amr_gym.bench.evaluation.run_episode` and :func:`evaluate_batched` the rows of
 :func:`~amr_gym.bench.evaluation.evaluate` (``tests/test_batched_eval.py``). Entries that
 cannot act on a batch, and env settings the vector env does not batch (images, the raster
-centroid, keywords it does not know), fall back to the scalar loop.
+centroid, disturbances, condition fields it does not know, other keywords), fall back to
+the scalar loop. Conditions are batched: each episode draws its world from its seed as
+the scalar env does.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from amr_gym.bench.evaluation import Episode, PolicyError
 #: Keyword arguments the vector env batches (anything else: the scalar loop).
 _BATCHED_KWARGS = ("plant", "laps", "start_offset_px", "measurement_noise_px", "robot")
 _BATCHED_KWARGS += ("camera", "physics_substeps", "max_episode_steps", "num_threads")
+_BATCHED_KWARGS += ("conditions",)
 
 
 def can_batch(controller, env_kwargs: dict[str, Any] | None = None) -> bool:
@@ -43,7 +46,24 @@ def can_batch(controller, env_kwargs: dict[str, Any] | None = None) -> bool:
         return False
     kwargs.pop("obs_mode", None), kwargs.pop("centroid_method", None)
     kwargs.pop("render_mode", None)
-    return set(kwargs) <= set(_BATCHED_KWARGS) and as_batch(controller) is not None
+    if not set(kwargs) <= set(_BATCHED_KWARGS):
+        return False
+    if "conditions" in kwargs and not _batched_conditions(kwargs["conditions"]):
+        return False
+    return as_batch(controller) is not None
+
+
+def _batched_conditions(conditions) -> bool:
+    """Whether the vector env applies ``conditions`` (a bad value: False, and the scalar
+    loop raises its own error).
+    """
+    from amr_gym.envs._vector_conditions import conditions_list
+
+    try:
+        conditions_list(conditions, 1)
+    except (TypeError, ValueError):
+        return False
+    return True
 
 
 def run_batched(
@@ -67,14 +87,8 @@ def run_batched(
     kwargs = dict(env_kwargs or {})
     limit = kwargs.pop("max_episode_steps", gym.spec("AMRTrack-v0").max_episode_steps)
     n = len(episodes)
-    env = gym.make_vec(
-        "AMRTrack-v0",
-        num_envs=n,
-        vectorization_mode="vector_entry_point",
-        track=[t for t, _ in episodes],
-        max_episode_steps=limit if limit is not None else amr_gym.MAX_EPISODE_STEPS,
-        **kwargs,
-    )
+    limit = limit if limit is not None else amr_gym.MAX_EPISODE_STEPS
+    env = _vector_env([t for t, _ in episodes], kwargs, limit)
     venv = env.unwrapped
     try:
         batch.reset(n)
@@ -104,7 +118,6 @@ def run_batched(
             finals[i] = {key: info[key][i] for key in ("total_progress", "laps_completed")}
             finals[i]["lap_times"] = info["lap_times"][i]
         running &= ~done
-    env.close()
     out = []
     for i, (_, seed) in enumerate(episodes):
         m = int(steps[i])
@@ -138,6 +151,36 @@ def run_batched(
             )
         )
     return out
+
+
+#: The vector env of the last :func:`run_batched` call and its key: the next call on the
+#: same tracks and settings (a leaderboard scores every entry on the same episodes) reuses
+#: it instead of building the tracks' cameras again. ``reset(seed=[...])`` restarts every
+#: sub-env (generators, worlds, plants), so a reused env steps exactly as a new one.
+_LAST_ENV: list = []
+
+
+def _vector_env(tracks: list, kwargs: dict[str, Any], limit: int):
+    """The native vector env of ``tracks`` (the last one if it has the same key)."""
+    key = None
+    if all(isinstance(t, str) for t in tracks):
+        key = (tuple(tracks), tuple(sorted(kwargs.items())), limit)
+        try:
+            hash(key)
+        except TypeError:  # a dict among the settings: no reuse
+            key = None
+    if key is not None and _LAST_ENV and _LAST_ENV[0][0] == key:
+        return _LAST_ENV[0][1]
+    env = gym.make_vec(
+        "AMRTrack-v0",
+        num_envs=len(tracks),
+        vectorization_mode="vector_entry_point",
+        track=tracks,
+        max_episode_steps=limit,
+        **kwargs,
+    )
+    _LAST_ENV[:] = [] if key is None else [(key, env)]
+    return env
 
 
 def _checked(batch, obs: np.ndarray, name: str, k: int) -> np.ndarray:
