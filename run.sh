@@ -14,7 +14,7 @@ setup() {
     python -m pip install -q --disable-pip-version-check --upgrade pip
     # The CPU build of PyTorch first: a bare torch requirement would pull a CUDA build.
     python -m pip install -q --disable-pip-version-check "torch==2.13.0"
-    python -m pip install -q --disable-pip-version-check -e ".[train,video,stats,dev]"
+    python -m pip install -q --disable-pip-version-check -e ".[train,video,stats,ray,dev]"
 }
 
 case "${1:-}" in

@@ -225,6 +225,7 @@ def run(
     timeout_s: float | None = None,
     unsafe_load: bool = False,
     batched: bool = True,
+    ray_address: str | None = None,
 ) -> Result:
     """Score every entry and write the result set ``out_dir/leaderboard/``
     (``out_dir=None``: write nothing).
@@ -242,9 +243,14 @@ def run(
             :data:`amr_gym.bench.isolation.DEFAULT_TIMEOUT_S`).
         unsafe_load: load model zips with SB3's full loader, which runs code in the file.
         batched: run the built-in entries' episodes together (:func:`run_entry`).
+        ray_address: run the entries as Ray tasks (:mod:`amr_gym.bench.remote`) on Ray
+            here (``"local"``) or on the cluster at this address; the same rows and files
+            as the local run. ``None`` (default): in this process, without Ray.
 
     Raises:
-        ValueError: two entries of one name, or a name with ``|`` or a line break.
+        ValueError: two entries of one name, or a name with ``|`` or a line break, or a
+            malformed ``ray_address``.
+        amr_gym.utils.engine.EngineError: no Ray installed, or no cluster at the address.
     """
     from amr_gym.baselines.loader import EntryError, builtin_entries, load_entry, split_spec
     from amr_gym.bench import isolation
@@ -252,6 +258,10 @@ def run(
 
     protocol = protocol or default_protocol()
     names = check_names(specs)
+    if ray_address is not None:
+        from amr_gym.utils.engine import check_address
+
+        check_address(ray_address)
     result = Result(protocol)
     per_entry: list[tuple[str, list[dict[str, Any]]]] = []
     builtins = builtin_entries()
@@ -261,7 +271,21 @@ def run(
 
         bar = tqdm(total=len(specs) * len(protocol.episodes), unit="episode", desc="leaderboard")
     try:
-        for spec, name in zip(specs, names, strict=True):
+        if ray_address is not None:
+            per_entry += _run_on_ray(
+                specs,
+                names,
+                protocol,
+                result,
+                bar,
+                ray_address,
+                batched,
+                isolate=isolate,
+                timeout_s=timeout_s,
+                unsafe_load=unsafe_load,
+            )
+        here = list(zip(specs, names, strict=True)) if ray_address is None else []
+        for spec, name in here:
             if bar is not None:
                 bar.set_postfix_str(name, refresh=True)
             done = [0]
@@ -315,6 +339,21 @@ def run(
     if out_dir is not None:
         result.files = write(result, Path(out_dir), extra_sections)
     return result
+
+
+def _run_on_ray(specs, names, protocol, result, bar, address, batched, **options):
+    """The entries as Ray tasks (:mod:`amr_gym.bench.remote`), folded into ``result``."""
+    from amr_gym.bench import remote
+    from amr_gym.utils import engine
+
+    jobs = remote.jobs(specs, protocol, batched=batched, **options)
+
+    def on_result(i: int, _) -> None:
+        if bar is not None:
+            bar.update(len(jobs[i]["protocol"].episodes))
+
+    results = engine.ray_map(remote.score_job, jobs, address=address, on_result=on_result)
+    return remote.gather(specs, names, results, result)
 
 
 #: Name of the leaderboard's result-set directory under ``out_dir``.

@@ -55,6 +55,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "(default: 1800)",
     )
     parser.add_argument("--unsafe-load", action="store_true", help=_checks.UNSAFE_LOAD_HELP)
+    parser.add_argument(
+        "--ray",
+        nargs="?",
+        const="local",
+        default=None,
+        metavar="ADDRESS",
+        help="score the entries as Ray tasks (needs amr-gym[ray]): on Ray started here, or on "
+        "the cluster at ADDRESS (HOST:PORT of `ray start --head`; put --ray after the entries "
+        "or write --ray=ADDRESS); the same results as without",
+    )
 
 
 def _ppo_seed_section() -> list[str]:
@@ -82,17 +92,30 @@ def run(args: argparse.Namespace) -> int:
         check_names(specs)
     except (EntryError, ValueError) as exc:
         raise UsageError(str(exc)) from exc
+    if args.ray is not None:
+        from amr_gym.utils.engine import check_address
+
+        try:
+            check_address(args.ray)
+        except ValueError as exc:
+            raise UsageError(str(exc)) from exc
     protocol = protocol_by_name(args.protocol, args.plant)
     extra = _ppo_seed_section() if args.protocol == "default" else []
-    result = run_leaderboard(
-        specs,
-        protocol,
-        args.out,
-        progress=not args.no_progress,
-        extra_sections=extra,
-        timeout_s=args.timeout,
-        unsafe_load=args.unsafe_load,
-    )
+    from amr_gym.utils.engine import EngineError
+
+    try:
+        result = run_leaderboard(
+            specs,
+            protocol,
+            args.out,
+            progress=not args.no_progress,
+            extra_sections=extra,
+            timeout_s=args.timeout,
+            unsafe_load=args.unsafe_load,
+            ray_address=args.ray,
+        )
+    except EngineError as exc:
+        raise UsageError(str(exc)) from exc
     print(markdown(result))
     print("wrote " + ", ".join(str(p) for p in result.files))
     for name, text in result.outputs.items():

@@ -41,6 +41,7 @@ import math
 import re
 import time
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -239,7 +240,7 @@ def _finished(run_dir: Path, total: int) -> dict[str, Any] | None:
 
 
 # ----------------------------------------------------------------------------- callbacks
-def _callbacks(config: dict[str, Any], run_dir: Path, features: FeatureConfig):
+def _callbacks(config: dict[str, Any], run_dir: Path, features: FeatureConfig, on_eval=None):
     from stable_baselines3.common.callbacks import BaseCallback
 
     eval_every = int(config["eval_every"])
@@ -296,6 +297,8 @@ def _callbacks(config: dict[str, Any], run_dir: Path, features: FeatureConfig):
             if self.best is None or score > self.best:
                 self.best = score
                 save_model(self.model, run_dir / "best_model.zip", features, training)
+            if on_eval is not None:
+                on_eval(t, row)
             return row
 
     return Periodic()
@@ -345,9 +348,16 @@ def append_csv(path: Path, row: dict[str, Any]) -> None:
 
 # ----------------------------------------------------------------------------- train
 def train(
-    config: dict[str, Any], run_dir: str | Path, *, resume: bool = False, progress_bar: bool = True
+    config: dict[str, Any],
+    run_dir: str | Path,
+    *,
+    resume: bool = False,
+    progress_bar: bool = True,
+    on_eval: Callable[[int, dict[str, float]], None] | None = None,
 ) -> dict[str, Any]:
-    """Train one seed; returns the summary written to ``summary.json``."""
+    """Train one seed; returns the summary written to ``summary.json``. ``on_eval(steps,
+    scores)`` is called after each validation evaluation (e.g. to report to Ray Tune).
+    """
     import torch
 
     run_dir = Path(run_dir)
@@ -393,7 +403,7 @@ def train(
         model = make_model(config, venv, seed, tb_dir)
     training = training_record(config)
     previous_wall = _previous_wall(run_dir) if found is not None else 0.0
-    callback = _callbacks(config, run_dir, features)
+    callback = _callbacks(config, run_dir, features, on_eval)
     callback.t0 = time.time() - previous_wall
     total = int(config["total_timesteps"])
     remaining = max(total - model.num_timesteps, 0)

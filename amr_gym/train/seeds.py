@@ -4,6 +4,7 @@ Usage::
 
     python -m amr_gym.train.seeds --seeds 0 1 2 3 4 --jobs 2 --runs runs/ppo
     python -m amr_gym.train.seeds --seeds 0 1 2 3 4 --runs runs/ppo --score-only
+    python -m amr_gym.train.seeds --seeds 0 1 2 3 4 --runs /shared/runs/ppo --ray HEAD:6379
 
 Each seed is ``python -m amr_gym.train.ppo`` in its own process (``--jobs`` at a time, one torch
 thread each) with run directory ``<runs>/seed<N>``; an existing run is resumed. Then the
@@ -15,12 +16,24 @@ lead compensator, and ``results/ppo/`` gets:
   training wall-clock), and ``seeds.md``: the mean over seeds with a 95 % bootstrap CI;
 - ``model.zip``, ``config.json``, ``curve.png``, ``summary.json``, ``eval.csv`` of the
   shipped seed (``--ship``, default the first seed).
+
+With ``--ray`` (Ray on this machine) or ``--ray ADDRESS`` (a cluster), each seed is a
+Ray task (:func:`train_seed`, through :mod:`amr_gym.utils.engine`) requesting
+``--cpus`` CPUs and ``--memory-gb`` of memory, training into its own run directory. A
+task lost with its worker or node is run again (``--retries`` times) and resumes from
+the newest checkpoint in that directory, not from scratch; ``attempts.jsonl`` of the run
+records every attempt (process, host, the step it resumed from). On a cluster of several
+machines ``--runs`` must be a directory every node sees at the same path (NFS or the
+like), or a retry on another node starts afresh. The scoring and shipping stay here.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import os
+import socket
 import subprocess
 import sys
 import time
@@ -86,6 +99,78 @@ def train_seeds(seeds, runs: Path, config: str, jobs: int, overrides: list[str])
                     raise SystemExit(
                         f"training seed {seed} failed: see {runs / f'seed{seed}' / 'train.log'}"
                     )
+    return time.time() - start
+
+
+def train_seed(job: dict) -> dict:
+    """Train (or resume) one seed in this process: the body of a Ray task. ``job``:
+    ``seed``, ``out`` (its run directory), ``config`` (file), ``overrides``. Returns the
+    run's summary; output goes to ``<out>/train.log``, the attempt to ``attempts.jsonl``.
+    """
+    from amr_gym.train.ppo import latest_checkpoint, load_config, train
+
+    out = Path(job["out"])
+    out.mkdir(parents=True, exist_ok=True)
+    found = latest_checkpoint(out)
+    attempt = {
+        "pid": os.getpid(),
+        "host": socket.gethostname(),
+        "resumed_from": found[1] if found is not None else 0,
+        "started": time.time(),
+    }
+    log = out / "attempts.jsonl"
+    old = log.read_text(encoding="utf-8") if log.exists() else ""
+    atomic.write_text(log, old + json.dumps(attempt) + "\n")
+    resumed_config = out / "config.json"  # as ``train.ppo --resume``: the run's own config
+    config = load_config(
+        resumed_config if resumed_config.exists() else job["config"], job["overrides"]
+    )
+    config["seed"] = int(job["seed"])
+    with (out / "train.log").open("a") as fh, contextlib.redirect_stdout(fh):
+        return train(config, out, resume=True, progress_bar=False)
+
+
+def train_seeds_ray(
+    seeds,
+    runs: Path,
+    config: str,
+    overrides: list[str],
+    address: str,
+    *,
+    cpus: float = 1.0,
+    memory_gb: float | None = 2.0,
+    retries: int = 3,
+) -> float:
+    """Each seed as a Ray task (:func:`train_seed`); returns the wall-clock, seconds."""
+    from amr_gym.utils import engine
+
+    start = time.time()
+    jobs = [
+        {
+            "seed": seed,
+            "out": str((runs / f"seed{seed}").resolve()),
+            "config": str(Path(config).resolve()),
+            "overrides": list(overrides),
+        }
+        for seed in seeds
+    ]
+
+    def done(i: int, summary: dict) -> None:
+        print(
+            f"seed {jobs[i]['seed']}: done ({summary['timesteps']} steps) after "
+            f"{time.time() - start:.0f} s",
+            flush=True,
+        )
+
+    engine.ray_map(
+        train_seed,
+        jobs,
+        address=address,
+        num_cpus=cpus,
+        memory=int(memory_gb * 2**30) if memory_gb else None,
+        max_retries=retries,
+        on_result=done,
+    )
     return time.time() - start
 
 
@@ -247,10 +332,50 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     parser.add_argument("--ship", type=int, help="seed to ship (default: the first)")
     parser.add_argument("--score-only", action="store_true", help="skip training")
+    parser.add_argument(
+        "--ray",
+        nargs="?",
+        const="local",
+        default=None,
+        metavar="ADDRESS",
+        help="train each seed as a Ray task (needs amr-gym[ray]): on Ray started here, or on "
+        "the cluster at ADDRESS (HOST:PORT of `ray start --head`)",
+    )
+    parser.add_argument("--cpus", type=float, default=1.0, help="CPUs per seed (--ray)")
+    parser.add_argument("--memory-gb", type=float, default=2.0, help="memory per seed (--ray)")
+    parser.add_argument(
+        "--retries", type=int, default=3, help="runs again of a seed whose worker died (--ray)"
+    )
+    parser.add_argument(
+        "--train-only", action="store_true", help="train, then stop (no scoring, no shipping)"
+    )
     args = parser.parse_args(argv)
     total = None
-    if not args.score_only:
+    if args.ray is not None:
+        from amr_gym.utils.engine import EngineError, check_address
+
+        try:
+            check_address(args.ray)
+        except ValueError as exc:
+            parser.error(str(exc))
+    if not args.score_only and args.ray is not None:
+        try:
+            total = train_seeds_ray(
+                args.seeds,
+                args.runs,
+                args.config,
+                args.set,
+                args.ray,
+                cpus=args.cpus,
+                memory_gb=args.memory_gb,
+                retries=args.retries,
+            )
+        except EngineError as exc:
+            parser.exit(2, f"{parser.prog}: error: {exc}\n")
+    elif not args.score_only:
         total = train_seeds(args.seeds, args.runs, args.config, args.jobs, args.set)
+    if args.train_only:
+        return 0
     rows = score_seeds(args.seeds, args.runs)
     RESULTS.mkdir(parents=True, exist_ok=True)
     scoring.write_atomic(RESULTS / "seeds.csv", scoring.to_csv(rows, SEED_COLUMNS))
