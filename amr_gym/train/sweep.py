@@ -19,16 +19,18 @@ keeps). The first trial is the base config itself (Optuna's ``points_to_evaluate
 the best found is at least as good as the shipped config at the sweep's budget.
 
 Writes, all or nothing, ``<out>/best_config.json`` (the base config with the best
-trial's values: ``python -m train.ppo --config`` reads it) and ``<out>/trials.csv``
-(every trial's values, best score, steps it ran, wall-clock). Trial run directories and
-Tune's files go under ``--runs`` (default ``runs/sweep``, not committed); Ray's logs to
-``/tmp/ray/session_latest/logs``.
+trial's values: ``python -m train.ppo --config`` reads it), ``<out>/trials.csv``
+(every trial's values, best score, steps it ran, wall-clock) and ``<out>/sweep.json``
+(the settings, the wall-clock of the whole sweep, the machine's load before and after).
+Trial run directories and Tune's files go under ``--runs`` (default ``runs/sweep``, not
+committed); Ray's logs to ``/tmp/ray/session_latest/logs``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -168,14 +170,23 @@ def sweep(
     return sorted(rows, key=lambda r: -r["score"])
 
 
-def write(rows: list[dict[str, Any]], out: Path, base_config: str | Path = DEFAULT_CONFIG):
-    """``best_config.json`` (the base with the best trial's values) and ``trials.csv``."""
+def write(
+    rows: list[dict[str, Any]],
+    out: Path,
+    base_config: str | Path = DEFAULT_CONFIG,
+    record: dict[str, Any] | None = None,
+) -> Path:
+    """``best_config.json`` (the base with the best trial's values), ``trials.csv`` and,
+    if given, ``record`` as ``sweep.json``; returns the config's path.
+    """
     from amr_gym.bench import scoring
 
     best = with_values(load_config(base_config), {key: rows[0][key] for key in SPACE})
     out.mkdir(parents=True, exist_ok=True)
     atomic.write_text(out / "best_config.json", json.dumps(best, indent=2) + "\n")
     atomic.write_text(out / "trials.csv", scoring.to_csv(rows, TRIAL_COLUMNS))
+    if record is not None:
+        atomic.write_text(out / "sweep.json", json.dumps(record, indent=2) + "\n")
     return out / "best_config.json"
 
 
@@ -208,6 +219,9 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
     if args.eval_every > args.max_steps:
         parser.error(f"--eval-every ({args.eval_every}) exceeds --max-steps ({args.max_steps})")
+    settings = {k: getattr(args, k) for k in ("trials", "max_steps", "eval_every", "concurrent")}
+    settings["reduction_factor"] = args.reduction_factor
+    load_before = os.getloadavg()
     try:
         check_address(args.ray)
         start = time.time()
@@ -225,8 +239,18 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(str(exc))
     except EngineError as exc:
         parser.exit(2, f"{parser.prog}: error: {exc}\n")
-    path = write(rows, args.out, args.config)
-    print(f"{len(rows)} trials in {time.time() - start:.0f} s; best score {rows[0]['score']:.2f}")
+    wall = time.time() - start
+    record = {
+        **settings,
+        "base_config": Path(args.config).name,
+        "wall_s": wall,
+        "load_before": list(load_before),
+        "load_after": list(os.getloadavg()),
+        "cpus": os.cpu_count(),
+        "steps_run": sum(r["timesteps"] for r in rows),
+    }
+    path = write(rows, args.out, args.config, record)
+    print(f"{len(rows)} trials in {wall:.0f} s; best score {rows[0]['score']:.2f}")
     print(f"wrote {path} and {args.out / 'trials.csv'}")
     return 0
 
