@@ -46,7 +46,7 @@ def policy(obs):
 def timed_job(job):
     """One leaderboard job, timed inside its task (seconds, result)."""
     start = time.perf_counter()
-    result = remote.score_job(job)
+    result = remote.score_job(job, leaderboard.run_entry)
     return time.perf_counter() - start, result
 
 

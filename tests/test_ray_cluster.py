@@ -101,10 +101,10 @@ def test_a_worker_without_the_entry_file_runs_the_bytes_it_was_sent(tmp_path, mo
     protocol = tiny_protocol()
     monkeypatch.chdir(tmp_path / "driver")
     [job] = remote.jobs(["mine.py:policy"], protocol)[:1]
-    expected = remote.score_job(job)
+    expected = remote.score_job(job, leaderboard.run_entry)
     shutil.rmtree(tmp_path / "driver")  # the "worker" has neither the file nor the directory
     monkeypatch.chdir(tmp_path)
-    moved = remote.score_job(job)
+    moved = remote.score_job(job, leaderboard.run_entry)
     assert expected["error"] is None and moved["error"] is None
     assert moved["rows"] == expected["rows"]
     assert {r["source"] for r in moved["rows"]} == {"mine.py:policy"}

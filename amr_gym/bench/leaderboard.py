@@ -22,6 +22,7 @@ per episode) and ``leaderboard.png``.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -352,8 +353,9 @@ def _run_on_ray(specs, names, protocol, result, bar, address, batched, **options
         if bar is not None:
             bar.update(len(jobs[i]["protocol"].episodes))
 
-    results = engine.ray_map(remote.score_job, jobs, address=address, on_result=on_result)
-    return remote.gather(specs, names, results, result)
+    score = functools.partial(remote.score_job, run_entry=run_entry)
+    results = engine.ray_map(score, jobs, address=address, on_result=on_result)
+    return remote.gather(specs, names, results, result, Failure)
 
 
 #: Name of the leaderboard's result-set directory under ``out_dir``.

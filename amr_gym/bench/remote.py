@@ -27,7 +27,7 @@ import os
 import shutil
 import tempfile
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -120,12 +120,13 @@ def _same_file(payload: dict[str, Any]) -> bool:
     return hashlib.sha256(path.read_bytes()).hexdigest() == payload["sha256"]
 
 
-def score_job(job: dict[str, Any]) -> dict[str, Any]:
-    """Run one job (on a worker): ``{"spec", "rows", "error", "output", "warnings"}``."""
+def score_job(job: dict[str, Any], run_entry: Callable[..., list]) -> dict[str, Any]:
+    """Run one job (on a worker) with ``run_entry`` (the leaderboard's, for built-ins):
+    ``{"spec", "rows", "error", "output", "warnings"}``.
+    """
     from amr_gym.baselines.loader import EntryError, load_entry, split_spec
     from amr_gym.bench import isolation
     from amr_gym.bench.evaluation import PolicyError
-    from amr_gym.bench.leaderboard import run_entry
 
     protocol: Protocol = job["protocol"]
     source = split_spec(job["spec"])[1]
@@ -166,13 +167,16 @@ def score_job(job: dict[str, Any]) -> dict[str, Any]:
 
 
 def gather(
-    specs: Sequence[str], names: Sequence[str], results: Sequence[dict[str, Any]], out
+    specs: Sequence[str],
+    names: Sequence[str],
+    results: Sequence[dict[str, Any]],
+    out,
+    failure: Callable[[str, str], Any],
 ) -> list[tuple[str, list[dict[str, Any]]]]:
     """Fold the jobs' results (in job order) into ``out``, a leaderboard ``Result``, as
-    the local loop does; returns ``[(name, rows)]`` of the entries that ran.
+    the local loop does (a failed entry as ``failure(spec, message)``); returns
+    ``[(name, rows)]`` of the entries that ran.
     """
-    from amr_gym.bench.leaderboard import Failure
-
     by_spec: dict[str, list[dict[str, Any]]] = {}
     for job_result in results:
         by_spec.setdefault(job_result["spec"], []).append(job_result)
@@ -186,7 +190,7 @@ def gather(
             warnings.warn(message, stacklevel=3)
         error = next((p["error"] for p in parts if p["error"] is not None), None)
         if error is not None:
-            out.failures.append(Failure(spec, error))
+            out.failures.append(failure(spec, error))
             continue
         rows = [row for p in parts for row in p["rows"]]
         per_entry.append((name, rows))

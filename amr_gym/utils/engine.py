@@ -116,6 +116,11 @@ def ray_session(address: str | None = None, **init_kwargs: Any) -> Iterator[Any]
         ray.shutdown()
 
 
+def _call(fn: Callable[[Any], Any], job: Any) -> Any:
+    """The Ray task: ``fn(job)`` (``fn`` travels by reference or by pickle)."""
+    return fn(job)
+
+
 def ray_map(
     fn: Callable[[Any], Any],
     jobs: Sequence[Any],
@@ -129,8 +134,9 @@ def ray_map(
     """``[fn(job) for job in jobs]`` as Ray tasks; results in job order.
 
     Args:
-        fn: a module-level function (workers import it by name, so the package must be
-            installed on every node).
+        fn: a picklable callable, e.g. a module-level function or a ``functools.partial``
+            of one (workers import it by name, so the package must be installed on every
+            node).
         jobs: its arguments, one task each (sent to the workers by pickle).
         address: the cluster (:func:`check_address`); ``None``: Ray on this machine.
         num_cpus: CPUs a task requests (the scheduler runs as many at once as fit).
@@ -146,8 +152,9 @@ def ray_map(
         options: dict[str, Any] = {"num_cpus": num_cpus, "max_retries": max_retries}
         if memory is not None:
             options["memory"] = int(memory)
-        remote = ray.remote(fn).options(**options)
-        refs = [remote.remote(job) for job in jobs]
+        remote = ray.remote(_call).options(**options)
+        fn_ref = ray.put(fn)
+        refs = [remote.remote(fn_ref, job) for job in jobs]
         index = {ref: i for i, ref in enumerate(refs)}
         results: list[Any] = [None] * len(refs)
         pending = list(refs)
