@@ -119,12 +119,11 @@ def test_sweep_space_holds_the_shipped_values():
     from amr_gym.train.ppo import load_config
 
     base = load_config()
-    for key, (kind, args) in sweep.SPACE.items():
-        value = sweep._get(base, key)
-        if kind == "choice":
-            assert value in args, key
-        else:
-            assert args[0] <= value <= args[1], key
+    assert sweep.base_point(base) == {key: sweep._get(base, key) for key in sweep.SPACE}
+    with pytest.raises(ValueError, match=r"ppo.n_epochs = 2 is outside .*one of \[5, 10, 20\]"):
+        sweep.base_point(sweep.with_values(base, {"ppo.n_epochs": 2}))
+    with pytest.raises(ValueError, match=r"ppo.gamma = 0.5 is outside .*in \[0.97, 0.995\]"):
+        sweep.base_point(sweep.with_values(base, {"ppo.gamma": 0.5}))
     changed = sweep.with_values(base, {"ppo.n_epochs": 5})
     assert changed["ppo"]["n_epochs"] == 5 and base["ppo"]["n_epochs"] == 10
     with pytest.raises(KeyError, match="no key 'learning_rat'"):

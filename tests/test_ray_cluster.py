@@ -218,7 +218,7 @@ def test_the_sweep_writes_a_config_the_trainer_reads(ray_local, tmp_path):
     from amr_gym.train import ppo, sweep
 
     base = tmp_path / "base.json"
-    config = ppo.load_config(overrides=TINY_TRAINING)
+    config = ppo.load_config(overrides=[*TINY_TRAINING, "ppo.n_epochs=5"])  # in the space
     base.write_text(json.dumps(config))
     rows = sweep.sweep(
         trials=2,

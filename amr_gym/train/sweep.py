@@ -70,6 +70,23 @@ def tune_space(space: dict[str, tuple[str, tuple]] = SPACE) -> dict[str, Any]:
     return out
 
 
+def base_point(base: dict[str, Any], space: dict[str, tuple[str, tuple]] = SPACE) -> dict:
+    """The base config's values of the searched keys (the first trial); raises
+    ``ValueError`` if one lies outside the space.
+    """
+    point = {key: _get(base, key) for key in space}
+    for key, (kind, args) in space.items():
+        value = point[key]
+        inside = value in args if kind == "choice" else args[0] <= value <= args[1]
+        if not inside:
+            allowed = f"one of {list(args)}" if kind == "choice" else f"in [{args[0]}, {args[1]}]"
+            raise ValueError(
+                f"the base config's {key} = {value!r} is outside the search space "
+                f"(expected {allowed}): the first trial must be the base config"
+            )
+    return point
+
+
 def with_values(base: dict[str, Any], values: dict[str, Any]) -> dict[str, Any]:
     """A copy of ``base`` with ``values`` (dotted keys) set; unknown keys fail."""
     config = json.loads(json.dumps(base))
@@ -126,7 +143,7 @@ def sweep(
     base = load_config(base_config)
     runs = Path(runs).resolve()
     setup = {"base": base, "max_steps": max_steps, "eval_every": eval_every, "runs": str(runs)}
-    shipped = {key: _get(base, key) for key in SPACE}
+    shipped = base_point(base)
     search = OptunaSearch(points_to_evaluate=[shipped], seed=search_seed)
     scheduler = ASHAScheduler(
         time_attr="timesteps",
