@@ -9,7 +9,8 @@ scalar loop) on the default protocol, each run writing its result set. The local
 timed after a warm-up (numba's compilation not timed); the Ray run is timed cold (Ray
 started by the command, fresh workers: what ``amr-gym leaderboard --ray`` costs on one
 machine) and warm (a second run on the same Ray instance: workers that already imported
-amr-gym, as on a running cluster). The result sets are compared byte for byte. Then the
+amr-gym, as a long-running driver on a cluster has; best of two runs, like the local
+time). The result sets are compared byte for byte. Then the
 jobs alone, each timed inside its task, give the work and the longest task.
 
 Sweep: ``--sweep`` runs ``python -m amr_gym.train.sweep --trials 16 --max-steps 300000
@@ -50,6 +51,16 @@ def timed_job(job):
     return time.perf_counter() - start, result
 
 
+def _best_of(n: int, run) -> float:
+    """The shortest wall-clock of ``n`` calls of ``run``, seconds."""
+    best = float("inf")
+    for _ in range(n):
+        t0 = time.perf_counter()
+        run()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
 def _files(directory: Path) -> dict[str, bytes]:
     return {p.name: p.read_bytes() for p in sorted(directory.iterdir())}
 
@@ -65,9 +76,7 @@ def bench_leaderboard(tmp: Path) -> str:
     specs = [*leaderboard.DEFAULT_ENTRIES, f"{entry}:policy"]
     protocol = default_protocol()
     leaderboard.run(specs, tiny_protocol(), None, progress=False)  # warm-up
-    t0 = time.perf_counter()
-    leaderboard.run(specs, protocol, tmp / "local", progress=False)
-    t_local = time.perf_counter() - t0
+    t_local = _best_of(2, lambda: leaderboard.run(specs, protocol, tmp / "local", progress=False))
     t0 = time.perf_counter()
     leaderboard.run(specs, protocol, tmp / "cold", progress=False, ray_address="local")
     t_cold = time.perf_counter() - t0
@@ -76,9 +85,12 @@ def bench_leaderboard(tmp: Path) -> str:
     t_init = time.perf_counter() - t0
     try:
         leaderboard.run(specs, tiny_protocol(), None, progress=False, ray_address="local")
-        t0 = time.perf_counter()
-        leaderboard.run(specs, protocol, tmp / "warm", progress=False, ray_address="local")
-        t_warm = time.perf_counter() - t0
+        t_warm = _best_of(
+            2,
+            lambda: leaderboard.run(
+                specs, protocol, tmp / "warm", progress=False, ray_address="local"
+            ),
+        )
         jobs = remote.jobs(specs, protocol)
         t0 = time.perf_counter()
         timings = engine.ray_map(timed_job, jobs)
@@ -108,9 +120,9 @@ def bench_leaderboard(tmp: Path) -> str:
         "",
         "| run | wall s | / local | target |",
         "|---|---|---|---|",
-        f"| local (in process) | {t_local:.2f} | 1.00 | |",
+        f"| local (in process, best of 2) | {t_local:.2f} | 1.00 | |",
         f"| `--ray`, cold (starts Ray, fresh workers) | {t_cold:.2f} | {t_cold / t_local:.2f} | |",
-        f"| `--ray`, warm (Ray running, workers warm) | {t_warm:.2f} | "
+        f"| `--ray`, warm (Ray running, workers warm; best of 2) | {t_warm:.2f} | "
         f"{t_warm / t_local:.2f} | <= 1.3 x: {'met' if t_warm / t_local <= 1.3 else 'NOT met'} |",
         "",
         f"Result sets (every file, PNG included): "
