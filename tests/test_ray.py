@@ -131,3 +131,11 @@ def test_sweep_space_holds_the_shipped_values():
     assert sweep.score({"completed": 1.0, "rms_error_px": 5.0}) > sweep.score(
         {"completed": 0.5, "rms_error_px": 1.0}
     )
+
+
+def test_the_sweep_entry_point_runs():
+    out = subprocess.run(
+        [sys.executable, "-m", "train.sweep", "--help"], cwd=ROOT, capture_output=True, text=True
+    )
+    assert out.returncode == 0, out.stderr
+    assert "usage: python -m amr_gym.train.sweep" in out.stdout and "--ray" in out.stdout
