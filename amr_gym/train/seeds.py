@@ -261,6 +261,13 @@ def seeds_markdown(rows: list[dict], total_wall_s: float | None, jobs: int) -> s
     return "\n".join(lines) + "\n"
 
 
+#: How each ``vec_env`` of the config steps its envs, for the README.
+_VEC_ENVS = {
+    "native": "the native vector env (`amr_gym.train.vec_env.AMRTrackVecEnv`)",
+    "dummy": "SB3's DummyVecEnv",
+}
+
+
 def ship(seed: int, runs: Path, dest: Path = RESULTS, model_dest: Path | None = None) -> None:
     """Copy one seed's model to the package's weights (or ``model_dest``) and its records
     to ``results/ppo/``, each file all or nothing; a torn model is refused.
@@ -296,8 +303,9 @@ def readme(seed: int, seeds_md: str, dest: Path = RESULTS) -> str:
             "`amr_gym.baselines.ppo.shipped_policy()`.",
             "",
             f"- Plant: `{summary['plant']}` (trained and evaluated on it).",
-            f"- Budget: {summary['timesteps']} environment steps, {config['n_envs']} envs in a "
-            f"DummyVecEnv, {summary['wall_clock_s']:.0f} s wall-clock on this 2-core machine "
+            f"- Budget: {summary['timesteps']} environment steps, {config['n_envs']} envs in "
+            f"{_VEC_ENVS[config.get('vec_env', 'native')]}, "
+            f"{summary['wall_clock_s']:.0f} s wall-clock on this 2-core machine "
             f"({summary['steps_per_s']:.0f} steps/s, {summary['torch_threads']} torch thread, "
             "sharing the machine with a second training and other work).",
             f"- Training tracks: the first {config['env']['train_tracks']} of the protocol's "
@@ -308,7 +316,9 @@ def readme(seed: int, seeds_md: str, dest: Path = RESULTS) -> str:
             "(`amr_gym.baselines.ppo.PolicyFeatures`); action in [-1, 1] = dV / "
             f"{f['action_limit_v']} V.",
             f"- Reward: the env's, plus shaping {sh} (`amr_gym.train.wrappers`).",
-            f"- PPO: {ppo}; policy {config['policy']}.",
+            f"- PPO: {ppo}; policy {config['policy']}. These are the best trial of the "
+            "16-trial sweep (`python -m amr_gym.train.sweep`, `results/sweep/`), which scored "
+            "the validation tracks only, at the sweep's budget of 300k steps.",
             "- Files: `config.json` (the resolved training config), `curve.png` (training "
             "return and validation RMS error), `eval.csv` (validation during training), "
             "`summary.json` (wall-clock), `seeds.csv` / `seeds.md` (all training seeds on the "
