@@ -4,8 +4,11 @@ an SB3 model zip.
 Specs (optionally ``NAME=SPEC`` to choose the entry's name):
 
 - ``P``, ``lead``, ``PID``, ``LQG``, ``PPO``: the built-in entries (``PPO`` is the shipped
-  model); ``feedforward``, the diagnostic floor that never reads the observation (the
-  evaluation loop gives it each episode's track: :mod:`amr_gym.baselines.feedforward`).
+  model); ``PPO-DR``, ``PPO-CNN``, ``RPPO``: the shipped learned entries of
+  :mod:`amr_gym.baselines.learned` (domain-randomised, pixel and recurrent PPO;
+  ``PPO-CNN`` has ``obs_mode = "image"``); ``feedforward``, the diagnostic floor that
+  never reads the observation (the evaluation loop gives it each episode's track:
+  :mod:`amr_gym.baselines.feedforward`).
 - ``path/to/file.py:obj``: ``obj`` is looked up in the file, then
 
   - an object with ``act`` (and optionally ``reset``) is used as the controller;
@@ -17,7 +20,9 @@ Specs (optionally ``NAME=SPEC`` to choose the entry's name):
 - ``path/to/model.zip``: a stable-baselines3 PPO model, read as data (nothing in it is
   unpickled; :mod:`amr_gym.baselines.sb3_zip`) unless ``unsafe_load=True``. If it carries
   the feature config of ``amr_gym.train.ppo`` it is run as
-  :class:`amr_gym.baselines.ppo.PPOPolicy`; otherwise it must
+  :class:`amr_gym.baselines.ppo.PPOPolicy` (a RecurrentPPO zip as
+  :class:`amr_gym.baselines.learned.RecurrentPolicy`, a pixel zip of
+  ``amr_gym.train.learned`` as :class:`amr_gym.baselines.learned.CNNPolicy`); otherwise it must
   observe the raw ``(1,)`` centroid and act in the env's action space (or in
   ``[-1, 1]``, then scaled to the env's ``+-3.5`` V).
 
@@ -118,12 +123,27 @@ def builtin_entries() -> dict[str, Any]:
 
         return shipped_policy()
 
+    def learned(name: str):
+        def factory():
+            from amr_gym.baselines import learned
+
+            return {
+                "PPO-DR": learned.shipped_dr,
+                "PPO-CNN": learned.shipped_cnn,
+                "RPPO": learned.shipped_rppo,
+            }[name]()
+
+        return factory
+
     return {
         "P": PController,
         "lead": LeadCompensator,
         "PID": PIDController,
         "LQG": LQGController,
         "PPO": ppo,
+        "PPO-DR": learned("PPO-DR"),
+        "PPO-CNN": learned("PPO-CNN"),
+        "RPPO": learned("RPPO"),
         "feedforward": FeedforwardController,
     }
 
@@ -205,6 +225,15 @@ def _load_zip(spec: str, label: str, unsafe: bool = False) -> Entry:
         raise EntryError(
             f"entry {label!r}: {spec} is not a loadable SB3 PPO zip: {type(exc).__name__}: {exc}"
         ) from exc
+    from amr_gym.baselines.learned import IMAGE_FEATURES_ATTRIBUTE, CNNPolicy, RecurrentPolicy
+
+    try:
+        if getattr(model, IMAGE_FEATURES_ATTRIBUTE, None) is not None:
+            return Entry(label, CNNPolicy(model, name=label), spec)
+        if getattr(model, "kind", None) == "recurrent":
+            return Entry(label, RecurrentPolicy(model, name=label), spec)
+    except ValueError as exc:
+        raise EntryError(f"entry {label!r}: {exc}") from exc
     if getattr(model, FEATURES_ATTRIBUTE, None) is not None:
         return Entry(label, PPOPolicy(model, name=label), spec)
     if tuple(model.observation_space.shape) != (1,):

@@ -1,4 +1,5 @@
-"""Load a stable-baselines3 PPO zip without running any code from it.
+"""Load a stable-baselines3 PPO zip (and sb3-contrib's RecurrentPPO) without running any
+code from it.
 
 An SB3 zip holds ``data`` (JSON; the values JSON cannot hold are pickles under
 ``:serialized:``), ``policy.pth`` (the weights, ``torch.save``) and optimiser state.
@@ -8,17 +9,32 @@ from someone else is a program, not data. :func:`load_safe` reads only
 - the JSON fields ``observation_space`` and ``action_space`` (``dtype``, ``_shape``,
   ``low``, ``high``: the attributes SB3 writes as text beside the pickle), the plain-JSON
   ``policy_kwargs`` (``net_arch``, ``log_std_init``, ``ortho_init``, ``activation_fn``
-  absent, i.e. the default tanh), and the plain-JSON ``amr_features`` / ``amr_training``
-  written by :mod:`amr_gym.train.ppo`;
+  absent, i.e. the default tanh), and the plain-JSON ``amr_features`` /
+  ``amr_image_features`` / ``amr_training`` written by :mod:`amr_gym.train`;
 - ``policy.pth`` with ``torch.load(..., weights_only=True)``, which refuses anything but
   tensors and plain containers;
 
-rebuilds SB3's ``ActorCriticPolicy`` (an MLP for a Box observation and a Box action)
-from them and loads the weights strictly (every key and shape must match). A zip of any
-other kind (another algorithm, a custom network or feature extractor, non-Box spaces) is
-refused with :class:`UnsafeModelError`, which names the opt-in: ``load_model(...,
-unsafe=True)`` (CLI ``--unsafe-load``) runs the full ``PPO.load``, executing whatever
-the zip's pickles contain. The ``:serialized:`` strings are never decoded.
+rebuilds the policy from them and loads the weights strictly (every key and shape must
+match). Three kinds of policy are rebuilt, told apart by data alone:
+
+- ``"mlp"``: SB3's ``ActorCriticPolicy`` (an MLP for a Box observation and a Box action);
+- ``"cnn"``: SB3's ``ActorCriticCnnPolicy`` whose ``policy_kwargs`` name the feature
+  extractor :class:`amr_gym.baselines.learned_cnn.SmallCNN`: SB3 writes such a
+  ``policy_kwargs`` as a pickle, with each entry beside it as JSON or, for the class, as
+  the text ``"<class 'amr_gym.baselines.learned_cnn.SmallCNN'>"``; that exact text is
+  mapped to the class here (an allowlist of one; the pickle is never decoded), every
+  other entry must be JSON of the expected type. The observation must be a ``uint8``
+  image box, whose ``low`` / ``high`` SB3 prints abridged (``...``): every number printed
+  must be 0 (resp. 255), and the box is rebuilt as ``Box(0, 255)``;
+- ``"recurrent"``: sb3-contrib's ``RecurrentActorCriticPolicy`` (weights with
+  ``lstm_actor.*``), with ``lstm_hidden_size``, ``n_lstm_layers``, ``shared_lstm``,
+  ``enable_critic_lstm`` as plain JSON (needs sb3-contrib installed).
+
+A zip of any other kind (another algorithm, another custom network or feature
+extractor, non-Box spaces) is refused with :class:`UnsafeModelError`, which names the
+opt-in: ``load_model(..., unsafe=True)`` (CLI ``--unsafe-load``) runs the full
+``PPO.load``, executing whatever the zip's pickles contain. The ``:serialized:`` strings
+are never decoded.
 """
 
 from __future__ import annotations
@@ -32,8 +48,25 @@ from typing import Any
 
 import numpy as np
 
-#: Keys of ``policy_kwargs`` the safe loader understands.
+#: Keys of ``policy_kwargs`` the safe loader understands, by kind of policy.
 SAFE_POLICY_KWARGS = frozenset({"net_arch", "log_std_init", "ortho_init"})
+_KIND_KWARGS = {
+    "mlp": SAFE_POLICY_KWARGS,
+    "cnn": SAFE_POLICY_KWARGS | {"features_extractor_class", "features_extractor_kwargs"},
+    "recurrent": SAFE_POLICY_KWARGS
+    | {"lstm_hidden_size", "n_lstm_layers", "shared_lstm", "enable_critic_lstm"},
+}
+_LABELS = {"mlp": "an MLP", "cnn": "a CNN", "recurrent": "a recurrent"}
+#: The one custom feature extractor a zip may name, by the text SB3 writes for it.
+SAFE_EXTRACTORS = {"<class 'amr_gym.baselines.learned_cnn.SmallCNN'>": "SmallCNN"}
+_TYPES = {
+    "log_std_init": (int, float),
+    "ortho_init": (bool,),
+    "lstm_hidden_size": (int,),
+    "n_lstm_layers": (int,),
+    "shared_lstm": (bool,),
+    "enable_critic_lstm": (bool,),
+}
 
 
 class UnsafeModelError(ValueError):
@@ -52,6 +85,8 @@ def _space(data: dict[str, Any], key: str):
     try:
         shape = tuple(int(n) for n in entry["_shape"])
         dtype = np.dtype(str(entry["dtype"]))
+        if dtype == np.uint8 and len(shape) == 3:
+            return _image_box(entry, shape, key)
         bounds = []
         for side in ("low", "high"):
             text = str(entry[side])
@@ -64,14 +99,92 @@ def _space(data: dict[str, Any], key: str):
     return gym.spaces.Box(low=low, high=high, shape=shape, dtype=dtype)
 
 
-def _policy_kwargs(data: dict[str, Any]) -> dict[str, Any]:
+def _image_box(entry: dict[str, Any], shape: tuple[int, ...], key: str):
+    """A ``uint8`` image box ``[0, 255]``, if every number SB3 printed of it says so."""
+    import gymnasium as gym
+
+    for side, value in (("low", "0"), ("high", "255")):
+        numbers = re.findall(r"[^\s\[\].]+", str(entry.get(side, "")))
+        if not numbers or any(n != value for n in numbers):
+            raise UnsafeModelError(
+                f"{key}: a uint8 image box must have {side} = {value} everywhere{_HINT}"
+            )
+    return gym.spaces.Box(0, 255, shape=shape, dtype=np.uint8)
+
+
+def _policy_kwargs(data: dict[str, Any], kind: str) -> dict[str, Any]:
     kwargs = data.get("policy_kwargs", {})
-    if not isinstance(kwargs, dict) or ":serialized:" in kwargs:
-        raise UnsafeModelError(f"policy_kwargs hold Python objects (e.g. a custom net){_HINT}")
-    unknown = set(kwargs) - SAFE_POLICY_KWARGS
+    if not isinstance(kwargs, dict):
+        raise UnsafeModelError(f"policy_kwargs is not a JSON object{_HINT}")
+    if ":serialized:" in kwargs:  # SB3 pickled it; its entries are beside it as JSON/text
+        if kind != "cnn":
+            raise UnsafeModelError(f"policy_kwargs hold Python objects (e.g. a custom net){_HINT}")
+        kwargs = {k: v for k, v in kwargs.items() if not k.startswith(":")}
+    unknown = set(kwargs) - _KIND_KWARGS[kind]
     if unknown:
-        raise UnsafeModelError(f"policy_kwargs {sorted(unknown)} are not understood{_HINT}")
+        raise UnsafeModelError(
+            f"policy_kwargs {sorted(unknown)} are not understood for a {kind} policy{_HINT}"
+        )
+    for name, types in _TYPES.items():
+        if name in kwargs and (
+            not isinstance(kwargs[name], types)
+            or (bool not in types and isinstance(kwargs[name], bool))
+        ):
+            raise UnsafeModelError(f"policy_kwargs {name} = {kwargs[name]!r} is not plain{_HINT}")
+    if "net_arch" in kwargs and not _is_net_arch(kwargs["net_arch"]):
+        raise UnsafeModelError(f"policy_kwargs net_arch = {kwargs['net_arch']!r}{_HINT}")
+    if kind == "cnn":
+        extractor = kwargs.get("features_extractor_class")
+        if extractor not in SAFE_EXTRACTORS:
+            raise UnsafeModelError(
+                f"feature extractor {str(extractor)[:80]!r} is not one the safe loader "
+                f"knows ({', '.join(SAFE_EXTRACTORS)}){_HINT}"
+            )
+        from amr_gym.baselines import learned_cnn
+
+        kwargs["features_extractor_class"] = getattr(learned_cnn, SAFE_EXTRACTORS[extractor])
+        extra = kwargs.get("features_extractor_kwargs", {})
+        if not isinstance(extra, dict) or set(extra) - {"features_dim"}:
+            raise UnsafeModelError(f"features_extractor_kwargs = {extra!r}{_HINT}")
+        dim = extra.get("features_dim", 64)
+        if isinstance(dim, bool) or not isinstance(dim, int) or dim < 1:
+            raise UnsafeModelError(f"features_dim = {dim!r} is not a positive integer{_HINT}")
     return dict(kwargs)
+
+
+def _is_net_arch(value) -> bool:
+    def layers(v) -> bool:
+        return isinstance(v, list) and all(
+            isinstance(n, int) and not isinstance(n, bool) and n > 0 for n in v
+        )
+
+    if isinstance(value, dict):
+        return set(value) <= {"pi", "vf"} and all(layers(v) for v in value.values())
+    return layers(value)
+
+
+def _kind(data: dict[str, Any], state: dict[str, Any]) -> str:
+    """``"recurrent"`` (LSTM weights), ``"cnn"`` (a feature extractor named) or ``"mlp"``."""
+    if any(k.startswith("lstm_actor.") for k in state):
+        return "recurrent"
+    kwargs = data.get("policy_kwargs")
+    if isinstance(kwargs, dict) and "features_extractor_class" in kwargs:
+        return "cnn"
+    return "mlp"
+
+
+def _policy_class(kind: str):
+    if kind == "recurrent":
+        try:
+            from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
+        except ImportError as exc:
+            raise UnsafeModelError(
+                "a RecurrentPPO zip needs sb3-contrib (pip install 'amr-gym[train]')"
+            ) from exc
+        return RecurrentActorCriticPolicy
+    from stable_baselines3.common.policies import ActorCriticCnnPolicy, ActorCriticPolicy
+
+    return ActorCriticCnnPolicy if kind == "cnn" else ActorCriticPolicy
 
 
 class SafeModel:
@@ -79,11 +192,13 @@ class SafeModel:
     attributes, from :func:`load_safe`.
     """
 
-    def __init__(self, policy, data: dict[str, Any]) -> None:
+    def __init__(self, policy, data: dict[str, Any], kind: str = "mlp") -> None:
         self.policy = policy
         self.observation_space = policy.observation_space
         self.action_space = policy.action_space
-        for key in ("amr_features", "amr_training"):
+        #: ``"mlp"``, ``"cnn"`` or ``"recurrent"`` (see the module docstring).
+        self.kind = kind
+        for key in ("amr_features", "amr_image_features", "amr_training"):
             value = data.get(key)
             if isinstance(value, dict) and ":serialized:" not in value:
                 setattr(self, key, value)
@@ -94,13 +209,13 @@ class SafeModel:
 
 
 def load_safe(path: str | Path) -> SafeModel:
-    """An SB3 PPO zip's policy, read as data only (see the module docstring).
+    """An SB3 PPO (or RecurrentPPO) zip's policy, read as data only (see the module
+    docstring).
 
     Raises:
-        UnsafeModelError: the zip is not a plain MLP PPO zip readable without pickles.
+        UnsafeModelError: the zip is not one of the kinds readable without pickles.
     """
     import torch
-    from stable_baselines3.common.policies import ActorCriticPolicy
 
     try:
         with zipfile.ZipFile(path) as archive:
@@ -117,9 +232,6 @@ def load_safe(path: str | Path) -> SafeModel:
         raise UnsafeModelError(f"{path}: not a readable zip: {exc}") from exc
     if not isinstance(data, dict):
         raise UnsafeModelError(f"{path}: 'data' is not a JSON object")
-    obs_space = _space(data, "observation_space")
-    action_space = _space(data, "action_space")
-    kwargs = _policy_kwargs(data)
     if data.get("use_sde"):
         raise UnsafeModelError(f"{path}: gSDE policies are not supported{_HINT}")
     try:
@@ -128,13 +240,23 @@ def load_safe(path: str | Path) -> SafeModel:
         raise UnsafeModelError(
             f"{path}: policy.pth holds more than tensors ({type(exc).__name__}){_HINT}"
         ) from exc
-    policy = ActorCriticPolicy(obs_space, action_space, lambda _: 0.0, **kwargs)
-    try:
-        policy.load_state_dict(state, strict=True)
-    except (RuntimeError, TypeError) as exc:
+    if not isinstance(state, dict):
+        raise UnsafeModelError(f"{path}: policy.pth is not a state dict{_HINT}")
+    kind = _kind(data, state)
+    kwargs = _policy_kwargs(data, kind)
+    obs_space = _space(data, "observation_space")
+    action_space = _space(data, "action_space")
+    if (kind == "cnn") != (obs_space.dtype == np.uint8 and len(obs_space.shape) == 3):
         raise UnsafeModelError(
-            f"{path}: the weights do not fit an MLP PPO policy with "
+            f"{path}: a {kind} policy on observations {obs_space.dtype} {obs_space.shape}{_HINT}"
+        )
+    try:
+        policy = _policy_class(kind)(obs_space, action_space, lambda _: 0.0, **kwargs)
+        policy.load_state_dict(state, strict=True)
+    except (RuntimeError, TypeError, ValueError, AssertionError) as exc:
+        raise UnsafeModelError(
+            f"{path}: the weights do not fit {_LABELS[kind]} PPO policy with "
             f"net_arch={kwargs.get('net_arch')}: {str(exc).splitlines()[0]}{_HINT}"
         ) from exc
     policy.set_training_mode(False)
-    return SafeModel(policy, data)
+    return SafeModel(policy, data, kind)
