@@ -60,7 +60,7 @@ def test_a_tiny_training_runs_end_to_end_and_ships(tmp_path, name, kind, cls):
     if name == "ppo_dr":
         summary = ppo.train(config, run, progress_bar=False)
     else:
-        assert ppo.main(["--config", str(learned.CONFIGS / f"{name}.json"), "--out", str(run),
+        assert learned.main(["--config", str(learned.CONFIGS / f"{name}.json"), "--out", str(run),
                          "--no-progress", "--total-timesteps", "128",
                          *[f"--set={item}" for item in TINY]]) == 0  # fmt: skip
         summary = json.loads((run / "summary.json").read_text())

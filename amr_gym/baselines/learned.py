@@ -12,9 +12,16 @@ domain randomisation (``PPO-DR``), PPO from pixels (``PPO-CNN``) and a recurrent
   ``RecurrentPPO`` (an LSTM) on a short feature history; its hidden state is reset by
   :meth:`RecurrentPolicy.reset`.
 
-What each was trained on, with its budget, is in ``results/learned/README.md`` and in the
-zip (attribute ``amr_training``). All zips load without unpickling
-(:mod:`amr_gym.baselines.sb3_zip`).
+Trained on (all three, seed 0, kinematic plant): episodes of one lap, at most 1000 steps,
+on a track drawn at every reset from protocol v1's ``TRAIN_TRACKS[:200]``
+(``generated-0`` .. ``generated-199``), with ``conditions="randomized"`` (robots of the
+calibration ensemble, motor asymmetry, battery sag, latency jitter, dropped frames,
+noise, the ``"paper"`` image disturbances), ``centroid_method="raster"``, measurement
+noise 1 px and start offset 10 px; selected on protocol v1's ``VALIDATION_TRACKS``
+(``generated-500`` .. ``generated-503``, seed 0, the same conditions). No test track or
+test seed was used. Budgets (env-steps, wall-clock, the machine's load) are in
+``results/learned/README.md``; the zip records its training (attribute ``amr_training``).
+All zips load without unpickling (:mod:`amr_gym.baselines.sb3_zip`).
 """
 
 from __future__ import annotations

@@ -141,10 +141,10 @@ def builtin_entries() -> dict[str, Any]:
         "PID": PIDController,
         "LQG": LQGController,
         "PPO": ppo,
+        "feedforward": FeedforwardController,
         "PPO-DR": learned("PPO-DR"),
         "PPO-CNN": learned("PPO-CNN"),
         "RPPO": learned("RPPO"),
-        "feedforward": FeedforwardController,
     }
 
 

@@ -140,9 +140,9 @@ def _policy_kwargs(data: dict[str, Any], kind: str) -> dict[str, Any]:
                 f"feature extractor {str(extractor)[:80]!r} is not one the safe loader "
                 f"knows ({', '.join(SAFE_EXTRACTORS)}){_HINT}"
             )
-        from amr_gym.baselines import learned_cnn
+        from amr_gym.baselines.learned_cnn import SmallCNN
 
-        kwargs["features_extractor_class"] = getattr(learned_cnn, SAFE_EXTRACTORS[extractor])
+        kwargs["features_extractor_class"] = {"SmallCNN": SmallCNN}[SAFE_EXTRACTORS[extractor]]
         extra = kwargs.get("features_extractor_kwargs", {})
         if not isinstance(extra, dict) or set(extra) - {"features_dim"}:
             raise UnsafeModelError(f"features_extractor_kwargs = {extra!r}{_HINT}")

@@ -5,7 +5,6 @@ Usage::
 
     python -m amr_gym.train.learned --config amr_gym/train/configs/ppo_cnn.json --out runs/cnn
     python -m amr_gym.train.learned --config amr_gym/train/configs/rppo.json --out runs/rppo
-    python -m amr_gym.train.ppo --config amr_gym/train/configs/rppo.json --out runs/rppo  # same
 
 The domain-randomised MLP PPO (``configs/ppo_dr.json``) needs nothing of this module: it
 is :mod:`amr_gym.train.ppo` with the env's ``conditions="randomized"``.
@@ -189,6 +188,42 @@ def ship(source: str | Path, target: str | Path) -> Path:
                 if item.filename != "policy.optimizer.pth":
                     dst.writestr(item.filename, src.read(item.filename))
     return Path(target)
+
+
+def ship_run(run_dir: str | Path, results: str | Path, weights: str | Path) -> dict[str, Any]:
+    """Ship a run: its ``best_model.zip`` to ``weights`` (:func:`ship`), and its
+    ``config.json``, ``eval.csv``, ``curve.png`` and ``summary.json`` to ``results``. A run
+    stopped before its end (no ``summary.json``) gets one from ``eval.csv``, marked
+    ``"stopped_early"``. The summary records which validation row was selected.
+    """
+    import csv
+
+    run_dir, results = Path(run_dir), Path(results)
+    with (run_dir / "eval.csv").open(encoding="utf-8") as fh:
+        rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(fh)]
+    if not rows:
+        raise ValueError(f"{run_dir}: no validation rows in eval.csv")
+    path = run_dir / "summary.json"
+    if path.exists():
+        summary = json.loads(path.read_text(encoding="utf-8"))
+    else:
+        config = json.loads((run_dir / "config.json").read_text(encoding="utf-8"))
+        summary = {
+            "stopped_early": True,
+            "seed": int(config["seed"]),
+            "timesteps": int(rows[-1]["timesteps"]),
+            "total_timesteps": int(config["total_timesteps"]),
+            "wall_clock_s": rows[-1]["wall_s"],
+            "note": "stopped by hand for CPU time; timesteps and wall-clock at the last validation",
+        }
+    best = max(rows, key=lambda r: (r["completed"], -r["rms_error_px"]))
+    summary["selected"] = best
+    ppo.plot_curve(run_dir)
+    ship(run_dir / "best_model.zip", weights)
+    for name in ("config.json", "eval.csv", "curve.png"):
+        atomic.copy_file(run_dir / name, results / name)
+    atomic.write_text(results / "summary.json", json.dumps(summary, indent=2) + "\n")
+    return summary
 
 
 def validation_scores(config: dict[str, Any], model) -> dict[str, float]:

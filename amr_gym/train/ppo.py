@@ -543,14 +543,7 @@ def main(argv: list[str] | None = None) -> int:
         config["seed"] = args.seed
     if args.total_timesteps is not None:
         config["total_timesteps"] = args.total_timesteps
-    if config.get("learner") is not None:  # the pixel / recurrent PPO: amr_gym.train.learned
-        from amr_gym.train import learned
-
-        if args.resume:
-            parser.error(f"--resume is not supported for learner {config['learner']!r}")
-        summary = learned.train(config, args.out, progress_bar=not args.no_progress)
-    else:
-        summary = train(config, args.out, resume=args.resume, progress_bar=not args.no_progress)
+    summary = train(config, args.out, resume=args.resume, progress_bar=not args.no_progress)
     print(json.dumps(summary, indent=2))
     return 0
 
