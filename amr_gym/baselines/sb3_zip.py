@@ -52,7 +52,8 @@ import numpy as np
 SAFE_POLICY_KWARGS = frozenset({"net_arch", "log_std_init", "ortho_init"})
 _KIND_KWARGS = {
     "mlp": SAFE_POLICY_KWARGS,
-    "cnn": SAFE_POLICY_KWARGS | {"features_extractor_class", "features_extractor_kwargs"},
+    "cnn": SAFE_POLICY_KWARGS
+    | {"features_extractor_class", "features_extractor_kwargs", "share_features_extractor"},
     "recurrent": SAFE_POLICY_KWARGS
     | {"lstm_hidden_size", "n_lstm_layers", "shared_lstm", "enable_critic_lstm"},
 }
@@ -62,6 +63,7 @@ SAFE_EXTRACTORS = {"<class 'amr_gym.baselines.learned_cnn.SmallCNN'>": "SmallCNN
 _TYPES = {
     "log_std_init": (int, float),
     "ortho_init": (bool,),
+    "share_features_extractor": (bool,),
     "lstm_hidden_size": (int,),
     "n_lstm_layers": (int,),
     "shared_lstm": (bool,),

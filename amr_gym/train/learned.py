@@ -14,8 +14,9 @@ The config is :mod:`amr_gym.train.ppo`'s (``key.sub=value`` overrides, the env's
 ``learner``; its ``features`` section is an
 :class:`~amr_gym.baselines.learned.ImageFeatureConfig` for ``"cnn"`` and a
 :class:`~amr_gym.baselines.ppo.FeatureConfig` for ``"recurrent"``; its ``policy`` section
-holds ``net_arch``, ``log_std_init`` and ``features_dim`` (cnn) or ``lstm_hidden_size``
-(recurrent). The training envs are SB3's DummyVecEnv of Python envs (the native vector env
+holds ``net_arch``, ``log_std_init`` and ``features_dim`` and ``share_features_extractor``
+(cnn; false: the value loss, on returns of a few hundred, does not shape the actor's conv
+features) or ``lstm_hidden_size`` (recurrent). The training envs are SB3's DummyVecEnv of Python envs (the native vector env
 batches neither images nor conditions).
 
 A run directory holds ``config.json``, ``monitor.csv``, ``eval.csv`` (validation every
@@ -136,6 +137,7 @@ def make_model(config: dict[str, Any], venv, seed: int):
 
         kwargs["features_extractor_class"] = SmallCNN
         kwargs["features_extractor_kwargs"] = {"features_dim": int(policy["features_dim"])}
+        kwargs["share_features_extractor"] = bool(policy["share_features_extractor"])
         return PPO("CnnPolicy", venv, policy_kwargs=kwargs, **common)
     from sb3_contrib import RecurrentPPO
 
