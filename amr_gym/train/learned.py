@@ -16,8 +16,8 @@ The config is :mod:`amr_gym.train.ppo`'s (``key.sub=value`` overrides, the env's
 :class:`~amr_gym.baselines.ppo.FeatureConfig` for ``"recurrent"``; its ``policy`` section
 holds ``net_arch``, ``log_std_init`` and ``features_dim`` and ``share_features_extractor``
 (cnn; false: the value loss, on returns of a few hundred, does not shape the actor's conv
-features) or ``lstm_hidden_size`` (recurrent). The training envs are SB3's DummyVecEnv of Python envs (the native vector env
-batches neither images nor conditions).
+features) or ``lstm_hidden_size`` (recurrent). The training envs are SB3's DummyVecEnv of
+Python envs (the native vector env batches neither images nor conditions).
 
 A run directory holds ``config.json``, ``monitor.csv``, ``eval.csv`` (validation every
 ``eval_every`` steps on the first ``eval.tracks`` validation tracks, under the training
