@@ -124,8 +124,9 @@ def test_sweep_space_holds_the_shipped_values():
         sweep.base_point(sweep.with_values(base, {"ppo.n_epochs": 2}))
     with pytest.raises(ValueError, match=r"ppo.gamma = 0.5 is outside .*in \[0.97, 0.995\]"):
         sweep.base_point(sweep.with_values(base, {"ppo.gamma": 0.5}))
-    changed = sweep.with_values(base, {"ppo.n_epochs": 5})
-    assert changed["ppo"]["n_epochs"] == 5 and base["ppo"]["n_epochs"] == 10
+    other = 20 if base["ppo"]["n_epochs"] != 20 else 5
+    changed = sweep.with_values(base, {"ppo.n_epochs": other})
+    assert changed["ppo"]["n_epochs"] == other and base["ppo"]["n_epochs"] != other
     with pytest.raises(KeyError, match="no key 'learning_rat'"):
         sweep.with_values(base, {"ppo.learning_rat": 1e-3})
     assert sweep.score({"completed": 1.0, "rms_error_px": 5.0}) > sweep.score(
