@@ -22,6 +22,7 @@ case "${1:-}" in
         shift
         setup
         amr-gym leaderboard "$@"
+        amr-gym leaderboard "$@" --protocol v2
         ;;
     test)
         shift

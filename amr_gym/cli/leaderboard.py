@@ -26,8 +26,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--protocol",
         default="default",
-        choices=("default", "tiny"),
-        help="default: 9 held-out tracks x 5 seeds; tiny: 2 x 1 (tests)",
+        choices=("default", "tiny", "v2"),
+        help="default: 9 held-out tracks x 5 seeds; tiny: 2 x 1 (tests); v2: the five tiers "
+        "of protocol v2 (held-out tracks, held-out families, randomised robots, shifted "
+        "dynamics, the paper's experiment), written to results/leaderboard_v2/",
+    )
+    parser.add_argument(
+        "--tiers",
+        default=None,
+        help="with --protocol v2: the tiers to run, e.g. 'a,b' (default: a,b,c,d,e)",
     )
     parser.add_argument(
         "--no-builtins",
@@ -75,6 +82,10 @@ def run(args: argparse.Namespace) -> int:
     from amr_gym.bench.protocol import protocol_by_name
     from amr_gym.cli.evaluate import _print_output
 
+    if args.protocol == "v2":
+        return _run_v2(args)
+    if args.tiers is not None:
+        raise UsageError("--tiers needs --protocol v2")
     specs = ([] if args.no_builtins else list(DEFAULT_ENTRIES)) + list(args.entries)
     if not specs:
         raise UsageError("no entries: give some, or drop --no-builtins")
@@ -95,6 +106,44 @@ def run(args: argparse.Namespace) -> int:
     )
     print(markdown(result))
     print("wrote " + ", ".join(str(p) for p in result.files))
+    for name, text in result.outputs.items():
+        _print_output(name, text)
+    for failure in result.failures:
+        print(f"error: {failure.message}", file=sys.stderr)
+    return 1 if result.failures else 0
+
+
+def _run_v2(args: argparse.Namespace) -> int:
+    """``--protocol v2``: every entry on every tier (:mod:`amr_gym.bench.leaderboard_v2`)."""
+    from amr_gym.baselines.loader import EntryError
+    from amr_gym.bench.leaderboard import check_names
+    from amr_gym.bench.leaderboard_v2 import V2_ENTRIES
+    from amr_gym.bench.leaderboard_v2 import run as run_v2
+    from amr_gym.bench.protocol_v2 import TIERS, check_tiers
+    from amr_gym.cli.evaluate import _print_output
+
+    if args.plant not in (None, "kinematic"):
+        raise UsageError(f"--protocol v2 runs on the kinematic plant, got --plant {args.plant}")
+    specs = ([] if args.no_builtins else list(V2_ENTRIES)) + list(args.entries)
+    if not specs:
+        raise UsageError("no entries: give some, or drop --no-builtins")
+    try:
+        check_names(specs)
+        tiers = check_tiers(args.tiers) if args.tiers is not None else tuple(TIERS)
+    except (EntryError, ValueError) as exc:
+        raise UsageError(str(exc)) from exc
+    result = run_v2(
+        specs,
+        tiers,
+        args.out,
+        progress=not args.no_progress,
+        timeout_s=args.timeout,
+        unsafe_load=args.unsafe_load,
+    )
+    readme = next((p for p in result.files if p.name == "README.md"), None)
+    if readme is not None:
+        print(readme.read_text(encoding="utf-8"))
+    print(f"wrote {len(result.files)} files to {Path(args.out) / 'leaderboard_v2'}")
     for name, text in result.outputs.items():
         _print_output(name, text)
     for failure in result.failures:

@@ -15,6 +15,95 @@ from amr_gym import paper
 #: The paper's ARMAX structure of the delay-free open loop (Sec. III-B).
 PAPER_STRUCTURE = {"na": 2, "nb": 2, "delay": 0}
 
+#: The paper's outcomes the simulator was calibrated to (not results of it).
+CALIBRATION_TARGETS: tuple[str, ...] = (
+    "G_ol(s) (Sec. III-B): gain and look-ahead of the kinematic plant, fitted in the "
+    "crossover band (`results/calibration.md`)",
+    "the stated physical estimates: 2 frames (100 ms) of webcam latency, wheel base "
+    "0.44 m, 0.1 V dead-zone, camera height (fixed, not fitted)",
+    "the Sec. V outcome on the competition road, P loses the lap and the lead completes "
+    "it (commit 6140b42 chose the calibration for it): `competition` and the `pro` family "
+    "are therefore calibration targets, not test tracks of protocol v2",
+)
+
+
+def experiment_gain_fit() -> dict[str, float]:
+    """The gain K at which the closed loop of ``K G_ol`` (ZOH at Ts) best matches the
+    paper's ``G_cl``, read as MATLAB prints an ARMAX with nk = 1
+    (``0.01347 z / (z^2 - 1.969 z + 0.9798)``).
+
+    The closed loop of ``K b(z) / a(z)`` is ``K b / (a + K b)``: with the denominator
+    monic, every coefficient is linear in K, so the least-squares K over the numerator
+    and denominator coefficients is closed-form (``coefficients``). Two other criteria
+    give the same answer within a few percent: the least-squares frequency response over
+    0.1 rad/s .. Nyquist (``frequency``) and the step response over 60 s (``step``).
+
+    Returns:
+        ``{"coefficients": K, "frequency": K, "step": K, "paper_k": 0.0015}``.
+    """
+    import control as ct
+    from scipy.optimize import minimize_scalar
+
+    zoh = ct.sample_system(ct.tf(paper.G_OL_NUM, paper.G_OL_DEN), paper.TS, method="zoh")
+    a = np.asarray(zoh.den[0][0], dtype=float)
+    b = np.asarray(zoh.num[0][0], dtype=float)
+    b = np.concatenate([np.zeros(len(a) - len(b)), b])
+    target_num = np.array([0.0, *paper.G_CL_NUM, 0.0])[: len(a)]
+    lhs = np.concatenate([b, b])
+    rhs = np.concatenate([target_num, np.asarray(paper.G_CL_DEN) - a])
+    k_coeff = float(lhs @ rhs / (lhs @ lhs))
+    g_cl = ct.tf([*paper.G_CL_NUM, 0.0], list(paper.G_CL_DEN), paper.TS)
+    w = np.logspace(-1.0, np.log10(np.pi / paper.TS), 400)
+    z = np.exp(1j * w * paper.TS)
+    ref = g_cl(z)
+    t = np.arange(0.0, 60.0, paper.TS)
+    _, step_ref = ct.step_response(g_cl, t)
+
+    def loop(k: float):
+        return ct.feedback(k * zoh, 1)
+
+    def freq_cost(k: float) -> float:
+        return float(np.sum(np.abs(loop(k)(z) - ref) ** 2))
+
+    def step_cost(k: float) -> float:
+        return float(np.sum((ct.step_response(loop(k), t)[1] - step_ref) ** 2))
+
+    opts = {"method": "bounded", "bounds": (1e-4, 3e-3), "options": {"xatol": 1e-8}}
+    return {
+        "coefficients": k_coeff,
+        "frequency": float(minimize_scalar(freq_cost, **opts).x),
+        "step": float(minimize_scalar(step_cost, **opts).x),
+        "paper_k": paper.K_P,
+    }
+
+
+def _calibration_section(n: dict) -> list[str]:
+    """The honest-calibration section: settling times, the experiment's K, the targets."""
+    pl, fit = n["p_loop"], experiment_gain_fit()
+    return [
+        "## What is calibrated, and two readings of the paper",
+        "",
+        f"- **Settling of the P loop.** The {pl['cont_settling_s']:.1f} s quoted in the "
+        "project README (paper: about 15 s) is the *continuous* P loop, `K G_ol(s)` at "
+        f"K = {paper.K_P}. The env's loop is sampled: the same K with G_ol under ZOH at Ts = "
+        f"{paper.TS} s settles (5 %) in {pl['sampled_settling_s']:.1f} s (largest pole "
+        f"abs(z) = {pl['sampled_poles_abs']:.4f}).",
+        "- **Which K did the experiment run at?** The paper's G_ol and G_cl are consistent "
+        "if the identification experiment ran at K ~ 0.001, not 0.0015: the K whose closed "
+        "loop `K G_ol` (ZOH at Ts) best matches G_cl is "
+        f"{fit['coefficients']:.5f} (least squares over the transfer-function "
+        f"coefficients; {fit['frequency']:.5f} over the frequency response, "
+        f"{fit['step']:.5f} over the step response). That is as plausible as a wrong "
+        "divisor (the experiment at 0.0015, and `G_cl / (K (1 - G_cl))` divided by 0.001: "
+        "the derivation note below); the paper does not let one tell them apart.",
+        "- **Calibration targets** (the simulator's parameters come from these; they are "
+        "not results of it):",
+        *[f"  - {t}" for t in CALIBRATION_TARGETS],
+        "  The paper's outcome over the calibration ensemble (every plausible robot whose "
+        "linearisation fits G_ol) is in `results/conditions/ensemble_laps.csv` and tier (e) "
+        "of `results/leaderboard_v2/`.",
+    ]
+
 
 def _row(quantity: str, paper_value, ours_value, explanation: str, fmt: str = ".4g") -> str:
     def f(v):
@@ -386,6 +475,8 @@ def report_markdown(n: dict, figures: list[str]) -> str:
         "| plant | track | fastest P settling [s] | lead G_c(s) |",
         "|---|---|---|---|",
         *redesign,
+        "",
+        *_calibration_section(n),
         "",
         "## Notes",
         "",

@@ -1,0 +1,228 @@
+"""The protocol v2 leaderboard: every entry on every tier of :mod:`amr_gym.bench.protocol_v2`.
+
+Each entry runs each tier's blocks through :func:`amr_gym.bench.leaderboard.run_entry`
+(batched in the native vector env where :func:`amr_gym.bench.batched.can_batch` allows,
+the scalar loop otherwise); a user's entry (a file or a zip) runs in a process of its own,
+as in v1 (:mod:`amr_gym.bench.isolation`). An entry whose controller (or entry object) has
+``obs_mode == "image"`` gets ``obs_mode="image"`` in its env keyword arguments (built-in
+and in-process entries; an isolated entry is not loaded in this process, so it gets the
+centroid). An entry that fails is reported with its message and the others are written.
+
+Every episode row records the env, package and protocol versions, the calibration id, the
+tier, track, seed and conditions (and the shift and its size in tier (d), the ensemble
+member in tier (e)). The statistics, tables and figures are
+:mod:`amr_gym.bench.leaderboard_v2_report`; the result set ``out_dir/leaderboard_v2/`` is
+written all or nothing (:func:`amr_gym.utils.atomic.result_set`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from amr_gym.bench import scoring
+from amr_gym.bench.leaderboard import Failure
+from amr_gym.bench.protocol import ENV_ID
+from amr_gym.bench.protocol_v2 import (  # noqa: F401  (ENTRY_FAMILIES: re-exported)
+    ENTRY_FAMILIES,
+    TIERS,
+    Block,
+    check_tiers,
+    family_of,
+    tier_blocks,
+)
+
+#: The entries of ``amr-gym leaderboard --protocol v2`` (extend with the learned ones).
+V2_ENTRIES: tuple[str, ...] = ("P", "lead", "PID", "LQG", "feedforward", "PPO")
+
+#: Columns of ``episodes.csv``.
+EPISODE_FILE_COLUMNS: tuple[str, ...] = scoring.EPISODE_COLUMNS + (
+    "source",
+    "family",
+    "env_id",
+    "package_version",
+    "protocol_version",
+    "calibration_id",
+    "tier",
+    "conditions",
+    "shift",
+    "shift_size",
+    "member",
+    "obs_mode",
+    "measurement_noise_px",
+    "start_offset_px",
+    "train_seed",
+)
+
+#: Name of the result set under ``out_dir``.
+RESULT_SET = "leaderboard_v2"
+
+
+@dataclass
+class ResultV2:
+    """Rows and failures of one v2 run."""
+
+    tiers: tuple[str, ...]
+    scale: float = 1.0
+    rows: list[dict[str, Any]] = field(default_factory=list)
+    failures: list[Failure] = field(default_factory=list)
+    files: list[Path] = field(default_factory=list)
+    outputs: dict[str, str] = field(default_factory=dict)
+    seconds: dict[str, float] = field(default_factory=dict)
+
+
+def obs_mode_of(entry) -> str:
+    """``"image"`` if the entry or its controller says so, else ``"centroid"``."""
+    for obj in (entry, getattr(entry, "controller", None)):
+        if getattr(obj, "obs_mode", None) == "image":
+            return "image"
+    return "centroid"
+
+
+def _block_rows(rows, block: Block, name: str, obs_mode: str) -> list[dict[str, Any]]:
+    extra = {**block.row_fields(), "obs_mode": obs_mode, "family": family_of(name)}
+    return [{**r, **extra, "policy": name} for r in rows]
+
+
+def _run_builtin(spec, blocks, unsafe_load, tick, name):
+    from amr_gym.baselines.loader import load_entry
+    from amr_gym.bench.leaderboard import run_entry
+
+    entry = load_entry(spec, unsafe_load=unsafe_load)
+    mode = obs_mode_of(entry)
+    rows = []
+    for block in blocks:
+        protocol = block.protocol()
+        if mode == "image":
+            protocol = replace(protocol, conditions={**protocol.conditions, "obs_mode": "image"})
+        rows += _block_rows(run_entry(entry, protocol, tick=tick), block, name, mode)
+    return rows
+
+
+def _run_isolated(spec, blocks, timeout_s, unsafe_load, tick, name, result):
+    from amr_gym.bench import isolation
+
+    rows = []
+    for block in blocks:
+        protocol = block.protocol()
+        outcome = isolation.run_isolated(
+            spec,
+            block.episodes,
+            env_id=ENV_ID,
+            env_kwargs=protocol.env_kwargs,
+            row_fields=protocol.row_fields(),
+            with_source=True,
+            plant=protocol.plant,
+            timeout_s=timeout_s or isolation.DEFAULT_TIMEOUT_S,
+            unsafe_load=unsafe_load,
+            tick=tick,
+        )
+        if outcome.stdout or outcome.stderr:
+            result.outputs[name] = result.outputs.get(name, "") + outcome.stdout + outcome.stderr
+        if outcome.error is not None:
+            return None, outcome.error
+        rows += _block_rows(outcome.rows, block, name, "centroid")
+    return rows, None
+
+
+def run(
+    specs: Sequence[str] = V2_ENTRIES,
+    tiers: Sequence[str] = tuple(TIERS),
+    out_dir: str | Path | None = "results",
+    *,
+    scale: float = 1.0,
+    progress: bool = True,
+    isolate: bool = True,
+    timeout_s: float | None = None,
+    unsafe_load: bool = False,
+    reps: int = 2000,
+) -> ResultV2:
+    """Score every entry on every tier and write ``out_dir/leaderboard_v2/``
+    (``out_dir=None``: write nothing).
+
+    Args:
+        specs: the entries (:func:`amr_gym.baselines.loader.load_entry`).
+        tiers: tier names of :data:`~amr_gym.bench.protocol_v2.TIERS`.
+        out_dir: parent directory of the result set.
+        scale: shrink every tier's track count by this factor (tests; 1 = the protocol).
+        progress: show a progress bar.
+        isolate: run user entries in a process of their own (as v1).
+        timeout_s: time limit of one isolated block.
+        unsafe_load: load model zips with SB3's full loader, which runs code in the file.
+        reps: bootstrap resamples of every interval.
+
+    Raises:
+        ValueError: an unknown tier, a bad scale, two entries of one name.
+    """
+    import time
+
+    from amr_gym.baselines.loader import EntryError, builtin_entries, split_spec
+    from amr_gym.bench.evaluation import PolicyError
+    from amr_gym.bench.leaderboard import check_names
+
+    tiers = check_tiers(tiers)
+    names = check_names(specs)
+    blocks = [b for t in tiers for b in tier_blocks(t, scale=scale)]
+    result = ResultV2(tiers, scale)
+    bar = None
+    per_entry = sum(len(b.episodes) for b in blocks)
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(specs) * per_entry, unit="episode", desc="leaderboard v2")
+
+    def tick() -> None:
+        if bar is not None:
+            bar.update(1)
+
+    builtins = builtin_entries()
+    try:
+        for spec, name in zip(specs, names, strict=True):
+            if bar is not None:
+                bar.set_postfix_str(name, refresh=True)
+            start, done = time.perf_counter(), bar.n if bar is not None else 0
+            rows, error = None, None
+            if isolate and split_spec(spec)[1] not in builtins:
+                rows, error = _run_isolated(
+                    spec, blocks, timeout_s, unsafe_load, tick, name, result
+                )
+            else:
+                try:
+                    rows = _run_builtin(spec, blocks, unsafe_load, tick, name)
+                except (EntryError, PolicyError) as exc:
+                    error = str(exc)
+            result.seconds[name] = time.perf_counter() - start
+            if error is not None:
+                result.failures.append(Failure(spec, error))
+                if bar is not None:
+                    bar.update(done + per_entry - bar.n)
+                    bar.write(f"leaderboard v2: {error}")
+                continue
+            result.rows.extend(rows)
+    finally:
+        if bar is not None:
+            bar.close()
+    if out_dir is not None:
+        result.files = write(result, Path(out_dir), reps=reps)
+    return result
+
+
+def write(result: ResultV2, out_dir: Path, *, reps: int = 2000) -> list[Path]:
+    """Every file of the result set, published together as ``out_dir/leaderboard_v2/``."""
+    import matplotlib.pyplot as plt
+
+    from amr_gym.bench import leaderboard_v2_report as report
+    from amr_gym.utils.atomic import result_set
+
+    texts, figures = report.build(result, reps=reps)
+    texts["episodes.csv"] = scoring.to_csv(result.rows, EPISODE_FILE_COLUMNS)
+    try:
+        with result_set(Path(out_dir) / RESULT_SET) as rs:
+            files = [rs.write_text(n, t) for n, t in texts.items()]
+            files += [rs.save_figure(n, f, dpi=90) for n, f in figures.items()]
+    finally:
+        for fig in figures.values():
+            plt.close(fig)
+    return files
