@@ -259,3 +259,24 @@ def test_v1_cli_still_writes_only_the_v1_result_set(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir() if not p.name.startswith(".")) == [
         "leaderboard"
     ]
+
+
+def test_the_vectorised_improvement_probability_is_rliables():
+    from rliable import metrics
+
+    from amr_gym.bench.leaderboard_v2_report import _poi_stacked, mann_whitney_poi
+
+    rng = np.random.default_rng(3)
+    for runs in (1, 3):
+        x = rng.integers(0, 4, size=(runs, 12)) / 4.0  # ties within and across entries
+        y = rng.integers(0, 4, size=(runs, 12)) / 4.0
+        y[:, 0] = x[:, 0]  # an identical task
+        ours = mann_whitney_poi(np.stack([x, y], -1))[0]
+        assert ours == pytest.approx(metrics.probability_of_improvement(x, y), abs=1e-12)
+    # the bootstrap: the same point and interval as stats.improvement_probabilities
+    from amr_gym.bench import stats
+
+    x, y = rng.random((1, 9)), rng.random((1, 9))
+    point, ci, _ = stats.improvement_probabilities({"x": x, "y": y}, [("x", "y")], reps=200)
+    p, interval = _poi_stacked(x, y, 200)
+    assert p == pytest.approx(point["x,y"]) and np.allclose(interval, ci["x,y"])

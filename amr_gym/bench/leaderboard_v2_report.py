@@ -84,8 +84,17 @@ class TierStats:
         pairs = [(x, y) for x in others for y in classical]
         if not pairs:
             return {}
-        point, ci, _ = stats.improvement_probabilities(self.sm.scores["tracking"], pairs, reps=reps)
-        return {k: (point[k], ci[k]) for k in point}
+        matrices = self.sm.scores["tracking"]
+        out = {}
+        for x, y in pairs:
+            a, b = matrices[x], matrices[y]
+            n = max(len(a), len(b))
+            if len(a) in (1, n) and len(b) in (1, n):
+                out[f"{x},{y}"] = _poi_stacked(a, b, reps)
+            else:  # run counts differ: rliable's independent bootstrap (stats)
+                point, ci, _ = stats.improvement_probabilities(matrices, [(x, y)], reps=reps)
+                out[f"{x},{y}"] = (point[f"{x},{y}"], ci[f"{x},{y}"])
+        return out
 
     def reference_score(self, entry: str) -> float:
         """Tier-level ``(e_P - e) / (e_P - e_best)`` (0 = P, 1 = best classical), or NaN."""
@@ -148,6 +157,34 @@ class TierStats:
             hw = stats.ci_half_width(vt, vr, vc, len(self.sm.tasks), runs)
             lines.append(f"{e} - {self.strongest}: +-{hw:.1f} px")
         return lines
+
+
+def mann_whitney_poi(stacked: np.ndarray) -> np.ndarray:
+    """rliable's ``metrics.probability_of_improvement`` of ``stacked[..., 0]`` over
+    ``stacked[..., 1]`` (runs x tasks each), vectorised over tasks: per task the
+    Mann-Whitney U of X > Y (ties count one half) over ``runs^2``, averaged over tasks. The
+    same number as rliable's loop of ``scipy.stats.mannwhitneyu`` per task, which costs
+    about 100 us a task and resample (minutes for tier (d)'s 280 tasks).
+    """
+    x, y = stacked[..., 0], stacked[..., 1]
+    diff = x[:, None, :] - y[None, :, :]
+    u = (diff > 0).sum(axis=(0, 1)) + 0.5 * (diff == 0).sum(axis=(0, 1))
+    return np.array([float(np.mean(u / (len(x) * len(y))))])
+
+
+def _poi_stacked(a: np.ndarray, b: np.ndarray, reps: int) -> tuple[float, np.ndarray]:
+    """P(a > b) and its CI by rliable's stratified bootstrap of the pair stacked (the same
+    resampled tasks for both; as :func:`amr_gym.bench.stats.improvement_probabilities`).
+    """
+    from rliable import library
+
+    n = max(len(a), len(b))
+    stacked = np.stack([np.repeat(a, n // len(a), 0), np.repeat(b, n // len(b), 0)], -1)
+    with stats._seeded(0):
+        p, ci = library.get_interval_estimates(
+            {"pair": stacked}, mann_whitney_poi, reps=reps, task_bootstrap=True
+        )
+    return float(np.ravel(p["pair"])[0]), np.ravel(ci["pair"])
 
 
 def _csv(rows: Sequence[Mapping[str, Any]]) -> str:

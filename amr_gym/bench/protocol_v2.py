@@ -27,7 +27,8 @@ Splits for learned entries (train on these only; select on validation):
 - train: every ``<family>-<seed>`` of :data:`V2_TRAIN_FAMILIES` with ``seed`` in
   :data:`V2_TRAIN_SEEDS` (0-499; the v1 training tracks ``generated-0..199`` are among
   them, v1's validation 500-503 and test 1000-1007 are not), under
-  :data:`V2_TRAIN_CONDITIONS` (``"randomized"``, tier (c)'s distribution);
+  :data:`V2_TRAIN_CONDITIONS` (``"randomized"``, tier (c)'s distribution; the env's
+  keyword arguments are :data:`V2_TRAIN_ENV_KWARGS`, tier (c)'s);
 - validation: :data:`V2_VALIDATION_TRACKS` (seeds 2000-2009 of the training families) under
   the same conditions;
 - test: tiers (a)-(d), seeds from :data:`V2_TEST_SEED_BASE` (3000) up; no learned entry may
@@ -112,6 +113,15 @@ V2_TEST_SEED_BASE = 3000
 #: Conditions of the training and validation splits (tier (c)'s distribution).
 V2_TRAIN_CONDITIONS = "randomized"
 V2_VALIDATION_CONDITIONS = "randomized"
+
+#: Env keyword arguments of training and validation: tier (c)'s (v1's noise, the
+#: ``randomized`` conditions, the raster centroid that sees the disturbances; an image
+#: policy adds ``obs_mode="image"``).
+V2_TRAIN_ENV_KWARGS: dict[str, Any] = {
+    **V1_CONDITIONS,
+    "conditions": V2_TRAIN_CONDITIONS,
+    "centroid_method": "raster",
+}
 
 #: Training tracks: every training family x every training seed.
 V2_TRAIN_TRACKS: tuple[str, ...] = tuple(
@@ -296,7 +306,7 @@ def tier_blocks(tier: str, *, scale: float = 1.0) -> tuple[Block, ...]:
         held = _test_tracks(V2_HELDOUT_FAMILIES, n(TRACKS_PER_HELDOUT_FAMILY))
         return (Block("b", held, EVAL_SEEDS, _base()),)
     if tier == "c":
-        kwargs = {**_base(), "conditions": "randomized", "centroid_method": "raster"}
+        kwargs = dict(V2_TRAIN_ENV_KWARGS)
         return (Block("c", train, EVAL_SEEDS, kwargs, {"conditions": "randomized"}),)
     if tier == "d":
         curve = _test_tracks(V2_TRAIN_FAMILIES, n(CURVE_TRACKS_PER_FAMILY))
