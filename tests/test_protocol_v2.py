@@ -280,3 +280,13 @@ def test_the_vectorised_improvement_probability_is_rliables():
     point, ci, _ = stats.improvement_probabilities({"x": x, "y": y}, [("x", "y")], reps=200)
     p, interval = _poi_stacked(x, y, 200)
     assert p == pytest.approx(point["x,y"]) and np.allclose(interval, ci["x,y"])
+
+
+@pytest.mark.slow
+def test_rewrite_from_episodes_gives_the_same_tables(small_run):
+    from amr_gym.bench import leaderboard_v2 as lb
+
+    path, _ = small_run
+    before = (path / "tier_a.md").read_text(), (path / "tier_d.md").read_text()
+    lb.rewrite(path, reps=50)
+    assert ((path / "tier_a.md").read_text(), (path / "tier_d.md").read_text()) == before

@@ -17,6 +17,7 @@ written all or nothing (:func:`amr_gym.utils.atomic.result_set`).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -226,3 +227,26 @@ def write(result: ResultV2, out_dir: Path, *, reps: int = 2000) -> list[Path]:
         for fig in figures.values():
             plt.close(fig)
     return files
+
+
+def rewrite(path: str | Path = "results/leaderboard_v2", *, reps: int = 2000) -> list[Path]:
+    """Recompute the tables, statistics and figures of a result set from its
+    ``episodes.csv`` (no episode is run again) and publish the set anew.
+    """
+    import csv
+
+    path = Path(path)
+    with (path / "episodes.csv").open(encoding="utf-8", newline="") as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        raise ValueError(f"{path / 'episodes.csv'} holds no episodes")
+    tiers = check_tiers(tuple(dict.fromkeys(r["tier"] for r in rows)))
+    for r in rows:
+        for key in ("completed", "completion", "rms_error_px"):
+            r[key] = float(r[key]) if r[key] != "" else math.nan
+    result = ResultV2(tiers, rows=rows)
+    return write(result, path.parent, reps=reps)
+
+
+if __name__ == "__main__":
+    print("\n".join(str(p) for p in rewrite()))

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from amr_gym.bench import stats
-from amr_gym.bench.protocol_v2 import SHIFTS
+from amr_gym.bench.protocol_v2 import SHIFTS, size_key
 
 
 def _plt():
@@ -47,7 +47,7 @@ def robustness_figure(family: str, curve_rows: Sequence[Mapping[str, Any]], refe
                 dict(ls="--", color="0.4") if name == reference and family != "classical" else {}
             )
             for row, key, scale in ((0, "completed", 100.0), (1, "lap_error_px", 1.0)):
-                y = [pts[str(s)][key] * scale if str(s) in pts else np.nan for s in sizes]
+                y = [pts[size_key(s)][key] * scale if size_key(s) in pts else np.nan for s in sizes]
                 axes[row, j].plot(
                     x, y, marker="o", ms=3, label=name, **({"color": f"C{i}"} | style)
                 )

@@ -25,10 +25,12 @@ import numpy as np
 from amr_gym.bench import stats
 from amr_gym.bench.protocol_v2 import (
     PROTOCOL_VERSION,
+    SHIFTS,
     TIERS,
     calibration_id,
     describe,
     family_of,
+    size_key,
 )
 
 #: P(improvement) a learned entry must pass on tiers (c) and (d) (issue 14).
@@ -309,7 +311,7 @@ def curves(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     cells: dict[tuple, list] = {}
     for r in rows:
         if r.get("tier") == "d":
-            cells.setdefault((r["policy"], r["shift"], str(r["shift_size"])), []).append(r)
+            cells.setdefault((r["policy"], r["shift"], size_key(r["shift_size"])), []).append(r)
     for (e, shift, size), rs in cells.items():
         err = [_lap_error(r) for r in rs]
         out.append(
@@ -355,19 +357,27 @@ def _verdict(by_tier: dict[str, TierStats], curve_rows: list[dict[str, Any]]) ->
 
 
 def _worst_shift(entry: str, ref: str | None, curve_rows: list[dict[str, Any]]) -> str:
-    """The tier (d) point where ``entry`` completes the fewest laps relative to ``ref``."""
+    """Per shift of tier (d), the smallest size where ``entry`` completes at least 50
+    points fewer laps than ``ref``.
+    """
     if ref is None:
         return ""
     pts = {(c["shift"], c["shift_size"]): c for c in curve_rows if c["policy"] == entry}
     refs = {(c["shift"], c["shift_size"]): c for c in curve_rows if c["policy"] == ref}
-    diffs = [(pts[k]["completed"] - refs[k]["completed"], k) for k in pts if k in refs]
-    if not diffs:
-        return ""
-    _, key = min(diffs)
-    return (
-        f"largest completion deficit to {ref} in (d): {key[0]} = {key[1]}, "
-        f"{100 * pts[key]['completed']:.0f} % against {100 * refs[key]['completed']:.0f} %"
-    )
+    losses = []
+    for shift, (_, unit, sizes) in SHIFTS.items():
+        for size in map(size_key, sizes):
+            key = (shift, size)
+            if key in pts and key in refs:
+                mine, theirs = pts[key]["completed"], refs[key]["completed"]
+                if theirs - mine >= 0.5:
+                    losses.append(
+                        f"{shift} {size} {unit} ({100 * mine:.0f} % vs {100 * theirs:.0f} %)"
+                    )
+                    break
+    if not losses:
+        return f"in (d) it never completes 50 points fewer laps than {ref}"
+    return f"in (d) it loses the laps {ref} keeps from " + ", ".join(losses)
 
 
 def build(result, *, reps: int = 2000) -> tuple[dict[str, str], dict[str, Any]]:

@@ -171,6 +171,14 @@ def family_of(name: str) -> str:
     return ENTRY_FAMILIES.get(name, "learned")
 
 
+def size_key(size: Any) -> str:
+    """A shift size as the curves name it (``2.0``, ``"2"`` and ``2`` are ``"2"``)."""
+    try:
+        return f"{float(size):g}"
+    except (TypeError, ValueError):
+        return str(size)
+
+
 #: Tier names and their titles.
 TIERS: dict[str, str] = {
     "a": "held-out tracks of the training families",
