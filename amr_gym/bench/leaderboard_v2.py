@@ -222,7 +222,7 @@ def write(result: ResultV2, out_dir: Path, *, reps: int = 2000) -> list[Path]:
     try:
         with result_set(Path(out_dir) / RESULT_SET) as rs:
             files = [rs.write_text(n, t) for n, t in texts.items()]
-            files += [rs.save_figure(n, f, dpi=90) for n, f in figures.items()]
+            files += [rs.save_figure(n, f, dpi=90, bbox_inches="tight") for n, f in figures.items()]
     finally:
         for fig in figures.values():
             plt.close(fig)
