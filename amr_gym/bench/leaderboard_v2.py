@@ -36,7 +36,17 @@ from amr_gym.bench.protocol_v2 import (  # noqa: F401  (ENTRY_FAMILIES: re-expor
 )
 
 #: The entries of ``amr-gym leaderboard --protocol v2`` (extend with the learned ones).
-V2_ENTRIES: tuple[str, ...] = ("P", "lead", "PID", "LQG", "feedforward", "PPO")
+V2_ENTRIES: tuple[str, ...] = (
+    "P",
+    "lead",
+    "PID",
+    "LQG",
+    "feedforward",
+    "PPO",
+    "PPO-DR",
+    "RPPO",
+    "PPO-CNN",
+)
 
 #: Columns of ``episodes.csv``.
 EPISODE_FILE_COLUMNS: tuple[str, ...] = scoring.EPISODE_COLUMNS + (

@@ -163,6 +163,9 @@ ENTRY_FAMILIES: dict[str, str] = {
     "LQG": "classical",
     "feedforward": "diagnostic",
     "PPO": "learned",
+    "PPO-DR": "learned",
+    "RPPO": "learned",
+    "PPO-CNN": "learned",
 }
 
 

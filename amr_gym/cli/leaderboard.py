@@ -147,6 +147,11 @@ def _run_v2(args: argparse.Namespace) -> int:
 
     if args.plant not in (None, "kinematic"):
         raise UsageError(f"--protocol v2 runs on the kinematic plant, got --plant {args.plant}")
+    if args.ray is not None:
+        raise UsageError(
+            "--ray is not supported with --protocol v2 yet (protocol v1 runs on Ray); "
+            "drop --ray to run the v2 tiers in this process"
+        )
     specs = ([] if args.no_builtins else list(V2_ENTRIES)) + list(args.entries)
     if not specs:
         raise UsageError("no entries: give some, or drop --no-builtins")
