@@ -113,15 +113,6 @@ def test_cli_rejects_bad_tiers_and_tiers_without_v2():
     assert exc.value.code == 2
 
 
-def test_cli_refuses_ray_with_v2_rather_than_ignoring_it(capsys):
-    from amr_gym.cli import main
-
-    with pytest.raises(SystemExit) as exc:
-        main(["leaderboard", "--protocol", "v2", "--ray", "--no-progress"])
-    assert exc.value.code == 2
-    assert "--ray is not supported with --protocol v2" in capsys.readouterr().err
-
-
 _ROWS_SCRIPT = """
 from amr_gym.baselines.loader import load_entry
 from amr_gym.bench.leaderboard import run_entry

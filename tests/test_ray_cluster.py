@@ -245,3 +245,22 @@ def test_the_sweep_writes_a_config_the_trainer_reads(ray_local, tmp_path):
         == 0
     )
     assert json.loads((tmp_path / "run" / "summary.json").read_text())["timesteps"] >= 512
+
+
+def test_protocol_v2_on_ray_is_byte_identical_to_the_local_run(ray_local, tmp_path):
+    """Protocol v2's built-in entries as Ray tasks (one per entry and block), a user entry
+    isolated on the driver: every file of the result set is the local run's."""
+    from amr_gym.bench import leaderboard_v2
+
+    entry = tmp_path / "mine.py"
+    entry.write_text(POLICY)
+    specs = ["P", "PID", "PPO", f"mine={entry}:policy"]
+    tiers = ("a", "d", "e")
+    kw = {"scale": 0.01, "progress": False, "reps": 50}
+    here = leaderboard_v2.run(specs, tiers, tmp_path / "local", **kw)
+    there = leaderboard_v2.run(specs, tiers, tmp_path / "ray", ray_address="local", **kw)
+    assert not here.failures and not there.failures
+    assert {r["policy"] for r in there.rows} == {"P", "PID", "PPO", "mine"}
+    local = _files(tmp_path / "local" / "leaderboard_v2")
+    assert _files(tmp_path / "ray" / "leaderboard_v2") == local
+    assert "episodes.csv" in local and len(there.rows) == len(here.rows) > 0

@@ -112,6 +112,40 @@ def _run_builtin(spec, blocks, unsafe_load, tick, name):
     return rows
 
 
+def block_job(job: tuple) -> tuple[list[dict[str, Any]] | None, str | None]:
+    """One built-in entry on one block, as a task of :func:`amr_gym.utils.engine.ray_map`:
+    ``(spec, block, unsafe_load, name)`` -> ``(rows, None)`` or ``(None, error)``; the
+    rows are those of the local loop for that block.
+    """
+    from amr_gym.baselines.loader import EntryError
+    from amr_gym.bench.evaluation import PolicyError
+
+    spec, block, unsafe_load, name = job
+    try:
+        return _run_builtin(spec, [block], unsafe_load, None, name), None
+    except (EntryError, PolicyError) as exc:
+        return None, str(exc)
+
+
+def _on_ray(specs, blocks, unsafe_load, address, bar) -> dict[str, tuple]:
+    """Every built-in entry's blocks as Ray tasks; ``{name: (rows, error)}``."""
+    from amr_gym.utils.engine import ray_map
+
+    jobs = [(spec, block, unsafe_load, name) for spec, name in specs for block in blocks]
+
+    def arrived(_i: int, result: tuple) -> None:
+        if bar is not None and result[0] is not None:
+            bar.update(len(result[0]))
+
+    results = ray_map(block_job, jobs, address=address, on_result=arrived)
+    out: dict[str, tuple] = {}
+    for (_spec, name), start in zip(specs, range(0, len(jobs), len(blocks)), strict=True):
+        mine = results[start : start + len(blocks)]
+        error = next((e for _, e in mine if e is not None), None)
+        out[name] = (None, error) if error else ([r for rows, _ in mine for r in rows], None)
+    return out
+
+
 def _run_isolated(spec, blocks, timeout_s, unsafe_load, tick, name, result):
     from amr_gym.bench import isolation
 
@@ -149,6 +183,7 @@ def run(
     timeout_s: float | None = None,
     unsafe_load: bool = False,
     reps: int = 2000,
+    ray_address: str | None = None,
 ) -> ResultV2:
     """Score every entry on every tier and write ``out_dir/leaderboard_v2/``
     (``out_dir=None``: write nothing).
@@ -163,6 +198,10 @@ def run(
         timeout_s: time limit of one isolated block.
         unsafe_load: load model zips with SB3's full loader, which runs code in the file.
         reps: bootstrap resamples of every interval.
+        ray_address: run the built-in entries as Ray tasks, one per entry and block
+            (:func:`block_job`; ``"local"``: Ray on this machine, else a cluster's
+            address); user entries stay isolated here. The files are byte for byte those
+            of the local run.
 
     Raises:
         ValueError: an unknown tier, a bad scale, two entries of one name.
@@ -189,13 +228,23 @@ def run(
             bar.update(1)
 
     builtins = builtin_entries()
+    remote: dict[str, tuple] = {}
     try:
+        if ray_address is not None:
+            on_ray = [
+                (s, n)
+                for s, n in zip(specs, names, strict=True)
+                if not isolate or split_spec(s)[1] in builtins
+            ]
+            remote = _on_ray(on_ray, blocks, unsafe_load, ray_address, bar)
         for spec, name in zip(specs, names, strict=True):
             if bar is not None:
                 bar.set_postfix_str(name, refresh=True)
             start, done = time.perf_counter(), bar.n if bar is not None else 0
             rows, error = None, None
-            if isolate and split_spec(spec)[1] not in builtins:
+            if name in remote:
+                rows, error = remote[name]
+            elif isolate and split_spec(spec)[1] not in builtins:
                 rows, error = _run_isolated(
                     spec, blocks, timeout_s, unsafe_load, tick, name, result
                 )

@@ -148,10 +148,12 @@ def _run_v2(args: argparse.Namespace) -> int:
     if args.plant not in (None, "kinematic"):
         raise UsageError(f"--protocol v2 runs on the kinematic plant, got --plant {args.plant}")
     if args.ray is not None:
-        raise UsageError(
-            "--ray is not supported with --protocol v2 yet (protocol v1 runs on Ray); "
-            "drop --ray to run the v2 tiers in this process"
-        )
+        from amr_gym.utils.engine import check_address
+
+        try:
+            check_address(args.ray)
+        except ValueError as exc:
+            raise UsageError(str(exc)) from exc
     specs = ([] if args.no_builtins else list(V2_ENTRIES)) + list(args.entries)
     if not specs:
         raise UsageError("no entries: give some, or drop --no-builtins")
@@ -160,14 +162,20 @@ def _run_v2(args: argparse.Namespace) -> int:
         tiers = check_tiers(args.tiers) if args.tiers is not None else tuple(TIERS)
     except (EntryError, ValueError) as exc:
         raise UsageError(str(exc)) from exc
-    result = run_v2(
-        specs,
-        tiers,
-        args.out,
-        progress=not args.no_progress,
-        timeout_s=args.timeout,
-        unsafe_load=args.unsafe_load,
-    )
+    from amr_gym.utils.engine import EngineError
+
+    try:
+        result = run_v2(
+            specs,
+            tiers,
+            args.out,
+            progress=not args.no_progress,
+            timeout_s=args.timeout,
+            unsafe_load=args.unsafe_load,
+            ray_address=args.ray,
+        )
+    except EngineError as exc:
+        raise UsageError(str(exc)) from exc
     readme = next((p for p in result.files if p.name == "README.md"), None)
     if readme is not None:
         print(readme.read_text(encoding="utf-8"))
