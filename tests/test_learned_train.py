@@ -49,6 +49,22 @@ def test_the_configs_train_on_training_tracks_under_randomized_conditions(name):
     assert not tracks & validation
 
 
+@pytest.mark.parametrize("name", [*CONFIGS, "ppo"])
+def test_no_learned_entry_saw_a_track_protocol_v2_tests_on(name):
+    """Every learned entry of protocol v2 (the shipped PPO's config included) trained and
+    selected on tracks that no v2 tier scores."""
+    from amr_gym.bench import protocol_v2
+
+    path = ppo.DEFAULT_CONFIG if name == "ppo" else learned.CONFIGS / f"{name}.json"
+    config = ppo.load_config(path)
+    seen = set(ppo.train_tracks(config)) | set(
+        protocol.VALIDATION_TRACKS[: config["eval"]["tracks"]]
+    )
+    tested = set(protocol_v2.tested_tracks())
+    assert len(seen) > 100 and len(tested) > 50
+    assert not seen & tested
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize(
     ("name", "kind", "cls"),
