@@ -91,7 +91,7 @@ def vector_rates(plant: str, n: int, steps: int, threads: int) -> dict[str, floa
         t0 = time.perf_counter()
         for _ in range(steps):
             dv = lead.act(np.nan_to_num(centroid, nan=160.0)[:, None])[:, 0].astype(np.float64)
-            venv._kernels(active, dv)
+            venv._simulate(active, dv)  # the kernels the env runs (serial at 1 thread)
             venv._finish(active, dv)  # bk.finish_step, after refilling spent noise blocks
             centroid = venv._centroid
         rate = n * steps / (time.perf_counter() - t0)

@@ -379,3 +379,29 @@ def test_ppo_trains_on_the_vector_env_under_conditions():
     model = PPO("MlpPolicy", venv, n_steps=16, batch_size=32, n_epochs=1, seed=0, device="cpu")
     model.learn(64)
     assert model.num_timesteps == 64
+
+
+@pytest.mark.parametrize("plant", ["kinematic", "identified"])
+def test_serial_and_threaded_kernels_give_the_same_trajectories(plant):
+    """One kernel thread runs the serial twins of the batch kernels, more threads the
+    ``prange`` ones: the same observations, rewards and ends, bit for bit."""
+    import numba
+
+    threads = min(2, numba.config.NUMBA_NUM_THREADS)
+    outs = []
+    for num_threads in (1, threads):
+        env = gym.make_vec(
+            "AMRTrack-v0", num_envs=6, vectorization_mode="vector_entry_point", plant=plant,
+            track=["competition", "oval", "generated-3"], conditions="randomized"
+            if plant == "kinematic" else "nominal", measurement_noise_px=1.0,
+            num_threads=num_threads,
+        )  # fmt: skip
+        obs, _ = env.reset(seed=11)
+        rows = [obs.copy()]
+        for k in range(400):
+            action = np.full((6, 1), 0.05 * np.sin(0.05 * k), dtype=np.float32)
+            obs, reward, terminated, truncated, _ = env.step(action)
+            rows += [obs.copy(), reward.copy(), terminated.copy(), truncated.copy()]
+        env.close()
+        outs.append(rows)
+    assert all(np.array_equal(a, b) for a, b in zip(*outs, strict=True))

@@ -448,6 +448,9 @@ class AMRTrackVectorEnv(VectorEnv):
         return np.where(DV_MAX < dv, DV_MAX, dv)
 
     def _simulate(self, active: np.ndarray, dv: np.ndarray) -> None:
+        if self.num_threads == 1:  # the serial twins: no thread pool to launch
+            self._kernels(active, dv, bk.kinematic_step_serial, bk.identified_step_serial)
+            return
         before = numba.get_num_threads()
         if self.num_threads is None or before == self.num_threads:
             self._kernels(active, dv)
@@ -458,7 +461,13 @@ class AMRTrackVectorEnv(VectorEnv):
         finally:
             numba.set_num_threads(before)
 
-    def _kernels(self, active: np.ndarray, dv: np.ndarray) -> None:
+    def _kernels(
+        self,
+        active: np.ndarray,
+        dv: np.ndarray,
+        kinematic_step=bk.kinematic_step,
+        identified_step=bk.identified_step,
+    ) -> None:
         pk = self._packed
         tables = (pk.vertices, pk.segments, pk.vertex_off, pk.segment_off, pk.closed, pk.length)
         tables += (pk.lap_length,)
@@ -468,7 +477,7 @@ class AMRTrackVectorEnv(VectorEnv):
                 for i in spent:  # the scalar plant's next block of 256
                     self._uniforms[i] = self._frame_rngs[i].random(vc.UNIFORM_BLOCK)
                 self._frame_state[spent, bk.FS_UPOS] = 0
-            bk.kinematic_step(
+            kinematic_step(
                 active, dv, self._track_id, *tables, *pk.camera[:7], self._footprints,
                 self._planes, self._homographies, self._robots, self._frame_state,
                 self._uniforms, self._motor, self._dt, self._substeps, self._search,
@@ -482,7 +491,7 @@ class AMRTrackVectorEnv(VectorEnv):
             self._centroid[active] = centroid[active]
             self._visible[active] = visible[active]
         else:
-            bk.identified_step(
+            identified_step(
                 active, dv, self._track_id, *tables, self._model, self._robots,
                 self._search, paper.TS, self.laps, self._state, self._lap, self._n_laps,
                 self._lap_times, self._advance,

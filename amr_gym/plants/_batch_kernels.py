@@ -138,6 +138,83 @@ def _copy_frame(frames, visible, i, dst, src):
     visible[i, dst] = visible[i, src]
 
 
+@njit
+def _kinematic_step_robot(
+    i, active, dv, track_id,
+    vertices, segments, vertex_off, segment_off, closed, length, lap_length,
+    edges, frames_table, frame_off, s0, ds, max_curvature, margin,
+    footprints, planes, homographies, robots, frame_state, uniforms,
+    motor, dt, substeps, search, ts, laps,
+    state, frames, visible, lap, n_laps, lap_times, advance,
+):  # fmt: skip
+    """Robot ``i`` of :func:`kinematic_step`."""
+    v_nominal, v_max = motor
+    half_window, max_shifts = search
+    if not active[i]:
+        return
+    t = track_id[i]
+    vt = vertices[vertex_off[t] : vertex_off[t + 1]]
+    sg = segments[segment_off[t] : segment_off[t + 1]]
+    rp = robots[i]
+    dead_zone, gain = rp[RP_DEAD_ZONE], rp[RP_GAIN]
+    level = _py_max(rp[RP_LEVEL0] - rp[RP_SAG] * rp[RP_TIME] / 60.0, 0.0)
+    target_r = wheel_speed_target(level * (v_nominal + dv[i]), v_max, dead_zone, gain)
+    target_l = wheel_speed_target(level * (v_nominal - dv[i]), v_max, dead_zone, gain)
+    target_r, target_l = target_r * rp[RP_GAIN_R], target_l * rp[RP_GAIN_L]
+    x, y, theta, vr, vl = drive_substeps(
+        state[i, KX], state[i, KY], state[i, KTHETA], state[i, KVR], state[i, KVL],
+        target_r, target_l, rp[RP_WHEEL_BASE], dt, rp[RP_DECAY], rp[RP_MEAN_GAP],
+        substeps,
+    )  # fmt: skip
+    rp[RP_TIME] += ts
+    theta = _wrap_angle(theta)
+    s, lateral, heading_error, _ = polyline_project(
+        vt, sg, closed[t], length[t], x, y, theta, state[i, KS], half_window, max_shifts
+    )
+    state[i, KX], state[i, KY], state[i, KTHETA] = x, y, theta
+    state[i, KVR], state[i, KVL] = vr, vl
+    state[i, KS], state[i, KLAT], state[i, KHE] = s, lateral, heading_error
+    fs = frame_state[i]
+    latency = fs[FS_LATENCY]
+    arrival = -1
+    if fs[FS_IDEAL]:
+        take = True
+    else:
+        fs[FS_STEP] += 1
+        u = uniforms[i, fs[FS_UPOS]]
+        fs[FS_UPOS] += 1
+        take = u >= rp[RP_DROP]
+        arrival = fs[FS_STEP] + latency + (1 if u < rp[RP_LATE] else 0)
+    if take:
+        area, cu, _ = line_centroid(
+            edges[frame_off[t] : frame_off[t + 1]],
+            frames_table[frame_off[t] : frame_off[t + 1]],
+            closed[t], s0[t], ds[t], footprints[i], planes[i], homographies[i],
+            max_curvature[t], margin[t], rp[RP_RADIUS], x, y, theta, s,
+        )  # fmt: skip
+        seen = area >= rp[RP_MIN_PIXELS]
+        centroid = cu if seen else math.nan
+        if fs[FS_IDEAL]:
+            for k in range(latency):
+                _copy_frame(frames, visible, i, k, k + 1)
+            _push_frame(frames, visible, i, latency, x, y, theta, s, centroid, seen, -1.0)
+        else:
+            fs[FS_PENDING] += 1
+            slot = fs[FS_PENDING]
+            _push_frame(frames, visible, i, slot, x, y, theta, s, centroid, seen, arrival)
+    if not fs[FS_IDEAL]:
+        # Arrivals keep capture order; the controller keeps the newest arrived.
+        while fs[FS_PENDING] > 0 and frames[i, 1, 5] <= fs[FS_STEP]:
+            _copy_frame(frames, visible, i, 0, 1)
+            for k in range(1, fs[FS_PENDING]):
+                _copy_frame(frames, visible, i, k, k + 1)
+            fs[FS_PENDING] -= 1
+    lap[i, LTIME] += 1.0
+    advance[i] = lap_update(
+        i, s, closed[t], length[t], lap_length[t], laps, lap, n_laps, lap_times, ts
+    )
+
+
 @njit(parallel=True)
 def kinematic_step(
     active, dv, track_id,
@@ -162,72 +239,143 @@ def kinematic_step(
     the controller has in slot 0 and those in flight after it, each with its arrival step,
     one uniform draw of ``uniforms`` per step deciding late or lost.
     """
-    v_nominal, v_max = motor
-    half_window, max_shifts = search
     for i in prange(active.shape[0]):
-        if not active[i]:
-            continue
-        t = track_id[i]
-        vt = vertices[vertex_off[t] : vertex_off[t + 1]]
-        sg = segments[segment_off[t] : segment_off[t + 1]]
-        rp = robots[i]
-        dead_zone, gain = rp[RP_DEAD_ZONE], rp[RP_GAIN]
-        level = _py_max(rp[RP_LEVEL0] - rp[RP_SAG] * rp[RP_TIME] / 60.0, 0.0)
-        target_r = wheel_speed_target(level * (v_nominal + dv[i]), v_max, dead_zone, gain)
-        target_l = wheel_speed_target(level * (v_nominal - dv[i]), v_max, dead_zone, gain)
-        target_r, target_l = target_r * rp[RP_GAIN_R], target_l * rp[RP_GAIN_L]
-        x, y, theta, vr, vl = drive_substeps(
-            state[i, KX], state[i, KY], state[i, KTHETA], state[i, KVR], state[i, KVL],
-            target_r, target_l, rp[RP_WHEEL_BASE], dt, rp[RP_DECAY], rp[RP_MEAN_GAP],
+        _kinematic_step_robot(
+            i,
+            active,
+            dv,
+            track_id,
+            vertices,
+            segments,
+            vertex_off,
+            segment_off,
+            closed,
+            length,
+            lap_length,
+            edges,
+            frames_table,
+            frame_off,
+            s0,
+            ds,
+            max_curvature,
+            margin,
+            footprints,
+            planes,
+            homographies,
+            robots,
+            frame_state,
+            uniforms,
+            motor,
+            dt,
             substeps,
-        )  # fmt: skip
-        rp[RP_TIME] += ts
-        theta = _wrap_angle(theta)
-        s, lateral, heading_error, _ = polyline_project(
-            vt, sg, closed[t], length[t], x, y, theta, state[i, KS], half_window, max_shifts
+            search,
+            ts,
+            laps,
+            state,
+            frames,
+            visible,
+            lap,
+            n_laps,
+            lap_times,
+            advance,
         )
-        state[i, KX], state[i, KY], state[i, KTHETA] = x, y, theta
-        state[i, KVR], state[i, KVL] = vr, vl
-        state[i, KS], state[i, KLAT], state[i, KHE] = s, lateral, heading_error
-        fs = frame_state[i]
-        latency = fs[FS_LATENCY]
-        arrival = -1
-        if fs[FS_IDEAL]:
-            take = True
-        else:
-            fs[FS_STEP] += 1
-            u = uniforms[i, fs[FS_UPOS]]
-            fs[FS_UPOS] += 1
-            take = u >= rp[RP_DROP]
-            arrival = fs[FS_STEP] + latency + (1 if u < rp[RP_LATE] else 0)
-        if take:
-            area, cu, _ = line_centroid(
-                edges[frame_off[t] : frame_off[t + 1]],
-                frames_table[frame_off[t] : frame_off[t + 1]],
-                closed[t], s0[t], ds[t], footprints[i], planes[i], homographies[i],
-                max_curvature[t], margin[t], rp[RP_RADIUS], x, y, theta, s,
-            )  # fmt: skip
-            seen = area >= rp[RP_MIN_PIXELS]
-            centroid = cu if seen else math.nan
-            if fs[FS_IDEAL]:
-                for k in range(latency):
-                    _copy_frame(frames, visible, i, k, k + 1)
-                _push_frame(frames, visible, i, latency, x, y, theta, s, centroid, seen, -1.0)
-            else:
-                fs[FS_PENDING] += 1
-                slot = fs[FS_PENDING]
-                _push_frame(frames, visible, i, slot, x, y, theta, s, centroid, seen, arrival)
-        if not fs[FS_IDEAL]:
-            # Arrivals keep capture order; the controller keeps the newest arrived.
-            while fs[FS_PENDING] > 0 and frames[i, 1, 5] <= fs[FS_STEP]:
-                _copy_frame(frames, visible, i, 0, 1)
-                for k in range(1, fs[FS_PENDING]):
-                    _copy_frame(frames, visible, i, k, k + 1)
-                fs[FS_PENDING] -= 1
-        lap[i, LTIME] += 1.0
-        advance[i] = lap_update(
-            i, s, closed[t], length[t], lap_length[t], laps, lap, n_laps, lap_times, ts
+
+
+@njit
+def kinematic_step_serial(
+    active, dv, track_id,
+    vertices, segments, vertex_off, segment_off, closed, length, lap_length,
+    edges, frames_table, frame_off, s0, ds, max_curvature, margin,
+    footprints, planes, homographies, robots, frame_state, uniforms,
+    motor, dt, substeps, search, ts, laps,
+    state, frames, visible, lap, n_laps, lap_times, advance,
+):  # fmt: skip
+    """:func:`kinematic_step` in one thread, robot after robot: the same numbers, bit for bit,
+    without the thread pool's launch (about 0.2 ms a call), for a vector env of one kernel
+    thread.
+    """
+    for i in range(active.shape[0]):
+        _kinematic_step_robot(
+            i,
+            active,
+            dv,
+            track_id,
+            vertices,
+            segments,
+            vertex_off,
+            segment_off,
+            closed,
+            length,
+            lap_length,
+            edges,
+            frames_table,
+            frame_off,
+            s0,
+            ds,
+            max_curvature,
+            margin,
+            footprints,
+            planes,
+            homographies,
+            robots,
+            frame_state,
+            uniforms,
+            motor,
+            dt,
+            substeps,
+            search,
+            ts,
+            laps,
+            state,
+            frames,
+            visible,
+            lap,
+            n_laps,
+            lap_times,
+            advance,
         )
+
+
+@njit
+def _identified_step_robot(
+    i, active, dv, track_id,
+    vertices, segments, vertex_off, segment_off, closed, length, lap_length,
+    model, robots, search, ts, laps, state, lap, n_laps, lap_times, advance,
+):  # fmt: skip
+    """Robot ``i`` of :func:`identified_step`."""
+    a11, a12, a21, a22, b1, b2 = model
+    half_window, max_shifts = search
+    if not active[i]:
+        return
+    t = track_id[i]
+    vt = vertices[vertex_off[t] : vertex_off[t + 1]]
+    sg = segments[segment_off[t] : segment_off[t + 1]]
+    closed_t, length_t = closed[t], length[t]
+    wheel_base, headroom = robots[i, IP_WHEEL_BASE], robots[i, IP_HEADROOM]
+    metres_per_pixel, step_length = robots[i, IP_MPP], robots[i, IP_STEP_LENGTH]
+    s_line, before, dy = state[i, IS_LINE], state[i, IY], state[i, IDY]
+    curvature = polyline_sample(vt, sg, closed_t, length_t, s_line)[3]
+    u = dv[i] - 0.5 * curvature * wheel_base * headroom
+    after = a11 * before + a12 * dy + b1 * u
+    state[i, IDY] = a21 * before + a22 * dy + b2 * u
+    state[i, IY] = after
+    s_line = _wrap_s(s_line + step_length, length_t, closed_t)
+    state[i, IS_LINE] = s_line
+    heading_error = math.atan((after - before) * metres_per_pixel / step_length)
+    px, py, heading, _ = polyline_sample(vt, sg, closed_t, length_t, s_line)
+    lateral = after * metres_per_pixel
+    x = px - lateral * math.sin(heading)
+    y = py + lateral * math.cos(heading)
+    theta = _wrap_angle(heading + heading_error)
+    state[i, IX], state[i, IPY], state[i, ITHETA] = x, y, theta
+    s, lat, he, _ = polyline_project(
+        vt, sg, closed_t, length_t, x, y, theta, state[i, IS], half_window, max_shifts
+    )
+    state[i, IS], state[i, ILAT], state[i, IHE] = s, lat, he
+    lap[i, LTIME] += 1.0
+    advance[i] = lap_update(
+        i, s, closed_t, length_t, lap_length[t], laps, lap, n_laps, lap_times, ts
+    )
 
 
 @njit(parallel=True)
@@ -242,39 +390,65 @@ def identified_step(
     ``model`` is ``(a11, a12, a21, a22, b1, b2)``; each robot's row of ``robots`` its
     ``IP_*`` parameters.
     """
-    a11, a12, a21, a22, b1, b2 = model
-    half_window, max_shifts = search
     for i in prange(active.shape[0]):
-        if not active[i]:
-            continue
-        t = track_id[i]
-        vt = vertices[vertex_off[t] : vertex_off[t + 1]]
-        sg = segments[segment_off[t] : segment_off[t + 1]]
-        closed_t, length_t = closed[t], length[t]
-        wheel_base, headroom = robots[i, IP_WHEEL_BASE], robots[i, IP_HEADROOM]
-        metres_per_pixel, step_length = robots[i, IP_MPP], robots[i, IP_STEP_LENGTH]
-        s_line, before, dy = state[i, IS_LINE], state[i, IY], state[i, IDY]
-        curvature = polyline_sample(vt, sg, closed_t, length_t, s_line)[3]
-        u = dv[i] - 0.5 * curvature * wheel_base * headroom
-        after = a11 * before + a12 * dy + b1 * u
-        state[i, IDY] = a21 * before + a22 * dy + b2 * u
-        state[i, IY] = after
-        s_line = _wrap_s(s_line + step_length, length_t, closed_t)
-        state[i, IS_LINE] = s_line
-        heading_error = math.atan((after - before) * metres_per_pixel / step_length)
-        px, py, heading, _ = polyline_sample(vt, sg, closed_t, length_t, s_line)
-        lateral = after * metres_per_pixel
-        x = px - lateral * math.sin(heading)
-        y = py + lateral * math.cos(heading)
-        theta = _wrap_angle(heading + heading_error)
-        state[i, IX], state[i, IPY], state[i, ITHETA] = x, y, theta
-        s, lat, he, _ = polyline_project(
-            vt, sg, closed_t, length_t, x, y, theta, state[i, IS], half_window, max_shifts
+        _identified_step_robot(
+            i,
+            active,
+            dv,
+            track_id,
+            vertices,
+            segments,
+            vertex_off,
+            segment_off,
+            closed,
+            length,
+            lap_length,
+            model,
+            robots,
+            search,
+            ts,
+            laps,
+            state,
+            lap,
+            n_laps,
+            lap_times,
+            advance,
         )
-        state[i, IS], state[i, ILAT], state[i, IHE] = s, lat, he
-        lap[i, LTIME] += 1.0
-        advance[i] = lap_update(
-            i, s, closed_t, length_t, lap_length[t], laps, lap, n_laps, lap_times, ts
+
+
+@njit
+def identified_step_serial(
+    active, dv, track_id,
+    vertices, segments, vertex_off, segment_off, closed, length, lap_length,
+    model, robots, search, ts, laps, state, lap, n_laps, lap_times, advance,
+):  # fmt: skip
+    """:func:`identified_step` in one thread, robot after robot: the same numbers, bit for bit,
+    without the thread pool's launch (about 0.2 ms a call), for a vector env of one kernel
+    thread.
+    """
+    for i in range(active.shape[0]):
+        _identified_step_robot(
+            i,
+            active,
+            dv,
+            track_id,
+            vertices,
+            segments,
+            vertex_off,
+            segment_off,
+            closed,
+            length,
+            lap_length,
+            model,
+            robots,
+            search,
+            ts,
+            laps,
+            state,
+            lap,
+            n_laps,
+            lap_times,
+            advance,
         )
 
 
