@@ -164,6 +164,29 @@ def test_a_wrong_plant_warning_comes_back_from_the_child(tmp_path):
     assert not result.failures
 
 
+def test_protocol_v2_passes_on_an_isolated_entrys_warning_once(tmp_path):
+    """v2 runs an isolated entry once per tier block; its warning reaches the caller, once."""
+    import warnings
+
+    from amr_gym.bench import leaderboard_v2
+
+    path = tmp_path / "trained.py"
+    path.write_text(
+        "class Trained:\n"
+        "    training = {'plant': 'identified'}\n"
+        "    def reset(self):\n        pass\n"
+        "    def act(self, obs):\n        return [0.0015 * (160.0 - float(obs[0]))]\n"
+    )
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = leaderboard_v2.run(
+            [f"{path}:Trained"], ("d",), None, scale=0.01, progress=False, reps=20
+        )
+    assert not result.failures and len(result.rows) > 1
+    mine = [w for w in caught if "trained on plant 'identified'" in str(w.message)]
+    assert len(mine) == 1
+
+
 def test_evaluate_runs_a_file_policy_isolated(hostile, tmp_path, capsys):
     argv = ["evaluate", "--policy", f"{hostile}:chatty", "--track", "oval", "--out", str(tmp_path)]
     assert main(argv) == 0

@@ -223,6 +223,34 @@ def _read(path: Path) -> str:
     return text + ("\n[output truncated]" if len(data) > _OUTPUT_LIMIT else "")
 
 
+def run_protocol(
+    spec: str,
+    protocol,
+    episodes: Sequence[tuple[str, int]] | None = None,
+    *,
+    timeout_s: float | None = None,
+    unsafe_load: bool = False,
+    tick: Callable[[], None] | None = None,
+) -> Outcome:
+    """:func:`run_isolated` of ``spec`` on a :class:`~amr_gym.bench.protocol.Protocol`:
+    its env, conditions, row fields and plant, ``episodes`` (default: the protocol's),
+    rows naming their source, and ``timeout_s`` (None: :data:`DEFAULT_TIMEOUT_S`).
+    """
+    fields = protocol.row_fields()
+    return run_isolated(
+        spec,
+        protocol.episodes if episodes is None else episodes,
+        env_id=fields["env_id"],
+        env_kwargs=protocol.env_kwargs,
+        row_fields=fields,
+        with_source=True,
+        plant=protocol.plant,
+        timeout_s=timeout_s or DEFAULT_TIMEOUT_S,
+        unsafe_load=unsafe_load,
+        tick=tick,
+    )
+
+
 def run_isolated(
     spec: str,
     episodes: Sequence[tuple[str, int]],

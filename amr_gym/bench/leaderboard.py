@@ -298,17 +298,8 @@ def run(
 
             error = None
             if isolate and split_spec(spec)[1] not in builtins:
-                outcome = isolation.run_isolated(
-                    spec,
-                    protocol.episodes,
-                    env_id=ENV_ID,
-                    env_kwargs=protocol.env_kwargs,
-                    row_fields=protocol.row_fields(),
-                    with_source=True,
-                    plant=protocol.plant,
-                    timeout_s=timeout_s or isolation.DEFAULT_TIMEOUT_S,
-                    unsafe_load=unsafe_load,
-                    tick=tick,
+                outcome = isolation.run_protocol(
+                    spec, protocol, timeout_s=timeout_s, unsafe_load=unsafe_load, tick=tick
                 )
                 if outcome.stdout or outcome.stderr:
                     result.outputs[name] = outcome.stdout + outcome.stderr

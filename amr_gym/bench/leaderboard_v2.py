@@ -18,6 +18,7 @@ written all or nothing (:func:`amr_gym.utils.atomic.result_set`).
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -25,7 +26,6 @@ from typing import Any
 
 from amr_gym.bench import scoring
 from amr_gym.bench.leaderboard import Failure
-from amr_gym.bench.protocol import ENV_ID
 from amr_gym.bench.protocol_v2 import (  # noqa: F401  (ENTRY_FAMILIES: re-exported)
     ENTRY_FAMILIES,
     TIERS,
@@ -149,23 +149,22 @@ def _on_ray(specs, blocks, unsafe_load, address, bar) -> dict[str, tuple]:
 def _run_isolated(spec, blocks, timeout_s, unsafe_load, tick, name, result):
     from amr_gym.bench import isolation
 
-    rows = []
+    rows, warned = [], set()
     for block in blocks:
-        protocol = block.protocol()
-        outcome = isolation.run_isolated(
+        outcome = isolation.run_protocol(
             spec,
+            block.protocol(),
             block.episodes,
-            env_id=ENV_ID,
-            env_kwargs=protocol.env_kwargs,
-            row_fields=protocol.row_fields(),
-            with_source=True,
-            plant=protocol.plant,
-            timeout_s=timeout_s or isolation.DEFAULT_TIMEOUT_S,
+            timeout_s=timeout_s,
             unsafe_load=unsafe_load,
             tick=tick,
         )
         if outcome.stdout or outcome.stderr:
             result.outputs[name] = result.outputs.get(name, "") + outcome.stdout + outcome.stderr
+        for message in outcome.warnings:  # the entry's warnings, once (as v1 re-emits them)
+            if message not in warned:
+                warned.add(message)
+                warnings.warn(message, stacklevel=3)
         if outcome.error is not None:
             return None, outcome.error
         rows += _block_rows(outcome.rows, block, name, "centroid")

@@ -31,7 +31,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from amr_gym.bench.protocol import ENV_ID, Protocol
+from amr_gym.bench.protocol import Protocol
 
 
 def entry_file(spec: str) -> str | None:
@@ -134,16 +134,8 @@ def score_job(job: dict[str, Any], run_entry: Callable[..., list]) -> dict[str, 
     out["warnings"] = []
     with _materialised(job) as spec:
         if job["isolate"]:
-            outcome = isolation.run_isolated(
-                spec,
-                protocol.episodes,
-                env_id=ENV_ID,
-                env_kwargs=protocol.env_kwargs,
-                row_fields=protocol.row_fields(),
-                with_source=True,
-                plant=protocol.plant,
-                timeout_s=job["timeout_s"] or isolation.DEFAULT_TIMEOUT_S,
-                unsafe_load=job["unsafe_load"],
+            outcome = isolation.run_protocol(
+                spec, protocol, timeout_s=job["timeout_s"], unsafe_load=job["unsafe_load"]
             )
             out.update(
                 rows=outcome.rows,
