@@ -1,7 +1,8 @@
 """amr-gym: the camera-guided differential-drive robot of "Identification and Control of an
 Autonomous Mobile Robot" as a Gymnasium benchmark.
 
-Importing the package registers ``AMRTrack-v0``; ``gym.make("amr_gym:AMRTrack-v0")`` works
+Importing the package registers ``AMRTrack-v0`` and ``AMRTrack-v1`` (v0 ended and scored on
+ground truth, :mod:`amr_gym.envs.amr_track_v1`); ``gym.make("amr_gym:AMRTrack-v0")`` works
 without the import.
 
 The layers, from the bottom up (each may import only those below it; ``tests/test_layering.py``
@@ -40,5 +41,15 @@ if "AMRTrack-v0" not in registry:
         vector_entry_point="amr_gym.envs.amr_track_vector:AMRTrackVectorEnv",
         max_episode_steps=MAX_EPISODE_STEPS,
     )
+if "AMRTrack-v1" not in registry:
+    register(
+        id="AMRTrack-v1",
+        entry_point="amr_gym.envs.amr_track_v1:AMRTrackV1Env",
+        max_episode_steps=MAX_EPISODE_STEPS,
+    )
+    # v0 is not deprecated (protocols v1 and v2 and their leaderboards run on it): without
+    # this, gymnasium.make("AMRTrack-v0") would warn "out of date" on every call, since it
+    # warns whenever a higher version of a name is registered. v1 is made by its id alone.
+    registry["AMRTrack-v1"].version = None
 
 __all__ = ["MAX_EPISODE_STEPS", "__version__"]

@@ -183,6 +183,7 @@ class KinematicRobot:
         self.camera = self._base_camera = TrackCamera(track, camera)
         self.drive = DifferentialDrive(self.robot, ts, substeps)
         self.centroid_method = centroid_method
+        self._fast_truth = centroid_method == "fast"
         self.ts = ts
         self._frame_index = 0
         self._floor = None
@@ -220,6 +221,7 @@ class KinematicRobot:
         effects; None is the robot this plant was made with.
         """
         self._world = world
+        self._truth = None
         camera = self.camera
         if world is not None:
             self._enter_world(world)
@@ -246,6 +248,7 @@ class KinematicRobot:
 
     def step(self, dv: float) -> None:
         """Apply ``dv`` volts for one control period, then take a frame."""
+        self._truth = None
         if self._world is not None:
             self._step_world(dv)
             return
@@ -321,7 +324,25 @@ class KinematicRobot:
         pose, local, index = self.drive.pose, self.local, self._frame_index
         self._frame_index = index + 1
         m = self.camera.measure(pose, local.s, local.lateral, self.centroid_method, index)
+        if self._fast_truth:  # the fast centroid of the pose now: the ground truth
+            self._truth = m
         return pose, local.s, local.lateral, m, index
+
+    @property
+    def true_measurement(self) -> LineMeasurement:
+        """The ground truth of the pose now: the fast centroid (exact polygon moments of
+        the painted line clipped to the footprint, :meth:`TrackCamera.measure`) of the
+        robot's current pose, through the episode's camera: no latency, no noise, no floor
+        disturbances, no dropped frame. Its ``visible`` is whether at least
+        ``min_line_pixels`` of the line are in the footprint now (``AMRTrack-v1``'s
+        termination). Free with ``centroid_method="fast"`` (the frame taken this step is
+        it), one compiled call otherwise.
+        """
+        truth = self._truth
+        if truth is None:
+            pose, local = self.drive.pose, self.local
+            truth = self._truth = self.camera.measure(pose, local.s, local.lateral, "fast")
+        return truth
 
     @property
     def pose(self) -> Pose:
