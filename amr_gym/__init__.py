@@ -45,6 +45,7 @@ if "AMRTrack-v1" not in registry:
     register(
         id="AMRTrack-v1",
         entry_point="amr_gym.envs.amr_track_v1:AMRTrackV1Env",
+        vector_entry_point="amr_gym.envs.amr_track_vector_v1:AMRTrackV1VectorEnv",
         max_episode_steps=MAX_EPISODE_STEPS,
     )
     # v0 is not deprecated (protocols v1 and v2 and their leaderboards run on it): without

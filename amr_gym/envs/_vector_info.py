@@ -29,19 +29,23 @@ def batched_info(env, mask: np.ndarray | None = None, reset=None) -> dict[str, A
     frac = env._lap[:, bk.LPROGRESS] / lap_length - n_laps
     lap_progress = np.where(n_laps >= env.laps, 1.0, clip01(frac))
     total = clip01(env._lap[:, bk.LPROGRESS] / (env.laps * lap_length))
+    centroid, visible = env._scored()
     values = {
-        "centroid_px": env._centroid,
-        "tracking_error_px": env._centroid - paper.REFERENCE_PX,
+        "centroid_px": centroid,
+        "tracking_error_px": centroid - paper.REFERENCE_PX,
         "lateral_error_m": s[:, cols[1]],
         "heading_error_rad": s[:, cols[2]],
         "s_m": s[:, cols[0]],
-        "line_visible": env._visible,
+        "line_visible": visible,
         "lap_progress": lap_progress,
         "total_progress": total,
         "laps_completed": n_laps,
         "lap_times": env._lap_tuples,
         "dv": env._dv,
     }
+    if env._v1:  # what the camera delivered (AMRTrack-v1)
+        values["sensor_centroid_px"] = env._centroid
+        values["line_detected"] = env._visible
     info: dict[str, Any] = {}
     full = bool(mask.all())
     for key, value in values.items():

@@ -12,6 +12,7 @@ from gymnasium.vector.utils import batch_space
 from amr_gym import paper
 from amr_gym.envs import _vector_conditions as vc
 from amr_gym.envs import _vector_info, _vector_tables
+from amr_gym.envs._task_random import task_generator
 from amr_gym.envs._vector_random import SubEnvRandom
 from amr_gym.envs.amr_track import DV_MAX, EFFORT_WEIGHT, FAILURE_REWARD, AMRTrackEnv
 from amr_gym.plants import _batch_kernels as bk
@@ -108,6 +109,8 @@ class AMRTrackVectorEnv(VectorEnv):
     """
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+    #: AMRTrack-v1's semantics (:class:`~amr_gym.envs.amr_track_vector_v1.AMRTrackV1VectorEnv`).
+    _v1 = False
 
     def __init__(
         self,
@@ -275,6 +278,9 @@ class AMRTrackVectorEnv(VectorEnv):
         self._advance = np.zeros(n)
         self._centroid = np.zeros(n)
         self._visible = np.ones(n, dtype=np.bool_)
+        # The ground truth of the pose now (kinematic; v1 scores and ends on it).
+        self._true_centroid = np.zeros(n)
+        self._true_visible = np.ones(n, dtype=np.bool_)
         self._measured = np.zeros(n)
         self._dv = np.zeros(n)
         self._terms = np.zeros((n, 4))
@@ -341,6 +347,9 @@ class AMRTrackVectorEnv(VectorEnv):
             self._robots[i] = vc.identified_row(sim)
         self._centroid[i] = sim.centroid_px
         self._visible[i] = bool(sim.line_visible)
+        if self._kinematic and self._v1:
+            truth = sim.true_measurement
+            self._true_centroid[i], self._true_visible[i] = truth.centroid_px, truth.visible
         self._lap[i] = (0.0, env.track.start_s, 0.0, 0.0)
         self._n_laps[i] = 0
         self._lap_times[i] = np.nan
@@ -363,6 +372,8 @@ class AMRTrackVectorEnv(VectorEnv):
             self._random.refill(i)
             self._noise_mode[i] = 1
         self._measured[i] = min(max(measured, 0.0), _WIDTH)
+        if self._v1 and not self._visible[i]:  # nothing detected yet: hold the reference
+            self._measured[i] = paper.REFERENCE_PX
 
     def _draw_world(self, i: int, rng: np.random.Generator):
         """Sub-env ``i``'s world of this episode (``AMRTrackEnv._draw_world``), or None."""
@@ -370,7 +381,8 @@ class AMRTrackVectorEnv(VectorEnv):
         if world is None:
             return None
         if isinstance(world, Conditions):
-            world = world.draw(rng.spawn(1)[0], self.robot, self._camera_params)
+            child = task_generator(rng, self.track_of(i)) if self._v1 else rng.spawn(1)[0]
+            world = world.draw(child, self.robot, self._camera_params)
             vc.check_known(world)
         self._noise[i] = vc.noise_px(self.measurement_noise_px, world)
         self._normals.start(i)
@@ -483,7 +495,14 @@ class AMRTrackVectorEnv(VectorEnv):
                 self._uniforms, self._motor, self._dt, self._substeps, self._search,
                 paper.TS, self.laps, self._state, self._frames, self._visible_frames,
                 self._lap, self._n_laps, self._lap_times, self._advance,
+                self._true_centroid, self._true_visible,
             )  # fmt: skip
+            if self._v1:
+                truth = self._true_centroid
+                for i in np.flatnonzero(active & np.isnan(truth)):  # lost: the episode ends
+                    x, y, theta = self._state[i, :3]
+                    pose = geometry.Pose(x, y, theta)
+                    truth[i] = self._cameras[i].measure(pose, self._state[i, bk.KS]).centroid_px
             centroid = self._frames[:, 0, 4]
             visible = self._visible_frames[:, 0]
             for i in np.flatnonzero(active & np.isnan(centroid)):
@@ -519,14 +538,24 @@ class AMRTrackVectorEnv(VectorEnv):
         terminated = np.empty(self.num_envs, dtype=np.bool_)
         truncated = np.empty(self.num_envs, dtype=np.bool_)
         limit = 0 if self.max_episode_steps is None else self.max_episode_steps
+        centroid, visible = self._scored()
         bk.finish_step(
-            active, self._advance, self._step_length, self._centroid, dv, self._visible,
+            active, self._advance, self._step_length, centroid, dv, visible,
             self._reward_constants, self._two, self._noise_mode, self._noise,
             self._random.block, self._random.pos, self._normals.block, self._normals.left,
-            _WIDTH, self._n_laps, self.laps, self._elapsed, limit, self._terms,
-            self._reward, self._dv, self._measured, terminated, truncated,
+            _WIDTH, self._n_laps, self.laps, self._elapsed, limit, self._centroid,
+            self._visible, self._v1, self._terms, self._reward, self._dv, self._measured,
+            terminated, truncated,
         )  # fmt: skip
         return terminated, truncated
+
+    def _scored(self) -> tuple[np.ndarray, np.ndarray]:
+        """The centroid and visibility that score and end an episode: v0 the frame the
+        controller gets; v1 the ground truth of the pose now (identified: its centroid).
+        """
+        if self._v1 and self._kinematic:
+            return self._true_centroid, self._true_visible
+        return self._centroid, self._visible
 
     def step(self, actions):
         """Apply ``dV = actions[i, 0]`` to every robot for 0.05 s (see Autoreset)."""

@@ -145,7 +145,7 @@ def _kinematic_step_robot(
     edges, frames_table, frame_off, s0, ds, max_curvature, margin,
     footprints, planes, homographies, robots, frame_state, uniforms,
     motor, dt, substeps, search, ts, laps,
-    state, frames, visible, lap, n_laps, lap_times, advance,
+    state, frames, visible, lap, n_laps, lap_times, advance, true_centroid, true_visible,
 ):  # fmt: skip
     """Robot ``i`` of :func:`kinematic_step`."""
     v_nominal, v_max = motor
@@ -185,15 +185,17 @@ def _kinematic_step_robot(
         fs[FS_UPOS] += 1
         take = u >= rp[RP_DROP]
         arrival = fs[FS_STEP] + latency + (1 if u < rp[RP_LATE] else 0)
+    # The frame of the pose now: the ground truth (AMRTrack-v1), and the frame taken.
+    area, cu, _ = line_centroid(
+        edges[frame_off[t] : frame_off[t + 1]],
+        frames_table[frame_off[t] : frame_off[t + 1]],
+        closed[t], s0[t], ds[t], footprints[i], planes[i], homographies[i],
+        max_curvature[t], margin[t], rp[RP_RADIUS], x, y, theta, s,
+    )  # fmt: skip
+    seen = area >= rp[RP_MIN_PIXELS]
+    centroid = cu if seen else math.nan
+    true_centroid[i], true_visible[i] = centroid, seen
     if take:
-        area, cu, _ = line_centroid(
-            edges[frame_off[t] : frame_off[t + 1]],
-            frames_table[frame_off[t] : frame_off[t + 1]],
-            closed[t], s0[t], ds[t], footprints[i], planes[i], homographies[i],
-            max_curvature[t], margin[t], rp[RP_RADIUS], x, y, theta, s,
-        )  # fmt: skip
-        seen = area >= rp[RP_MIN_PIXELS]
-        centroid = cu if seen else math.nan
         if fs[FS_IDEAL]:
             for k in range(latency):
                 _copy_frame(frames, visible, i, k, k + 1)
@@ -222,7 +224,7 @@ def kinematic_step(
     edges, frames_table, frame_off, s0, ds, max_curvature, margin,
     footprints, planes, homographies, robots, frame_state, uniforms,
     motor, dt, substeps, search, ts, laps,
-    state, frames, visible, lap, n_laps, lap_times, advance,
+    state, frames, visible, lap, n_laps, lap_times, advance, true_centroid, true_visible,
 ):  # fmt: skip
     """One control period of every ``active`` robot on the kinematic plant.
 
@@ -230,7 +232,9 @@ def kinematic_step(
     ``(half_window, max_shifts)``; each robot's own parameters are its rows of ``robots``
     (``RP_*`` columns), ``frame_state`` (``FS_*``) and of its camera's ``footprints``,
     ``planes`` and ``homographies``. Updates ``state``, ``frames``, ``visible``, the lap
-    counter, and writes each robot's signed progress into ``advance``.
+    counter, and writes each robot's signed progress into ``advance`` and the ground truth
+    of its pose now (the fast centroid of the frame of this pose, taken or dropped; NaN
+    out of view) into ``true_centroid`` and ``true_visible``.
 
     Motors (:meth:`KinematicRobot._wheel_targets`): the targets of the battery's level
     and the motors' asymmetry (level and gains 1.0 for a nominal robot, which leave the
@@ -278,6 +282,8 @@ def kinematic_step(
             n_laps,
             lap_times,
             advance,
+            true_centroid,
+            true_visible,
         )
 
 
@@ -288,7 +294,7 @@ def kinematic_step_serial(
     edges, frames_table, frame_off, s0, ds, max_curvature, margin,
     footprints, planes, homographies, robots, frame_state, uniforms,
     motor, dt, substeps, search, ts, laps,
-    state, frames, visible, lap, n_laps, lap_times, advance,
+    state, frames, visible, lap, n_laps, lap_times, advance, true_centroid, true_visible,
 ):  # fmt: skip
     """:func:`kinematic_step` in one thread, robot after robot: the same numbers, bit for bit,
     without the thread pool's launch (about 0.2 ms a call), for a vector env of one kernel
@@ -333,6 +339,8 @@ def kinematic_step_serial(
             n_laps,
             lap_times,
             advance,
+            true_centroid,
+            true_visible,
         )
 
 
@@ -456,7 +464,7 @@ def identified_step_serial(
 def finish_step(
     active, advance, step_length, centroid, dv, visible, constants, two,
     noise_mode, noise, env_normals, env_pos, episode_normals, episode_left, width,
-    n_laps, laps, elapsed, max_steps,
+    n_laps, laps, elapsed, max_steps, sensor, detected, hold,
     terms, reward, dv_out, measured, terminated, truncated,
 ):  # fmt: skip
     """The rest of ``AMRTrackEnv.step`` for every active robot, after the plant's step:
@@ -470,6 +478,11 @@ def finish_step(
     ``env_pos``, which advances); 2 ``noise`` times the next of its episode's standard
     normals (``episode_normals``, taken from the end: ``episode_left`` counts down).
     The caller refills a spent block first. ``max_steps`` <= 0: no time limit.
+
+    ``centroid`` and ``visible`` score and end the episode; the observation is ``sensor``
+    plus noise, clipped (v0 passes its centroid and visibility for both). ``hold``
+    (AMRTrack-v1): a robot whose frame did not detect the line (``detected`` False) keeps
+    its last observation (its noise is drawn all the same).
     """
     reference, half_width, effort_weight, dv_max, failure_reward = constants
     for i in range(active.shape[0]):
@@ -484,14 +497,15 @@ def finish_step(
         terms[i, 0], terms[i, 1], terms[i, 2], terms[i, 3] = progress, tracking, effort, failure
         reward[i] = progress + tracking + effort + failure
         dv_out[i] = dv[i]
-        m = centroid[i]
+        m = sensor[i]
         if noise_mode[i] == 1:
             m = m + env_normals[i, env_pos[i]]
             env_pos[i] += 1
         elif noise_mode[i] == 2:
             episode_left[i] -= 1
             m = m + noise[i] * episode_normals[i, episode_left[i]]
-        measured[i] = _py_min(_py_max(m, 0.0), width)
+        if detected[i] or not hold:
+            measured[i] = _py_min(_py_max(m, 0.0), width)
         terminated[i] = n_laps[i] >= laps or not visible[i]
         elapsed[i] += 1
         truncated[i] = max_steps > 0 and elapsed[i] >= max_steps
