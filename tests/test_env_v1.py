@@ -2,6 +2,7 @@
 observations, a world per (track, seed)."""
 
 import json
+import pickle
 import warnings
 
 import gymnasium as gym
@@ -51,6 +52,19 @@ def test_sb3_check_env_only_warns_about_the_action_range():
         sb3_check_env(gym.make("AMRTrack-v1").unwrapped)
     messages = [str(w.message) for w in caught]
     assert len(messages) == 1 and "symmetric and normalized" in messages[0], messages
+
+
+def test_pickled_env_continues_the_same_rollout():
+    env = gym.make("AMRTrack-v1", conditions="randomized", centroid_method="raster")
+    obs, _ = env.reset(seed=4)
+    controller = PController()
+    for _ in range(20):
+        obs, *_ = env.step(controller.act(obs))
+    twin = pickle.loads(pickle.dumps(env))
+    for _ in range(40):
+        a, b = env.step(controller.act(obs)), twin.step(controller.act(obs))
+        assert a[0].tobytes() == b[0].tobytes() and a[1:4] == b[1:4] and a[4] == b[4]
+        obs = a[0]
 
 
 @pytest.mark.parametrize("method", ["fast", "raster"])

@@ -6,6 +6,7 @@ import pytest
 
 from amr_gym.baselines.classical import LeadCompensator
 from amr_gym.envs.amr_track_vector_v1 import AMRTrackV1VectorEnv
+from amr_gym.plants.conditions import Conditions
 
 NOISY = {"measurement_noise_px": 1.0, "start_offset_px": 10.0}
 INFO_KEYS = ("centroid_px", "tracking_error_px", "lateral_error_m", "heading_error_rad")
@@ -101,6 +102,14 @@ def test_randomized_conditions_sub_env_i_is_the_scalar_v1():
     """World per task: the same drawn worlds (info["conditions"]) as the scalar v1."""
     ends = lockstep("kinematic", ["oval", "competition", "generated-5"], [1.0, 1.0, -1.5],
                     300, 150, conditions="randomized", **NOISY)  # fmt: skip
+    assert ends["line_lost"] >= 1 and ends["time_limit"] >= 1, ends
+
+
+def test_identified_conditions_sub_env_i_is_the_scalar_v1():
+    conditions = Conditions(robots="ensemble", speed_scale=(0.9, 1.1),
+                            measurement_noise_px=(0.5, 3.0))  # fmt: skip
+    ends = lockstep("identified", ["oval", "generated-2"], [1.0, -1.5], 200, 100,
+                    conditions=conditions, **NOISY)  # fmt: skip
     assert ends["line_lost"] >= 1 and ends["time_limit"] >= 1, ends
 
 

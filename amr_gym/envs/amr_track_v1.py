@@ -44,12 +44,13 @@ class AMRTrackV1Env(AMRTrackEnv):
     :func:`amr_gym.world._kernels.line_centroid`), with no latency, no noise, no floor
     disturbance and no dropped frame. The line is in view while at least
     ``CameraParameters.min_line_pixels`` (20) square pixels of it are. With the default
-    camera (0.4 m high, tilted 62.7 degrees from the vertical) the footprint is a
+    camera (0.4 m high, optical axis 62.7 degrees below the horizontal) the footprint is a
     trapezoid from 0.107 m to 0.473 m ahead of the axle, 0.178 m to 0.256 m half-wide; at
     the optical axis' depth (0.257 m) its half-width is 0.210 m, i.e. 160 px of the
     robot's 1.30 mm/px. On a straight, robot parallel to the line, the line (5 cm, about
     38 px wide there) is lost once its centre is about 0.28 m (about 215 px) to the side:
-    then all of it lies outside the footprint's far corners, less than 20 px remain.
+    then less than 20 px of it remain, in a far corner of the footprint (measured: 51 px
+    at 210 px, 3 px at 215 px).
     Identified plant (no camera): ground truth is its true centroid state, lost when it
     leaves ``[0, 320]`` (as in v0).
 
