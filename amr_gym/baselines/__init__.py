@@ -8,6 +8,8 @@ observation (the centroid in pixels) and return dV in volts as a float32 array o
 - :mod:`~amr_gym.baselines.pid`: a PID by pole placement on ``G_ol``;
 - :mod:`~amr_gym.baselines.lqg`: an LQG with a disturbance observer and a predictor
   through the latency, on the kinematic plant's linearisation;
+- :mod:`~amr_gym.baselines.lqg_delay`: ``LQG-delay``, the LQG designed for a longer latency
+  than the nominal robot's, robust to the latency, motor lag and speed shifts PID survives;
 - :mod:`~amr_gym.baselines.feedforward`: the feed-forward floor (never reads the
   observation);
 - :mod:`~amr_gym.baselines.ppo`: the shipped PPO policy (weights in ``weights/``);
@@ -22,8 +24,10 @@ from amr_gym.baselines.base import Controller
 from amr_gym.baselines.classical import LeadCompensator, PController, pole_zero_match
 from amr_gym.baselines.feedforward import FeedforwardController
 from amr_gym.baselines.lqg import LQGController
+from amr_gym.baselines.lqg_delay import LQGDelayController
 from amr_gym.baselines.pid import PIDController
 from amr_gym.baselines.ppo import PPOPolicy
 
 __all__ = ["Controller", "LeadCompensator", "PController", "pole_zero_match"]
 __all__ += ["FeedforwardController", "LQGController", "PIDController", "PPOPolicy"]
+__all__ += ["LQGDelayController"]

@@ -16,6 +16,7 @@ import numpy as np
 
 from amr_gym import paper
 from amr_gym.baselines.classical import LeadCompensator, PController
+from amr_gym.baselines.lqg_delay import BatchLQGDelay, LQGDelayController
 from amr_gym.baselines.pid import PIDController
 from amr_gym.baselines.ppo import PPOPolicy
 
@@ -141,6 +142,8 @@ BATCH_TWINS: dict[type, type] = {
     PIDController: BatchPID,
     PPOPolicy: BatchPPO,
 }
+#: The delay-aware LQG's twin lives with it (:mod:`amr_gym.baselines.lqg_delay`).
+BATCH_TWINS[LQGDelayController] = BatchLQGDelay
 
 
 def as_batch(controller):

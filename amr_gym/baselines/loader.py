@@ -3,10 +3,11 @@ an SB3 model zip.
 
 Specs (optionally ``NAME=SPEC`` to choose the entry's name):
 
-- ``P``, ``lead``, ``PID``, ``LQG``, ``PPO``: the built-in entries (``PPO`` is the shipped
-  model); ``PPO-DR``, ``PPO-CNN``, ``RPPO``: the shipped learned entries of
-  :mod:`amr_gym.baselines.learned` (domain-randomised, pixel and recurrent PPO;
-  ``PPO-CNN`` has ``obs_mode = "image"``); ``feedforward``, the diagnostic floor that
+- ``P``, ``lead``, ``PID``, ``LQG``, ``LQG-delay``, ``PPO``: the built-in entries (``PPO``
+  is the shipped model; ``LQG-delay`` the LQG designed for a longer latency,
+  :mod:`amr_gym.baselines.lqg_delay`); ``PPO-DR``, ``PPO-CNN``, ``RPPO``: the shipped
+  learned entries of :mod:`amr_gym.baselines.learned` (domain-randomised, pixel and
+  recurrent PPO; ``PPO-CNN`` has ``obs_mode = "image"``); ``feedforward``, the diagnostic floor that
   never reads the observation (the evaluation loop gives it each episode's track:
   :mod:`amr_gym.baselines.feedforward`).
 - ``path/to/file.py:obj``: ``obj`` is looked up in the file, then
@@ -116,6 +117,7 @@ def builtin_entries() -> dict[str, Any]:
     from amr_gym.baselines.classical import LeadCompensator, PController
     from amr_gym.baselines.feedforward import FeedforwardController
     from amr_gym.baselines.lqg import LQGController
+    from amr_gym.baselines.lqg_delay import LQGDelayController
     from amr_gym.baselines.pid import PIDController
 
     def ppo():
@@ -145,6 +147,7 @@ def builtin_entries() -> dict[str, Any]:
         "PPO-DR": learned("PPO-DR"),
         "PPO-CNN": learned("PPO-CNN"),
         "RPPO": learned("RPPO"),
+        "LQG-delay": LQGDelayController,
     }
 
 

@@ -161,6 +161,7 @@ ENTRY_FAMILIES: dict[str, str] = {
     "lead": "classical",
     "PID": "classical",
     "LQG": "classical",
+    "LQG-delay": "classical",
     "feedforward": "diagnostic",
     "PPO": "learned",
     "PPO-DR": "learned",
