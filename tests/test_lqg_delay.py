@@ -25,6 +25,7 @@ from amr_gym.bench.evaluation import evaluate
 from amr_gym.bench.protocol import CONDITIONS
 from amr_gym.bench.protocol_v2 import V2_TRAIN_TRACKS, family_of
 from amr_gym.plants.base import RobotParameters
+from amr_gym.plants.ensemble import load_ensemble
 from amr_gym.plants.linearisation import kinematic_model
 
 #: A fixed training track (v1 and v2 training split) for the closed-loop runs.
@@ -154,6 +155,14 @@ def test_the_delay_margin_ends_between_5_and_6_frames(controller):
 )
 def test_stable_on_the_shifted_robots(controller, robot):
     assert _radius(controller.design, kinematic_model(robot)) < 1.0
+
+
+def test_stable_on_every_robot_of_the_calibration_ensemble(controller):
+    # the randomised conditions' robots (latency 0-2 with the other parameters varied)
+    radii = [
+        _radius(controller.design, kinematic_model(m.robot, m.camera)) for m in load_ensemble()
+    ]
+    assert max(radii) < 1.0
 
 
 def test_the_lqg_is_unstable_where_this_design_is_not():
