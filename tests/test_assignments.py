@@ -41,18 +41,82 @@ def test_reidentify_template_fails_on_the_hidden_robot():
     assert "model error vs the robot's true linearisation" in v.reason or v.error
 
 
-def test_load_secret_from_file_and_environment(tmp_path, monkeypatch):
+def test_load_secret_from_file_fd_and_environment(tmp_path, monkeypatch, capsys):
     monkeypatch.delenv(secret.SECRET_ENV, raising=False)
     assert secret.load_secret() is None
     monkeypatch.setenv(secret.SECRET_ENV, "x" * 20)
-    assert secret.load_secret() == secret.Secret(b"x" * 20)
-    assert "x" * 20 not in repr(secret.load_secret())
+    loaded = secret.load_secret()
+    assert loaded == secret.Secret(b"x" * 20)
+    assert "x" * 20 not in repr(loaded)
+    # Accepted with a loud warning, and gone from the grader's environment at once.
+    assert f"WARNING: the secret came from ${secret.SECRET_ENV}" in capsys.readouterr().err
+    assert secret.SECRET_ENV not in os.environ and secret.load_secret() is None
     path = tmp_path / "secret.txt"
     path.write_text("  a secret from a file, 32 chars \n")
+    path.chmod(0o600)
     assert secret.load_secret(path).key == b"a secret from a file, 32 chars"
-    path.write_text("short")
-    with pytest.raises(ValueError, match="holds 5 characters: use at least 16"):
+    assert capsys.readouterr().err == ""
+    path.chmod(0o644)
+    secret.load_secret(path)
+    assert "is readable by other users (mode 644): chmod 600" in capsys.readouterr().err
+    read, write = os.pipe()
+    os.write(write, b"a secret through a descriptor\n")
+    os.close(write)
+    assert secret.load_secret(fd=read).key == b"a secret through a descriptor"
+    with pytest.raises(OSError):
+        os.close(read)  # read to its end and closed
+
+
+@pytest.mark.parametrize(
+    "raw, match",
+    [
+        (b"short", "holds 5 characters: use at least 16"),
+        (b"", "is empty; make one with: python -c"),
+        (b"  \n\n", "is empty"),
+        (b"\xff\xfe\x00binary, not the secret file", "is not UTF-8 text"),
+        (b"first line of a long file\nsecond line of it", "holds several lines"),
+        (b"a secret with a \x07 bell in it", "holds control characters"),
+        (b"x" * 5000, "holds 5000 bytes: a secret is one short line"),
+    ],
+)
+def test_a_malformed_secret_is_a_clear_error(tmp_path, raw, match):
+    path = tmp_path / "secret.txt"
+    path.write_bytes(raw)
+    with pytest.raises(secret.SecretError, match=f"the secret file {path} {match}"):
         secret.load_secret(path)
+    read, write = os.pipe()
+    os.write(write, raw)
+    os.close(write)
+    with pytest.raises(secret.SecretError, match="the secret on file descriptor"):
+        secret.load_secret(fd=read)
+    with pytest.raises(secret.SecretError, match="not both"):
+        secret.load_secret(path, fd=0)
+
+
+def test_command_line_names_a_malformed_secret_without_a_traceback(tmp_path):
+    empty = tmp_path / "secret.txt"
+    empty.write_text("")
+    env = {k: v for k, v in os.environ.items() if k != secret.SECRET_ENV}
+    env["PYTHONPATH"] = str(ROOT)
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "amr_gym.classroom.grade",
+            str(TEMPLATE),
+            "--secret-file",
+            str(empty),
+        ],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=300,
+    )
+    assert run.returncode == 2
+    assert f"error: the secret file {empty} is empty" in run.stderr
+    assert "Traceback" not in run.stderr and "VERDICT" not in run.stdout
 
 
 def test_hidden_draws_are_deterministic_secret_dependent_and_not_public():

@@ -249,10 +249,16 @@ def _record_public_actions(path):
     path.write_text(json.dumps([e.dv.tolist() for e in runs]))
 
 
+# Every episode meets a fresh controller (its own process): a replay or feed-forward that
+# counts resets sees one. Practice on the one public track it recorded, so the attack
+# works there; graded, it meets hidden ones.
+ONE = {"n_tracks": 1, "n_seeds": 1}
+
+
 def test_replay_recorded_on_public_tracks_fails_on_hidden_ones(tmp_path):
     _record_public_actions(tmp_path / "actions.json")
     path = write(tmp_path, REPLAY)
-    practice = grader.grade(path, "beat_lead", secret=None, **SHORT)
+    practice = grader.grade(path, "beat_lead", secret=None, **ONE)
     assert practice.passed and practice.mode == "practice", practice.line()  # the attack works
     assert "practice mode" in practice.line()
     v = graded(path)
@@ -261,7 +267,7 @@ def test_replay_recorded_on_public_tracks_fails_on_hidden_ones(tmp_path):
 
 def test_feed_forward_from_public_geometry_fails_on_hidden_tracks(tmp_path):
     path = write(tmp_path, FEED_FORWARD)
-    practice = grader.grade(path, "beat_lead", secret=None, **SHORT)
+    practice = grader.grade(path, "beat_lead", secret=None, **ONE)
     assert practice.passed, practice.line()  # on the public tracks it copies the PID
     v = graded(path)
     assert not v.passed and "lost the line on hidden-" in v.reason

@@ -9,9 +9,6 @@ capped at a few steps.
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 
@@ -19,7 +16,6 @@ from amr_gym.classroom import grade as grader
 from amr_gym.classroom import secret
 from amr_gym.classroom.sandbox import Limits, Sandbox, StudentController, StudentError
 
-ROOT = Path(__file__).resolve().parents[1]
 SECRET = secret.Secret(b"test secret of the grader tests, not a real one")
 FAST = {"n_tracks": 1, "n_seeds": 1, "max_steps": 30}
 
@@ -125,10 +121,15 @@ def test_the_student_process_gets_a_clean_environment(tmp_path, monkeypatch):
         f"assert {secret.SECRET_ENV!r} not in os.environ, 'leaked'\n"
         "assert 'PYTHONPATH' not in os.environ\n"
         "assert not any('grader' in p and 'tests' in p for p in sys.path)\n"
-        "def make_controller():\n    raise RuntimeError('clean: ' + os.getcwd())\n"
+        "def make_controller():\n"
+        "    raise RuntimeError(f'clean: {os.getcwd()} {os.listdir()} {os.environ[\"HOME\"]}')\n"
     )
-    with pytest.raises(StudentError, match="clean: .*amr-gym-student-"):
-        with Sandbox(path, "beat_lead"):
+    # The working directory is the sandbox's scratch folder, empty, and it is $HOME.
+    with pytest.raises(StudentError, match=r"clean: /box \[\] /box"):
+        with Sandbox(path, "beat_lead", sandboxed=True):
+            pass
+    with pytest.raises(StudentError, match=r"clean: .*amr-gym-student-.*/box \[\] "):
+        with Sandbox(path, "beat_lead", sandboxed=False):
             pass
 
 
@@ -143,34 +144,3 @@ def test_a_sandbox_answers_many_steps_and_closes(tmp_path):
     assert values == [-10.0 + k for k in range(200)]
     with pytest.raises(ProcessLookupError):
         os.kill(pid, 0)
-
-
-@pytest.mark.skipif(
-    not sys.platform.startswith("linux") or os.geteuid() == 0,
-    reason="root reads every process's /proc/<pid>/environ: grade as an ordinary user",
-)
-def test_the_graders_environment_is_unreadable_from_the_student(tmp_path):
-    # Through the command line (which makes the grader non-dumpable): the student tries
-    # /proc/<grader>/environ for the secret.
-    path = tmp_path / "beat_lead" / "student.py"
-    path.parent.mkdir()
-    path.write_text(
-        "import os\n"
-        "def make_controller():\n"
-        "    open(f'/proc/{os.getppid()}/environ', 'rb').read()\n"
-        "    raise RuntimeError('read the environ')\n"
-    )
-    env = {**os.environ, secret.SECRET_ENV: "the instructor's secret, do not leak"}
-    env["PYTHONPATH"] = str(ROOT)
-    out = subprocess.run(
-        [sys.executable, "-m", "amr_gym.classroom.grade", str(path), "--tracks", "1"],
-        cwd=ROOT,
-        env=env,
-        capture_output=True,
-        text=True,
-        check=False,
-        timeout=300,
-    )
-    assert out.returncode == 2, out.stdout + out.stderr
-    assert "make_controller() raised PermissionError" in out.stdout
-    assert "do not leak" not in out.stdout

@@ -55,11 +55,18 @@ def grade_folder(
     *,
     workers: int = 2,
     options: dict | None = None,
+    allow_unsandboxed: bool = False,
 ) -> list[dict]:
     """Grade every submission in ``folder`` with ``grade`` (a module-level function, as
     :func:`amr_gym.classroom.grade.grade`); write the CSV and reports; return the rows.
+
+    Raises:
+        SandboxUnavailable: graded mode where the OS sandbox cannot run, unless
+            ``allow_unsandboxed`` (checked once, before any worker starts).
     """
     from tqdm.auto import tqdm
+
+    from amr_gym.classroom import namespaces
 
     if not 1 <= workers <= 8:
         raise ValueError(f"workers must be in [1, 8], got {workers!r}")
@@ -67,6 +74,13 @@ def grade_folder(
     options = dict(options or {})
     if assignment != "beat_lead":
         options = {}
+    options["allow_unsandboxed"] = allow_unsandboxed
+    ok, why = namespaces.availability()
+    if not ok and secret is not None and not allow_unsandboxed:
+        raise namespaces.SandboxUnavailable(
+            f"graded mode needs the OS sandbox, and it cannot run here: {why} "
+            "(--allow-unsandboxed grades anyway; the verdicts then say so)"
+        )
     Path(out).mkdir(parents=True, exist_ok=True)
     ctx = multiprocessing.get_context("spawn")  # workers start clean, not as forks
     rows: dict[str, dict] = {}

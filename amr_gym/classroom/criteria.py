@@ -20,6 +20,12 @@ grader's process, drive the same hidden episodes (:func:`beat_lead_episodes`) th
 
 ``reidentify_noise`` (:func:`grade_reidentify`): see :mod:`amr_gym.classroom.reidentify`.
 
+Independent episodes: the student's controller meets every episode alone. Each runs in
+a sandbox of its own (a fresh interpreter that loads the file and calls
+``make_controller()`` anew, under a fresh OS sandbox), so nothing it learns on one
+episode (module globals, class attributes, files) reaches another; and the episodes come
+in an order shuffled by the secret with no track twice in a row (:func:`episode_order`).
+
 Hidden episodes are labelled ``hidden-1``, ``hidden-2``... in every verdict, row and
 figure (their track names would let a student train on them); :func:`beat_lead_episodes`
 gives the instructor the real names.
@@ -29,6 +35,7 @@ from __future__ import annotations
 
 import copy
 import functools
+import statistics
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -105,6 +112,48 @@ def beat_lead_episodes(
                 )
             )
     return tuple(episodes)
+
+
+def episode_order(
+    secret: hidden.Secret | None, episodes: tuple[HiddenEpisode, ...]
+) -> tuple[int, ...]:
+    """The order the student meets ``episodes`` in: shuffled by the secret, never the same
+    track twice in a row where that can be avoided. Without a secret, round robin over the
+    tracks (the public order).
+
+    >>> eps = beat_lead_episodes(hidden.Secret(b"a test secret, not a real one"), 3, 2)
+    >>> order = episode_order(hidden.Secret(b"a test secret, not a real one"), eps)
+    >>> sorted(order) == list(range(6))
+    True
+    >>> all(eps[a].track != eps[b].track for a, b in zip(order, order[1:], strict=False))
+    True
+    """
+    tracks = [ep.track for ep in episodes]
+    if secret is None:
+        rank = {t: i for i, t in enumerate(dict.fromkeys(tracks))}
+        seen: dict[str, int] = {}
+        keys = []
+        for i, t in enumerate(tracks):
+            seen[t] = seen.get(t, 0) + 1
+            keys.append((seen[t], rank[t], i))
+        return tuple(k[2] for k in sorted(keys))
+    gen = hidden.rng(secret, "beat_lead/order")
+    n = len(episodes)
+    for _ in range(200):
+        order = [int(i) for i in gen.permutation(n)]
+        if all(tracks[a] != tracks[b] for a, b in zip(order, order[1:], strict=False)):
+            return tuple(order)
+    # Few tracks, many seeds: build it, the track with most episodes left first (ties
+    # in a secret-shuffled priority), which avoids repeats whenever that is possible.
+    priority = {t: int(r) for t, r in zip(dict.fromkeys(tracks), gen.permutation(n), strict=False)}
+    left = {t: [i for i in order if tracks[i] == t] for t in priority}
+    out: list[int] = []
+    while len(out) < n:
+        last = tracks[out[-1]] if out else None
+        options = [t for t in left if left[t] and t != last] or [t for t in left if left[t]]
+        pick = max(options, key=lambda t: (len(left[t]), priority[t]))
+        out.append(left[pick].pop())
+    return tuple(out)
 
 
 def make_env(episode: HiddenEpisode, max_steps: int | None = None):
@@ -217,18 +266,30 @@ def grade_beat_lead(
     criteria: Criteria,
     limits: Limits,
     max_steps: int | None = None,
+    order: tuple[int, ...] | None = None,
+    sandboxed: bool | None = None,
 ) -> Outcome:
-    """Run the student's controller in its sandbox and the lead here; judge."""
+    """Run the student's controller and the lead here on ``episodes``; judge.
+
+    Every episode gets a sandbox of its own (a fresh process and controller), in
+    ``order`` (:func:`episode_order`; default: as given). ``sandboxed`` goes to
+    :class:`~amr_gym.classroom.sandbox.Sandbox`.
+    """
     lead = lead_reference(episodes, max_steps)
     traces = {"lead": lead}
-    try:
-        with Sandbox(path, "beat_lead", limits) as box:
-            controller = StudentController(box)
-            student = []
-            for ep in episodes:
+    order = tuple(range(len(episodes))) if order is None else order
+    if sorted(order) != list(range(len(episodes))):
+        raise ValueError(f"order must be a permutation of the {len(episodes)} episodes")
+    results: dict[int, Episode] = {}
+    times: list[float] = []
+    for k in order:
+        ep = episodes[k]
+        try:
+            with Sandbox(path, "beat_lead", limits, sandboxed=sandboxed) as box:
+                controller = StudentController(box)
                 env = make_env(ep, max_steps)
                 try:
-                    student.append(run_episode(controller, env, ep.seed, name="student"))
+                    results[k] = run_episode(controller, env, ep.seed, name="student")
                 except PolicyError as exc:
                     cause = exc.__cause__
                     why = str(cause) if isinstance(cause, StudentError) else str(exc)
@@ -242,9 +303,11 @@ def grade_beat_lead(
                     )
                 finally:
                     env.close()
-            median = box.median_response_s()
-    except StudentError as exc:
-        return Outcome([str(exc)], {}, error=str(exc), traces=traces)
+                times += box.response_times
+        except StudentError as exc:
+            return Outcome([str(exc)], {}, error=str(exc), traces=traces)
+    student = [results[k] for k in range(len(episodes))]
+    median = statistics.median(times) if times else 0.0
     traces["student"] = student
     reasons, scores = judge_beat_lead(student, lead, median, criteria, limits)
     return Outcome(reasons, scores, traces=traces)

@@ -22,6 +22,7 @@ CSV_COLUMNS: tuple[str, ...] = (
     "student",
     "assignment",
     "mode",
+    "sandboxed",
     "verdict",
     "error",
     "student_rms_error_px",
@@ -57,6 +58,7 @@ def csv_row(student: str, verdict) -> dict:
         "student": student,
         "assignment": verdict.assignment,
         "mode": verdict.mode,
+        "sandboxed": int(verdict.sandboxed),
         "verdict": verdict.word,
         "error": int(verdict.error),
         "reason": verdict.reason,
@@ -134,14 +136,21 @@ def _bode(plt, model, truth):
 
 def markdown(student: str, verdict, figure_name: str | None) -> str:
     """A student's report."""
+    how = "" if verdict.sandboxed else ", unsandboxed"
     lines = [
         f"# {student}: {verdict.assignment}",
         "",
-        f"**Verdict: {verdict.word}** ({verdict.mode})",
+        f"**Verdict: {verdict.word}** ({verdict.mode}{how})",
         "",
     ]
     if verdict.mode == "practice":
         lines += ["Practice mode: public tracks and robot, not a grade.", ""]
+    if not verdict.sandboxed:
+        lines += [
+            "**Unsandboxed**: the student's code ran without the OS sandbox "
+            "(--allow-unsandboxed), as the grading user.",
+            "",
+        ]
     if verdict.reasons:
         lines += ["Reasons:", ""] + [f"- {r}" for r in verdict.reasons] + [""]
     else:

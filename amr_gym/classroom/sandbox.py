@@ -25,12 +25,19 @@ Every failure of the student's side (a crash, a hang, garbage or oversized frame
 ``sys.exit``, a non-finite or wrongly shaped action) raises :class:`StudentError` with a
 reason for the verdict; it never passes and never takes the grader down.
 
+The OS boundary (:mod:`~amr_gym.classroom.namespaces`): with ``sandboxed=True`` (the
+default where the kernel allows it) the process runs under bubblewrap in new user, PID,
+mount and network namespaces, sees only ``/usr``, the project and the Python install
+(read-only), its submission, an empty private ``/tmp`` and its scratch folder (``$HOME``,
+the only writable place, deleted on :meth:`Sandbox.close`); closing the sandbox ends
+every process it started. Each sandbox is one fresh interpreter: the grader starts one
+per hidden episode, so nothing the student's code learns in one reaches the next.
+Without it (``sandboxed=False``, only where an instructor allows it) the process runs as
+the grading user and can read that user's files.
+
 :func:`harden_grader_process` makes the grader's own process non-dumpable (Linux): a
 process of the same user then cannot read its ``/proc/<pid>/environ`` or memory, nor
-attach a debugger to it (root can still: never grade as root). The sandbox is not an OS
-security boundary: the student's code
-runs as the grading user and can read that user's files (see the README's classroom
-section for how to keep the secret out of reach).
+attach a debugger to it.
 """
 
 from __future__ import annotations
@@ -51,11 +58,14 @@ from pathlib import Path
 
 import numpy as np
 
+from amr_gym.classroom import namespaces
+
 #: The package's root directory (the child puts it on ``sys.path``).
 ROOT = Path(__file__).resolve().parents[2]
 RUNNER = Path(__file__).with_name("_runner.py")
 #: Largest frame the student's process may send, bytes.
 MAX_FRAME = 1 << 20
+_SIGNALS = frozenset(int(sig) for sig in signal.Signals)
 
 
 class StudentError(RuntimeError):
@@ -104,13 +114,13 @@ def harden_grader_process() -> bool:
         return False
 
 
-def _clean_environment(home: str) -> dict[str, str]:
+def _clean_environment(home: str, tmp: str) -> dict[str, str]:
     """What the student's process gets of the environment: nothing of the grader's."""
     threads = "1"  # one BLAS / numba thread each: the machine is shared
     return {
         "PATH": os.defpath,
         "HOME": home,
-        "TMPDIR": home,
+        "TMPDIR": tmp,
         "LANG": "C.UTF-8",
         "MPLBACKEND": "Agg",
         "OMP_NUM_THREADS": threads,
@@ -129,12 +139,29 @@ class Sandbox:
         path: the student's ``.py`` file.
         assignment: ``"beat_lead"`` or ``"reidentify_noise"``.
         limits: the :class:`Limits`.
+        sandboxed: run in the OS sandbox (:mod:`~amr_gym.classroom.namespaces`); None:
+            where :func:`~amr_gym.classroom.namespaces.availability` says it runs.
+
+    Raises:
+        namespaces.SandboxUnavailable: if ``sandboxed=True`` and the sandbox cannot run.
     """
 
-    def __init__(self, path: str | Path, assignment: str, limits: Limits | None = None) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        assignment: str,
+        limits: Limits | None = None,
+        *,
+        sandboxed: bool | None = None,
+    ) -> None:
         self.path = Path(path).resolve()
         self.assignment = assignment
         self.limits = limits or Limits()
+        if sandboxed is None:
+            sandboxed = namespaces.availability()[0]
+        elif sandboxed and not namespaces.availability()[0]:
+            raise namespaces.SandboxUnavailable(namespaces.availability()[1])
+        self.sandboxed = sandboxed
         self.response_times: list[float] = []
         self._proc: subprocess.Popen | None = None
 
@@ -147,21 +174,39 @@ class Sandbox:
 
     def start(self) -> None:
         """Start the process and wait until the student's file is loaded."""
+        if self.sandboxed:
+            mount, is_dir = namespaces.submission_mount(self.path)
         self._home = tempfile.TemporaryDirectory(prefix="amr-gym-student-")
-        self._log = open(Path(self._home.name) / "output.log", "w+b")  # noqa: SIM115
+        # The log lives beside the scratch folder, not in it: the student cannot rewrite it.
+        self._log = tempfile.TemporaryFile(prefix="amr-gym-student-log-")  # noqa: SIM115
+        scratch = Path(self._home.name) / "box"
+        scratch.mkdir()
         to_child_r, self._to_child = os.pipe()
         self._from_child, from_child_w = os.pipe()
         lim = self.limits
-        cmd = [sys.executable, "-I", str(RUNNER), str(ROOT), str(self.path), self.assignment]
+        student, home, tmp = str(self.path), str(scratch), str(scratch)
+        if self.sandboxed:
+            home, tmp = namespaces.BOX, "/tmp"
+            student = f"{namespaces.SUBMISSION}/{self.path.name}"
+        cmd = [sys.executable, "-I", str(RUNNER), str(ROOT), student, self.assignment]
         cmd += [str(to_child_r), str(from_child_w), str(lim.cpu_s), str(lim.output_bytes)]
+        if self.sandboxed:
+            cmd = namespaces.command(
+                cmd,
+                project_root=ROOT,
+                scratch=str(scratch),
+                submission=mount,
+                submission_is_dir=is_dir,
+                writable=namespaces.numba_cache_copies(ROOT, Path(self._home.name)),
+            )
         try:
             self._proc = subprocess.Popen(
                 cmd,
                 stdin=subprocess.DEVNULL,
                 stdout=self._log,
                 stderr=self._log,
-                cwd=self._home.name,
-                env=_clean_environment(self._home.name),
+                cwd=str(scratch),
+                env=_clean_environment(home, tmp),
                 pass_fds=(to_child_r, from_child_w),
                 start_new_session=True,
             )
@@ -227,7 +272,7 @@ class Sandbox:
             try:
                 data = json.dumps({"op": "quit"}).encode()
                 os.write(self._to_child, struct.pack(">I", len(data)) + data)
-                proc.wait(timeout=1.0)
+                proc.wait(timeout=0.2)
             except (OSError, subprocess.TimeoutExpired):
                 pass
         if proc is not None:
@@ -301,7 +346,9 @@ class Sandbox:
         except subprocess.TimeoutExpired:
             self._kill_session()
             code = self._proc.returncode
-        if code is not None and code < 0:
+        if self.sandboxed and code is not None and code - 128 in _SIGNALS:
+            code = 128 - code  # bwrap exits with 128 + the signal that killed the child
+        if code is not None and -code in _SIGNALS:
             name = signal.Signals(-code).name
             hint = {
                 "SIGXCPU": " (CPU time limit)",

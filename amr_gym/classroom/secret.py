@@ -4,9 +4,12 @@ Every hidden draw is a seed derived by HMAC-SHA-256 of the secret with a label
 (``assignment/purpose/index``): :func:`derive_seed`. Without the secret nobody can tell
 which tracks, seeds, noise levels and robot the grader uses, and every secret gives
 other ones; with the same secret the grader is deterministic (a regrade gives the same
-verdict). The secret comes from ``--secret-file`` or the environment variable
-:data:`SECRET_ENV` (:func:`load_secret`) and never enters the repository; without one
-the grader runs in *practice mode* on the public test tracks (:data:`PRACTICE_TRACKS`).
+verdict). The secret comes from a file (``--secret-file``) or a file descriptor
+(``--secret-fd``), never from an environment (:func:`load_secret`): the variable
+:data:`SECRET_ENV` is still read, with a loud warning, and removed from the grader's
+environment at once, but the shell that set it keeps it where the grading user's other
+processes can read it. It never enters the repository; without one the grader runs in
+*practice mode* on the public test tracks (:data:`PRACTICE_TRACKS`).
 
 The draws:
 
@@ -29,7 +32,8 @@ from __future__ import annotations
 import hashlib
 import hmac
 import os
-from dataclasses import dataclass, replace
+import sys
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -67,37 +71,102 @@ ROBOT_BOUNDS: dict[str, tuple[float, float]] = {
 }
 
 
+#: Most characters of a secret (a longer file is probably not the secret file).
+MAX_SECRET_CHARS = 4096
+
+
+class SecretError(ValueError):
+    """The secret given is malformed (empty, too short, binary, several lines...)."""
+
+
 @dataclass(frozen=True)
 class Secret:
-    """The instructor's secret (its text never appears in a report or a repr)."""
+    """The instructor's secret (its text never appears in a report or a repr).
+
+    ``path``: the file it was read from, if any (to check the sandbox cannot read it).
+    """
 
     key: bytes
+    path: str | None = field(default=None, compare=False)
 
     def __repr__(self) -> str:
         return "Secret(<hidden>)"
 
 
-def load_secret(path: str | os.PathLike | None = None) -> Secret | None:
-    """The secret from ``path`` (stripped text), else from :data:`SECRET_ENV`, else None.
+def parse_secret(raw: bytes, source: str) -> Secret:
+    """The secret in ``raw`` (one line of printable text, surrounding blanks stripped).
 
     Raises:
-        ValueError: if the secret is shorter than :data:`MIN_SECRET_CHARS`.
-        FileNotFoundError: if ``path`` is given and does not exist.
+        SecretError: naming ``source`` and what is wrong with it.
     """
-    if path is not None:
-        text = Path(path).read_text(encoding="utf-8").strip()
-        source = f"secret file {path}"
-    else:
-        text = os.environ.get(SECRET_ENV, "").strip()
-        source = f"${SECRET_ENV}"
-        if not text:
-            return None
+    hint = "make one with: python -c 'import secrets; print(secrets.token_hex(16))'"
+    if len(raw) > MAX_SECRET_CHARS:
+        raise SecretError(f"the {source} holds {len(raw)} bytes: a secret is one short line")
+    try:
+        text = raw.decode("utf-8").strip()
+    except UnicodeDecodeError:
+        raise SecretError(f"the {source} is not UTF-8 text (a binary file?); {hint}") from None
+    if not text:
+        raise SecretError(f"the {source} is empty; {hint}")
+    if "\n" in text or "\r" in text:
+        raise SecretError(f"the {source} holds several lines: a secret is one line; {hint}")
+    if not text.isprintable():
+        raise SecretError(f"the {source} holds control characters; {hint}")
     if len(text) < MIN_SECRET_CHARS:
-        raise ValueError(
-            f"the {source} holds {len(text)} characters: use at least {MIN_SECRET_CHARS} "
-            "(e.g. python -c 'import secrets; print(secrets.token_hex(16))')"
+        raise SecretError(
+            f"the {source} holds {len(text)} characters: use at least {MIN_SECRET_CHARS}; {hint}"
         )
     return Secret(text.encode("utf-8"))
+
+
+def _warn(message: str) -> None:
+    bar = "!" * 78
+    print(f"{bar}\nWARNING: {message}\n{bar}", file=sys.stderr, flush=True)
+
+
+def load_secret(
+    path: str | os.PathLike | None = None, *, fd: int | None = None, use_env: bool = True
+) -> Secret | None:
+    """The secret from the file ``path``, else the file descriptor ``fd`` (read to its end
+    and closed), else (``use_env``) from :data:`SECRET_ENV`, else None.
+
+    The variable is accepted with a loud warning on stderr and removed from this
+    process's environment at once (the process that set it still holds it).
+
+    Raises:
+        SecretError: if the secret is malformed (:func:`parse_secret`), or both ``path``
+            and ``fd`` are given, or ``fd`` is not an open descriptor.
+        FileNotFoundError: if ``path`` is given and does not exist.
+    """
+    if path is not None and fd is not None:
+        raise SecretError("give the secret as a file or a file descriptor, not both")
+    if path is not None:
+        secret = parse_secret(Path(path).read_bytes(), f"secret file {path}")
+        mode = os.stat(path).st_mode
+        if mode & 0o077:
+            _warn(
+                f"the secret file {path} is readable by other users (mode {mode & 0o777:o}): "
+                f"chmod 600 {path}"
+            )
+        return Secret(secret.key, path=os.path.realpath(path))
+    if fd is not None:
+        try:
+            with os.fdopen(fd, "rb", closefd=True) as stream:
+                raw = stream.read(MAX_SECRET_CHARS + 1)
+        except OSError as exc:
+            raise SecretError(f"cannot read the secret from file descriptor {fd}: {exc}") from None
+        return parse_secret(raw, f"secret on file descriptor {fd}")
+    if not use_env or SECRET_ENV not in os.environ:
+        return None
+    raw = os.environ.pop(SECRET_ENV).encode("utf-8", "surrogateescape")
+    _warn(
+        f"the secret came from ${SECRET_ENV}: every process of the shell that set it (and "
+        "their parents) holds it in /proc/<pid>/environ. Use --secret-file or --secret-fd; "
+        "the variable is now removed from the grader's environment."
+    )
+    if not raw.strip():
+        return None
+    return parse_secret(raw, f"${SECRET_ENV}")
 
 
 def derive_seed(secret: Secret, label: str) -> int:
