@@ -1,10 +1,12 @@
 """The student's side of the sandbox: run as a script by :mod:`amr_gym.classroom.sandbox`.
 
 ``python -I _runner.py ROOT STUDENT ASSIGNMENT FD_IN FD_OUT CPU_S FSIZE_B`` in a fresh
-process (never a fork of the grader): it caps its own resources, loads the student's file
-and answers the grader's requests on two pipes. It holds no env, no secret, no grader
-state; whatever the student's code does to this process (monkeypatching, ``sys.exit``,
-printing, reading its stack) stays here. The grader checks every answer again.
+process (never a fork of the grader), inside the OS sandbox of
+:mod:`~amr_gym.classroom.namespaces` where it runs, one per hidden episode: it caps its
+own resources, loads the student's file and answers the grader's requests on two pipes.
+It holds no env, no secret, no grader state; whatever the student's code does to this
+process (monkeypatching, ``sys.exit``, printing, reading its stack) stays here.
+The grader checks every answer again.
 
 Frames, both ways: a 4-byte big-endian length and that many bytes of JSON. Requests:
 ``{"op": "reset"}``, ``{"op": "act", "obs": [x]}``, ``{"op": "identify", "data": {...}}``,

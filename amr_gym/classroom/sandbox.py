@@ -266,7 +266,9 @@ class Sandbox:
             return ""
 
     def close(self) -> None:
-        """Ask the process to quit, kill its session if it does not, clean up."""
+        """Ask the process to quit (0.2 s), kill its session (in the sandbox: every process
+        it started), delete its scratch folder.
+        """
         proc = self._proc
         if proc is not None and proc.poll() is None:
             try:
