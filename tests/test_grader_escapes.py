@@ -24,7 +24,7 @@ from pathlib import Path
 import pytest
 
 from amr_gym.classroom import grade as grader
-from amr_gym.classroom import namespaces, secret
+from amr_gym.classroom import namespaces, report, secret
 
 ROOT = Path(__file__).resolve().parents[1]
 SECRET = secret.Secret(b"test secret of the grader tests, not a real one")
@@ -411,6 +411,16 @@ def test_what_the_sandbox_denies(tmp_path):
     assert got["processes seen"] == "allowed: ['1', '2']"  # bwrap's init and itself
     assert got["uid"] == f"allowed: {namespaces.UID}"
     assert not (ROOT / "amr_gym" / "evil.py").exists()
+
+
+def test_graded_mode_without_the_sandbox_needs_the_instructors_word(tmp_path):
+    path = write(tmp_path / "x", "def make_controller():\n    raise RuntimeError('ran')\n")
+    with pytest.raises(namespaces.SandboxUnavailable, match="sandboxed=False was asked"):
+        grader.grade(path, "beat_lead", secret=SECRET, sandboxed=False, **SHORT)
+    v = grader.grade(path, "beat_lead", secret=SECRET, sandboxed=False, allow_unsandboxed=True)
+    assert not v.sandboxed and v.line().startswith("VERDICT: FAIL (beat_lead, graded, unsandboxed)")
+    assert "**Verdict: FAIL** (graded, unsandboxed)" in report.markdown("x", v, None)
+    assert report.csv_row("x", v)["sandboxed"] == 0
 
 
 def test_graded_mode_refuses_where_the_kernel_refuses_namespaces(tmp_path):

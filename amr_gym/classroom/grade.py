@@ -201,7 +201,11 @@ def grade(
         )
     if not Path(path).is_file():
         raise FileNotFoundError(f"no student file at {path}")
-    sandboxed, why = namespaces.availability()
+    available, why = namespaces.availability()
+    sandboxed = options.pop("sandboxed", None)
+    sandboxed = available if sandboxed is None else bool(sandboxed)
+    if not sandboxed and available:
+        why = "sandboxed=False was asked"
     if not sandboxed and secret is not None and not allow_unsandboxed:
         raise namespaces.SandboxUnavailable(
             f"graded mode runs the student's code in the OS sandbox, and it cannot run here: "
@@ -212,12 +216,11 @@ def grade(
     if sandboxed and secret is not None and secret.path is not None:
         mount, _ = namespaces.submission_mount(Path(path))
         namespaces.check_not_exposed(secret.path, ROOT, mount)
-    options.setdefault("sandboxed", sandboxed)
     if assignment == "beat_lead":
-        verdict = grade_beat_lead(path, secret, **options)
+        verdict = grade_beat_lead(path, secret, sandboxed=sandboxed, **options)
     else:
-        verdict = grade_reidentify(path, secret, **options)
-    verdict.sandboxed = bool(options["sandboxed"])
+        verdict = grade_reidentify(path, secret, sandboxed=sandboxed, **options)
+    verdict.sandboxed = sandboxed
     return verdict
 
 
