@@ -166,7 +166,11 @@ class Sandbox:
         self._proc: subprocess.Popen | None = None
 
     def __enter__(self) -> Sandbox:
-        self.start()
+        try:
+            self.start()
+        except BaseException:
+            self.close()  # a file that fails to load leaves no process or folder behind
+            raise
         return self
 
     def __exit__(self, *exc) -> None:
