@@ -9,6 +9,7 @@ test's temporary directory).
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import http.server
 import os
@@ -43,24 +44,34 @@ pytestmark = pytest.mark.slow
 
 @pytest.fixture(scope="module")
 def served(tmp_path_factory):
-    """The site built with ``mkdocs build --strict`` and served over HTTP."""
-    pytest.importorskip("mkdocs", reason="the docs extra: pip install -e '.[docs]'")
-    site = tmp_path_factory.mktemp("site")
-    done = subprocess.run(
-        [sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(site)],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert done.returncode == 0, f"mkdocs build --strict failed:\n{done.stderr[-4000:]}"
-    handler = functools.partial(_QuietHandler, directory=str(site))
+    """The site built with ``mkdocs build --strict`` and served over HTTP. CI builds it
+    once, explicitly, and passes it as ``$AMR_GYM_DOCS_SITE``; else it is built here.
+    """
+    prebuilt = os.environ.get("AMR_GYM_DOCS_SITE")
+    if prebuilt:
+        site = Path(prebuilt).resolve()
+        assert (site / "index.html").is_file(), f"AMR_GYM_DOCS_SITE={prebuilt}: no site"
+    else:
+        pytest.importorskip("mkdocs", reason="the docs extra: pip install -e '.[docs]'")
+        site = tmp_path_factory.mktemp("site")
+        command = [sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(site)]
+        done = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0, f"mkdocs build --strict failed:\n{done.stderr[-4000:]}"
+    with _serve(site) as url:
+        yield url
+
+
+@contextlib.contextmanager
+def _serve(directory: Path):
+    handler = functools.partial(_QuietHandler, directory=str(directory))
     server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
     thread = threading.Thread(target=server.serve_forever, daemon=True)
     thread.start()
-    yield f"http://127.0.0.1:{server.server_address[1]}/"
-    server.shutdown()
-    server.server_close()
+    try:
+        yield f"http://127.0.0.1:{server.server_address[1]}/"
+    finally:
+        server.shutdown()
+        server.server_close()
 
 
 class _QuietHandler(http.server.SimpleHTTPRequestHandler):
@@ -108,6 +119,19 @@ def _status(url: str) -> int:
             return r.status
     except urllib.error.HTTPError as e:
         return e.code
+
+
+def test_site_builds_strictly(served):
+    """``mkdocs build --strict`` (in the fixture) gave a site with every page."""
+    assert _status(served) == 200
+    for path in (
+        *PAGES,
+        "paper/",
+        "classroom/",
+        "controllers/",
+        "reference/amr_gym.envs.amr_track/",
+    ):
+        assert _status(served + path) == 200, path
 
 
 @pytest.mark.parametrize("path", PAGES)
@@ -159,3 +183,22 @@ def test_leaderboard_table_sorts_by_a_click(served, browser, tmp_path):
     page.screenshot(path=str(_screenshots(tmp_path) / "leaderboard_sorted.png"), full_page=True)
     page.close()
     assert not problems
+
+
+def test_the_checks_catch_a_broken_page(browser, tmp_path):
+    """The same checks on a page with a missing image, a dead link and a console error."""
+    (tmp_path / "index.html").write_text(
+        '<html><body><article><img src="missing.png"><a href="gone.html">x</a></article>'
+        '<script>console.error("boom")</script></body></html>'
+    )
+    with _serve(tmp_path) as url:
+        page, problems = _open(browser, url)
+        images = page.eval_on_selector_all(
+            "article img", "els => els.map(e => e.complete && e.naturalWidth > 0)"
+        )
+        href = page.eval_on_selector("a", "e => e.href")
+        page.close()
+        assert images == [False]
+        assert _status(href) == 404
+    assert any("boom" in p for p in problems), problems
+    assert any("HTTP 404" in p and "missing.png" in p for p in problems), problems

@@ -57,7 +57,7 @@ def _registration_table(spec) -> str:
         ("max_episode_steps", str(spec.max_episode_steps)),
         ("registered kwargs", f"`{spec.kwargs}`" if spec.kwargs else "none"),
     ]
-    return "| | |\n|---|---|\n" + "".join(f"| {k} | {v} |\n" for k, v in rows)
+    return "| registration | |\n|---|---|\n" + "".join(f"| {k} | {v} |\n" for k, v in rows)
 
 
 def env_page(spec) -> str:
