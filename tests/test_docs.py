@@ -266,3 +266,21 @@ def test_every_code_block_runs_or_says_why_not(site, page, tmp_path):
         _run(block, tmp_path, globs)
         ran += 1
     assert ran >= 1, f"{page}: every block skipped"
+
+
+# ----------------------------------------------------------------------------- project files
+def test_changelog_and_citation_follow_the_package_version():
+    import re
+
+    import amr_gym
+
+    changelog = (ROOT / "CHANGELOG.md").read_text(encoding="utf-8")
+    versions = re.findall(r"^## \[(\d+\.\d+\.\d+)\] - (\d{4}-\d{2}-\d{2})$", changelog, re.M)
+    assert changelog.index("## [Unreleased]") < changelog.index(f"## [{versions[0][0]}]")
+    assert versions[0][0] == amr_gym.__version__, "the newest release is the package's version"
+    assert [v for v, _ in versions] == sorted((v for v, _ in versions), reverse=True)
+    headings = set(re.findall(r"^### (\w+)$", changelog, re.M))
+    assert headings <= {"Added", "Changed", "Deprecated", "Removed", "Fixed", "Security"}
+    citation = (ROOT / "CITATION.cff").read_text(encoding="utf-8")
+    assert re.search(rf"^version: {re.escape(amr_gym.__version__)}$", citation, re.M)
+    assert 'title: "Identification and Control of an Autonomous Mobile Robot"' in citation
