@@ -123,7 +123,11 @@ def test_leaderboard_v3_appears_when_its_result_set_lands(tmp_path, monkeypatch)
     assert pages.leaderboard_versions() == ["v1", "v2", "v3"]
     assert "](v3/tiers.png)" in files["leaderboards/v3.md"]
     assert files["leaderboards/v3/tiers.png"] == b"png"
-    (tmp_path / "leaderboard_v3" / "README.md").unlink()
+    (tmp_path / "leaderboard_v3" / "README.md").rename(
+        tmp_path / "leaderboard_v3" / "leaderboard.md"
+    )
+    assert "# leaderboard_v3" in pages.leaderboard_pages()["leaderboards/v3.md"]
+    (tmp_path / "leaderboard_v3" / "leaderboard.md").unlink()
     assert "leaderboards/v3.md" not in pages.leaderboard_pages()
 
 

@@ -171,9 +171,20 @@ def paper_page() -> Files:
     return {"paper.md": head + demote_headings(text, 0), **_copy(pngs, "paper")}
 
 
+def _main_file(version: str) -> Path | None:
+    """The result set's main Markdown file: the one named, else README.md or
+    leaderboard.md; None while the result set does not exist.
+    """
+    directory, name = LEADERBOARDS[version]
+    for candidate in dict.fromkeys((name, "README.md", "leaderboard.md")):
+        if (RESULTS / directory / candidate).is_file():
+            return RESULTS / directory / candidate
+    return None
+
+
 def leaderboard_versions() -> list[str]:
     """The protocol versions whose result set exists under results/."""
-    return [v for v, (d, f) in LEADERBOARDS.items() if (RESULTS / d / f).is_file()]
+    return [v for v in LEADERBOARDS if _main_file(v) is not None]
 
 
 def leaderboard_pages() -> Files:
@@ -184,9 +195,9 @@ def leaderboard_pages() -> Files:
         "sort a table by it (again to reverse).\n\n"
     )
     for version in leaderboard_versions():
-        directory, name = LEADERBOARDS[version]
-        src = RESULTS / directory
-        text = (src / name).read_text(encoding="utf-8")
+        main = _main_file(version)
+        src, directory, name = main.parent, main.parent.name, main.name
+        text = main.read_text(encoding="utf-8")
         text, pngs = figures_inline(text, src, version)
         note = (
             f"\n*Source: `results/{directory}/{name}`; per-episode rows and CSVs in "
@@ -217,7 +228,8 @@ def classroom_page(intro: str) -> Files:
     quoted = mark_code_blocks(
         demote_headings(readme_section("Classroom")),
         "quoted from README.md's Classroom section at build time; an instructor's "
-        "commands with a secret and a class's folder, run by tests/test_grader*.py",
+        "commands with a secret and a class's folder (tests/test_assignments.py runs the "
+        "secret, batch and report paths)",
     )
     return {"classroom.md": intro + "\n## From the README\n" + quoted}
 
