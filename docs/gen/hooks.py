@@ -13,7 +13,6 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import pages  # noqa: E402
-from mkdocs.structure.files import File  # noqa: E402
 
 _GENERATED: dict[str, str | bytes] = {}
 
@@ -61,6 +60,8 @@ def on_config(config, **kwargs):
 
 def on_files(files, config, **kwargs):
     """Add the generated pages and pictures to the build."""
+    from mkdocs.structure.files import File  # here: generate() and nav() run without MkDocs
+
     for path, content in _GENERATED.items():
         files.append(File.generated(config, path, content=content))
     return files
