@@ -141,8 +141,9 @@ def test_paper_page_has_the_table_and_every_figure(site):
 
 def test_instructors_guide_quotes_the_readme(site):
     text = site["classroom.md"]
-    assert "PRACTICE MODE" in pages.readme_section("Classroom")
-    assert "PRACTICE MODE" in text
+    section = pages.readme_section("Classroom")
+    prose = [ln for ln in section.splitlines() if ln.strip() and not ln.startswith((" ", "#"))]
+    assert len(prose) > 5 and all(ln in text for ln in prose)  # quoted as it is today
     with pytest.raises(ValueError, match="README.md has no section '## Nope'"):
         pages.readme_section("Nope")
 
