@@ -24,7 +24,7 @@ def batched_info(env, mask: np.ndarray | None = None, reset=None) -> dict[str, A
     mask = np.ones(env.num_envs, dtype=np.bool_) if mask is None else mask
     s = env._state
     cols = (bk.KS, bk.KLAT, bk.KHE) if env._kinematic else (bk.IS, bk.ILAT, bk.IHE)
-    lap_length = env._packed.lap_length[env._track_id]
+    lap_length = env._packed.tracks.lap_length[env._track_id]
     n_laps = env._n_laps
     frac = env._lap[:, bk.LPROGRESS] / lap_length - n_laps
     lap_progress = np.where(n_laps >= env.laps, 1.0, clip01(frac))

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from amr_gym.plants._batch_kernels import Cameras, Tracks
 from amr_gym.world.track import Track
 
 _RANGE = re.compile(r"^generated-(\d+)\.\.(\d+)$")
@@ -59,18 +60,14 @@ class PackedTracks:
     Attributes:
         envs: one scalar env per unique track (their plants reset the robots).
         track_id: (N,) index into ``envs`` of each sub-env's track.
+        tracks: their polyline tables, as the batch kernels take them.
+        cameras: their camera tables (None: the plant has no camera).
     """
 
     envs: list
     track_id: np.ndarray
-    vertices: np.ndarray
-    segments: np.ndarray
-    vertex_off: np.ndarray
-    segment_off: np.ndarray
-    closed: np.ndarray
-    length: np.ndarray
-    lap_length: np.ndarray
-    camera: tuple | None
+    tracks: Tracks
+    cameras: Cameras | None
 
 
 def pack_tracks(tracks: list[str | Track], make_env) -> PackedTracks:
@@ -87,12 +84,10 @@ def pack_tracks(tracks: list[str | Track], make_env) -> PackedTracks:
     refs = [env.track.reference for env in envs]
     vertex_off = np.cumsum([0] + [r._vertex_table.shape[0] for r in refs]).astype(np.int64)
     segment_off = np.cumsum([0] + [r._segment_table.shape[0] for r in refs]).astype(np.int64)
-    camera = None
+    cameras = None
     if hasattr(envs[0].sim, "camera"):
-        camera = _pack_cameras([env.sim.camera for env in envs])
-    return PackedTracks(
-        envs=envs,
-        track_id=track_id,
+        cameras = _pack_cameras([env.sim.camera for env in envs])
+    tracks = Tracks(
         vertices=np.ascontiguousarray(np.concatenate([r._vertex_table for r in refs])),
         segments=np.ascontiguousarray(np.concatenate([r._segment_table for r in refs])),
         vertex_off=vertex_off,
@@ -100,14 +95,14 @@ def pack_tracks(tracks: list[str | Track], make_env) -> PackedTracks:
         closed=np.array([r.closed for r in refs], dtype=np.bool_),
         length=np.array([r.length for r in refs], dtype=np.float64),
         lap_length=np.array([env.track.lap_length for env in envs], dtype=np.float64),
-        camera=camera,
     )
+    return PackedTracks(envs=envs, track_id=track_id, tracks=tracks, cameras=cameras)
 
 
-def _pack_cameras(cameras) -> tuple:
-    """The arguments of :func:`amr_gym.world._kernels.line_centroid` of every camera:
-    ``(edges, frames, frame_off, s0, ds, max_curvature, margin, footprint, planes,
-    homography, footprint_radius)``; the camera itself is the same for all.
+def _pack_cameras(cameras) -> Cameras:
+    """The per-track arguments of :func:`amr_gym.world._kernels.line_centroid` of every
+    camera, packed; the camera itself (footprint, planes, homography, footprint radius)
+    must be the same for all (each robot's rows of it are set at its reset).
     """
     args = [cam._kernel_args for cam in cameras]
     first = args[0]
@@ -116,16 +111,12 @@ def _pack_cameras(cameras) -> tuple:
             if not np.array_equal(other[k], first[k]):
                 raise ValueError("every sub-env of a vector env must have the same camera")
     frame_off = np.cumsum([0] + [a[0].shape[0] for a in args]).astype(np.int64)
-    return (
-        np.ascontiguousarray(np.concatenate([a[0] for a in args])),
-        np.ascontiguousarray(np.concatenate([a[1] for a in args])),
-        frame_off,
-        np.array([a[3] for a in args], dtype=np.float64),
-        np.array([a[4] for a in args], dtype=np.float64),
-        np.array([a[8] for a in args], dtype=np.float64),
-        np.array([a[9] for a in args], dtype=np.float64),
-        first[5],
-        first[6],
-        first[7],
-        float(first[10]),
+    return Cameras(
+        edges=np.ascontiguousarray(np.concatenate([a[0] for a in args])),
+        frames=np.ascontiguousarray(np.concatenate([a[1] for a in args])),
+        frame_off=frame_off,
+        s0=np.array([a[3] for a in args], dtype=np.float64),
+        ds=np.array([a[4] for a in args], dtype=np.float64),
+        max_curvature=np.array([a[8] for a in args], dtype=np.float64),
+        margin=np.array([a[9] for a in args], dtype=np.float64),
     )

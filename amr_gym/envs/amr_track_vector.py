@@ -222,7 +222,7 @@ class AMRTrackVectorEnv(VectorEnv):
         self.single_action_space = first.action_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self._kinematic = self._packed.camera is not None
+        self._kinematic = self._packed.cameras is not None
         self._constants()
         self._allocate()
 
@@ -238,27 +238,39 @@ class AMRTrackVectorEnv(VectorEnv):
             FAILURE_REWARD,
         )
         if self._kinematic:
-            self._motor = (paper.V_NOMINAL, paper.V_MAX)
-            self._dt, self._substeps = sim.drive.dt, sim.drive.substeps
+            self._kernel_constants = bk.KinematicConstants(
+                paper.V_NOMINAL, paper.V_MAX, sim.drive.dt, sim.drive.substeps,
+                *self._search, paper.TS, self.laps,
+            )  # fmt: skip
         else:
             p = sim.plant
-            self._model = (p._a11, p._a12, p._a21, p._a22, p._b1, p._b2)
+            self._kernel_constants = bk.IdentifiedConstants(
+                p._a11, p._a12, p._a21, p._a22, p._b1, p._b2, *self._search, paper.TS, self.laps
+            )
 
     def _allocate(self) -> None:
         n = self.num_envs
         self._track_id = self._packed.track_id.copy()
         if self._kinematic:
-            self._state = np.zeros((n, 8))
-            self._robots = np.zeros((n, 14))
-            self._frame_state = np.zeros((n, 5), dtype=np.int64)
-            depth = self.robot.latency_frames + 1
-            self._frames = np.zeros((n, depth, bk.FRAME_COLUMNS))
-            self._visible_frames = np.zeros((n, depth), dtype=np.bool_)
-            self._footprints = np.zeros((n, 4, 2))
-            self._planes = np.zeros((n, 4, 3))
-            self._homographies = np.zeros((n, 3, 3))
             width = vc.UNIFORM_BLOCK if self._drawn.any() else 1
-            self._uniforms = np.zeros((n, width))
+            self._robots = bk.KinematicRobots(
+                params=np.zeros((n, 14)),
+                frame_state=np.zeros((n, 5), dtype=np.int64),
+                uniforms=np.zeros((n, width)),
+                footprints=np.zeros((n, 4, 2)),
+                planes=np.zeros((n, 4, 3)),
+                homographies=np.zeros((n, 3, 3)),
+            )
+            depth = self.robot.latency_frames + 1
+            # The ground truth of the pose now (v1 scores and ends on it).
+            self._kinematic_state = bk.KinematicState(
+                state=np.zeros((n, 8)),
+                frames=np.zeros((n, depth, bk.FRAME_COLUMNS)),
+                visible=np.zeros((n, depth), dtype=np.bool_),
+                true_centroid=np.zeros(n),
+                true_visible=np.ones(n, dtype=np.bool_),
+            )
+            self._state = self._kinematic_state.state
             self._frame_rngs: list = [None] * n
             self._cameras: list = [None] * n
         else:
@@ -269,18 +281,18 @@ class AMRTrackVectorEnv(VectorEnv):
         self._normals = vc.EpisodeNormals(n if self._drawn.any() else 0)  # none if nominal
         self._noise_mode = np.zeros(n, dtype=np.int8)  # see bk.finish_step
         self._world_info = np.full(n, None, dtype=object)
-        self._lap = np.zeros((n, 4))
-        self._n_laps = np.zeros(n, dtype=np.int64)
-        self._lap_times = np.full((n, self.laps), np.nan)
+        self._laps = bk.Laps(
+            state=np.zeros((n, 4)),
+            n_laps=np.zeros(n, dtype=np.int64),
+            times=np.full((n, self.laps), np.nan),
+            advance=np.zeros(n),
+        )
+        self._lap, self._n_laps, self._lap_times = self._laps[:3]
         self._lap_tuples = np.empty(n, dtype=object)
         self._lap_tuples[:] = [()] * n
         self._laps_seen = np.zeros(n, dtype=np.int64)  # laps in _lap_tuples
-        self._advance = np.zeros(n)
         self._centroid = np.zeros(n)
         self._visible = np.ones(n, dtype=np.bool_)
-        # The ground truth of the pose now (kinematic; v1 scores and ends on it).
-        self._true_centroid = np.zeros(n)
-        self._true_visible = np.ones(n, dtype=np.bool_)
         self._measured = np.zeros(n)
         self._dv = np.zeros(n)
         self._terms = np.zeros((n, 4))
@@ -292,11 +304,13 @@ class AMRTrackVectorEnv(VectorEnv):
 
     def _frame_depth(self, depth: int) -> None:
         """Room for ``depth`` frames per robot (a world with more latency grows it)."""
-        have = self._frames.shape[1]
+        ks = self._kinematic_state
+        have = ks.frames.shape[1]
         if depth > have:
             pad = ((0, 0), (0, depth - have))
-            self._frames = np.pad(self._frames, (*pad, (0, 0)))
-            self._visible_frames = np.pad(self._visible_frames, pad)
+            self._kinematic_state = ks._replace(
+                frames=np.pad(ks.frames, (*pad, (0, 0))), visible=np.pad(ks.visible, pad)
+            )
 
     # ------------------------------------------------------------------ properties
     @property
@@ -348,8 +362,8 @@ class AMRTrackVectorEnv(VectorEnv):
         self._centroid[i] = sim.centroid_px
         self._visible[i] = bool(sim.line_visible)
         if self._kinematic and self._v1:
-            truth = sim.true_measurement
-            self._true_centroid[i], self._true_visible[i] = truth.centroid_px, truth.visible
+            truth, ks = sim.true_measurement, self._kinematic_state
+            ks.true_centroid[i], ks.true_visible[i] = truth.centroid_px, truth.visible
         self._lap[i] = (0.0, env.track.start_s, 0.0, 0.0)
         self._n_laps[i] = 0
         self._lap_times[i] = np.nan
@@ -396,22 +410,23 @@ class AMRTrackVectorEnv(VectorEnv):
             pose.x, pose.y, pose.theta, drive.v_right, drive.v_left,
             local.s, local.lateral, local.heading_error,
         )  # fmt: skip
+        robots = self._robots
         row, frame_state = vc.kinematic_row(sim, world)
-        self._robots[i], self._frame_state[i] = row, frame_state
+        robots.params[i], robots.frame_state[i] = row, frame_state
         latency, ideal = frame_state[bk.FS_LATENCY], frame_state[bk.FS_IDEAL]
         self._frame_depth(latency + 1 if ideal else latency + 3)
-        m = sim.measurement
-        self._frames[i, : latency + 1 if ideal else 1] = (
+        ks, m = self._kinematic_state, sim.measurement
+        ks.frames[i, : latency + 1 if ideal else 1] = (
             pose.x, pose.y, pose.theta, local.s, m.centroid_px, -1.0,
         )  # fmt: skip
-        self._visible_frames[i] = m.visible
+        ks.visible[i] = m.visible
         camera = sim.camera
         args = camera._kernel_args
-        self._footprints[i], self._planes[i], self._homographies[i] = args[5], args[6], args[7]
+        robots.footprints[i], robots.planes[i], robots.homographies[i] = args[5:8]
         self._cameras[i] = camera
         if not ideal:
             self._frame_rngs[i] = np.random.default_rng(world.seed)
-            self._uniforms[i] = self._frame_rngs[i].random(vc.UNIFORM_BLOCK)
+            robots.uniforms[i] = self._frame_rngs[i].random(vc.UNIFORM_BLOCK)
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
         """Reset every sub-env (or those of ``options["reset_mask"]``); see Seeding."""
@@ -461,7 +476,7 @@ class AMRTrackVectorEnv(VectorEnv):
 
     def _simulate(self, active: np.ndarray, dv: np.ndarray) -> None:
         if self.num_threads == 1:  # the serial twins: no thread pool to launch
-            self._kernels(active, dv, bk.kinematic_step_serial, bk.identified_step_serial)
+            self._kernels(active, dv, parallel=False)
             return
         before = numba.get_num_threads()
         if self.num_threads is None or before == self.num_threads:
@@ -473,57 +488,41 @@ class AMRTrackVectorEnv(VectorEnv):
         finally:
             numba.set_num_threads(before)
 
-    def _kernels(
-        self,
-        active: np.ndarray,
-        dv: np.ndarray,
-        kinematic_step=bk.kinematic_step,
-        identified_step=bk.identified_step,
-    ) -> None:
-        pk = self._packed
-        tables = (pk.vertices, pk.segments, pk.vertex_off, pk.segment_off, pk.closed, pk.length)
-        tables += (pk.lap_length,)
-        if self._kinematic:
-            if self._drawn.any():
-                spent = np.flatnonzero(self._frame_state[:, bk.FS_UPOS] >= vc.UNIFORM_BLOCK)
-                for i in spent:  # the scalar plant's next block of 256
-                    self._uniforms[i] = self._frame_rngs[i].random(vc.UNIFORM_BLOCK)
-                self._frame_state[spent, bk.FS_UPOS] = 0
-            kinematic_step(
-                active, dv, self._track_id, *tables, *pk.camera[:7], self._footprints,
-                self._planes, self._homographies, self._robots, self._frame_state,
-                self._uniforms, self._motor, self._dt, self._substeps, self._search,
-                paper.TS, self.laps, self._state, self._frames, self._visible_frames,
-                self._lap, self._n_laps, self._lap_times, self._advance,
-                self._true_centroid, self._true_visible,
-            )  # fmt: skip
-            if self._v1:
-                truth = self._true_centroid
-                for i in np.flatnonzero(active & np.isnan(truth)):  # lost: the episode ends
-                    x, y, theta = self._state[i, :3]
-                    pose = geometry.Pose(x, y, theta)
-                    truth[i] = self._cameras[i].measure(pose, self._state[i, bk.KS]).centroid_px
-            centroid = self._frames[:, 0, 4]
-            visible = self._visible_frames[:, 0]
-            for i in np.flatnonzero(active & np.isnan(centroid)):
-                centroid[i] = self._lost_centroid(int(i))
-            self._centroid[active] = centroid[active]
-            self._visible[active] = visible[active]
-        else:
-            identified_step(
-                active, dv, self._track_id, *tables, self._model, self._robots,
-                self._search, paper.TS, self.laps, self._state, self._lap, self._n_laps,
-                self._lap_times, self._advance,
-            )  # fmt: skip
+    def _kernels(self, active: np.ndarray, dv: np.ndarray, parallel: bool = True) -> None:
+        common = (active, dv, self._track_id, self._packed.tracks)
+        if not self._kinematic:
+            step = bk.identified_step if parallel else bk.identified_step_serial
+            step(*common, self._robots, self._state, self._laps, self._kernel_constants)
             c = paper.REFERENCE_PX + self._state[:, bk.IY]
             self._centroid[active] = c[active]
             self._visible[active] = ((c >= 0.0) & (c <= paper.IMAGE_WIDTH_PX))[active]
+            return
+        robots, ks = self._robots, self._kinematic_state
+        if self._drawn.any():
+            spent = np.flatnonzero(robots.frame_state[:, bk.FS_UPOS] >= vc.UNIFORM_BLOCK)
+            for i in spent:  # the scalar plant's next block of 256
+                robots.uniforms[i] = self._frame_rngs[i].random(vc.UNIFORM_BLOCK)
+            robots.frame_state[spent, bk.FS_UPOS] = 0
+        step = bk.kinematic_step if parallel else bk.kinematic_step_serial
+        step(*common, self._packed.cameras, robots, ks, self._laps, self._kernel_constants)
+        if self._v1:
+            truth = ks.true_centroid
+            for i in np.flatnonzero(active & np.isnan(truth)):  # lost: the episode ends
+                x, y, theta = self._state[i, :3]
+                pose = geometry.Pose(x, y, theta)
+                truth[i] = self._cameras[i].measure(pose, self._state[i, bk.KS]).centroid_px
+        centroid = ks.frames[:, 0, 4]
+        visible = ks.visible[:, 0]
+        for i in np.flatnonzero(active & np.isnan(centroid)):
+            centroid[i] = self._lost_centroid(int(i))
+        self._centroid[active] = centroid[active]
+        self._visible[active] = visible[active]
 
     def _lost_centroid(self, i: int) -> float:
         """The scalar camera's centroid of a frame without the line (rare: the episode
         ends with it).
         """
-        x, y, theta, s = self._frames[i, 0, :4]
+        x, y, theta, s = self._kinematic_state.frames[i, 0, :4]
         return self._cameras[i].measure(geometry.Pose(x, y, theta), s).centroid_px
 
     def _finish(self, active: np.ndarray, dv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -540,7 +539,7 @@ class AMRTrackVectorEnv(VectorEnv):
         limit = 0 if self.max_episode_steps is None else self.max_episode_steps
         centroid, visible = self._scored()
         bk.finish_step(
-            active, self._advance, self._step_length, centroid, dv, visible,
+            active, self._laps.advance, self._step_length, centroid, dv, visible,
             self._reward_constants, self._two, self._noise_mode, self._noise,
             self._random.block, self._random.pos, self._normals.block, self._normals.left,
             _WIDTH, self._n_laps, self.laps, self._elapsed, limit, self._centroid,
@@ -554,7 +553,7 @@ class AMRTrackVectorEnv(VectorEnv):
         controller gets; v1 the ground truth of the pose now (identified: its centroid).
         """
         if self._v1 and self._kinematic:
-            return self._true_centroid, self._true_visible
+            return self._kinematic_state.true_centroid, self._kinematic_state.true_visible
         return self._centroid, self._visible
 
     def step(self, actions):

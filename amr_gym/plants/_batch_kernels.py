@@ -18,6 +18,16 @@ and :class:`~amr_gym.world.camera.TrackCamera` concatenated along their first ax
 offset arrays (``off[t]:off[t + 1]`` is track ``t``'s rows), so that tracks of different
 point counts share one call. Each robot has a track index.
 
+The arguments are a few named records (:class:`typing.NamedTuple` of arrays, as Brax
+passes its ``State``): the packed tables of the tracks (:class:`Tracks`, :class:`Cameras`),
+the robots' rows set at their resets (:class:`KinematicRobots`; the identified plant's is
+one (N, 4) array of ``IP_*``), their state (:class:`KinematicState`; the identified
+plant's one (N, 9) array), their lap counters (:class:`Laps`) and the batch's constants
+(:class:`KinematicConstants`, :class:`IdentifiedConstants`). A new field is one line of a
+record. Each batch kernel is one Python function compiled twice (:func:`_compiled_twice`):
+``kinematic_step`` on numba's threads and ``kinematic_step_serial`` in one thread, the
+same numbers.
+
 Robot state layout (one row per robot):
 
 - kinematic ``state``: ``x, y, theta, v_right, v_left, s, lateral, heading_error``; its
@@ -27,8 +37,8 @@ Robot state layout (one row per robot):
   ``(N, depth)``; each robot's parameters (its drawn world's: ``RP_*``, ``FS_*``) and
   camera rows;
 - identified ``state``: ``s_line, y, dy, x, y, theta, s, lateral, heading_error``;
-- lap counter ``laps``: ``steps, s, progress, lap_start``, with ``n_laps`` and
-  ``lap_times`` ``(N, laps)``.
+- lap counter ``Laps.state``: ``steps, s, progress, lap_start``, with ``n_laps`` and
+  lap ``times`` ``(N, laps)``.
 
 Threads: the ``prange`` loops run on numba's ``workqueue`` threading layer unless
 ``NUMBA_THREADING_LAYER`` says otherwise. Its OpenMP layer keeps worker threads that
@@ -43,6 +53,8 @@ from __future__ import annotations
 
 import math
 import os
+import types
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -83,6 +95,108 @@ IP_WHEEL_BASE, IP_HEADROOM, IP_MPP, IP_STEP_LENGTH = range(4)
 LTIME, LS, LPROGRESS, LSTART = range(4)
 
 
+class Tracks(NamedTuple):
+    """The polyline tables of a batch's tracks, packed (track ``t``'s rows are
+    ``vertices[vertex_off[t] : vertex_off[t + 1]]``, and so for ``segments``), and each
+    track's ``closed``, ``length`` and ``lap_length``.
+    """
+
+    vertices: np.ndarray
+    segments: np.ndarray
+    vertex_off: np.ndarray
+    segment_off: np.ndarray
+    closed: np.ndarray
+    length: np.ndarray
+    lap_length: np.ndarray
+
+
+class Cameras(NamedTuple):
+    """Each track's tables of :func:`~amr_gym.world._kernels.line_centroid`, packed as
+    :class:`Tracks` (``frame_off``), and its scalars.
+    """
+
+    edges: np.ndarray
+    frames: np.ndarray
+    frame_off: np.ndarray
+    s0: np.ndarray
+    ds: np.ndarray
+    max_curvature: np.ndarray
+    margin: np.ndarray
+
+
+class Laps(NamedTuple):
+    """Each robot's lap counter: ``state`` (N, 4) ``LTIME, LS, LPROGRESS, LSTART``,
+    ``n_laps`` (N,), lap ``times`` (N, laps) and the signed progress of its last step,
+    ``advance`` (N,) metres.
+    """
+
+    state: np.ndarray
+    n_laps: np.ndarray
+    times: np.ndarray
+    advance: np.ndarray
+
+
+class KinematicRobots(NamedTuple):
+    """Each kinematic robot's rows, set at its reset: ``params`` (N, 14) ``RP_*``,
+    ``frame_state`` (N, 5) ``FS_*`` (integers), ``uniforms`` (N, block) the draws that
+    decide late or lost frames, and its camera's ``footprints`` (N, 4, 2), ``planes``
+    (N, 4, 3) and ``homographies`` (N, 3, 3).
+    """
+
+    params: np.ndarray
+    frame_state: np.ndarray
+    uniforms: np.ndarray
+    footprints: np.ndarray
+    planes: np.ndarray
+    homographies: np.ndarray
+
+
+class KinematicState(NamedTuple):
+    """The kinematic robots' state: ``state`` (N, 8) ``KX...KHE``, ``frames``
+    (N, depth, 6) and ``visible`` (N, depth), and the ground truth of each pose now,
+    ``true_centroid`` (N,) and ``true_visible`` (N,).
+    """
+
+    state: np.ndarray
+    frames: np.ndarray
+    visible: np.ndarray
+    true_centroid: np.ndarray
+    true_visible: np.ndarray
+
+
+class KinematicConstants(NamedTuple):
+    """The motors' ``v_nominal`` and ``v_max``, the physics' ``dt`` and ``substeps``, the
+    local projection's ``half_window`` and ``max_shifts``, the period ``ts`` and ``laps``.
+    (Scalars only: numba's ``prange`` takes no tuple inside a record.)
+    """
+
+    v_nominal: float
+    v_max: float
+    dt: float
+    substeps: int
+    half_window: int
+    max_shifts: int
+    ts: float
+    laps: int
+
+
+class IdentifiedConstants(NamedTuple):
+    """The model ``x' = A x + B u`` (``a11, a12, a21, a22, b1, b2``), ``half_window``,
+    ``max_shifts``, ``ts`` and ``laps`` as :class:`KinematicConstants`'.
+    """
+
+    a11: float
+    a12: float
+    a21: float
+    a22: float
+    b1: float
+    b2: float
+    half_window: int
+    max_shifts: int
+    ts: float
+    laps: int
+
+
 @njit
 def wheel_speed_target(voltage: float, v_max: float, dead_zone: float, gain: float) -> float:
     """:func:`amr_gym.plants.kinematic.wheel_speed_target`."""
@@ -100,27 +214,44 @@ def lap_update(
     closed: bool,
     length: float,
     lap_length: float,
-    laps: int,
-    lap: np.ndarray,
-    n_laps: np.ndarray,
-    lap_times: np.ndarray,
+    n_max: int,
+    laps: Laps,
     ts: float,
 ) -> float:
     """:meth:`amr_gym.world.track.LapCounter.update` of robot ``i`` after
-    ``lap[i, LTIME]`` steps (the time is that count times ``ts``, as the scalar env's, so
-    lap times carry no accumulated rounding); returns the signed progress, metres.
+    ``laps.state[i, LTIME]`` steps (the time is that count times ``ts``, as the scalar
+    env's, so lap times carry no accumulated rounding), up to ``n_max`` laps; returns the
+    signed progress, metres.
     """
+    lap, n_laps, lap_times = laps.state, laps.n_laps, laps.times
     d = s - lap[i, LS]
     if closed:
         d = (d + 0.5 * length) % length - 0.5 * length
     lap[i, LS] = s
     lap[i, LPROGRESS] += d
     time = lap[i, LTIME] * ts
-    while n_laps[i] < laps and lap[i, LPROGRESS] >= (n_laps[i] + 1) * lap_length - 1e-9:
+    while n_laps[i] < n_max and lap[i, LPROGRESS] >= (n_laps[i] + 1) * lap_length - 1e-9:
         lap_times[i, n_laps[i]] = time - lap[i, LSTART]
         lap[i, LSTART] = time
         n_laps[i] += 1
     return d
+
+
+def _compiled_twice(func):
+    """``func`` compiled with ``parallel=True`` (``prange`` on numba's threads) and without
+    (``prange`` runs as ``range``: the same numbers, bit for bit, without the thread pool's
+    launch, about 0.2 ms a call; for a vector env of one kernel thread).
+
+    The serial one compiles a copy of ``func`` named ``<name>_serial``: numba's on-disk
+    cache keys an entry on the function's name, line and signature, not on ``parallel``,
+    so two compilations of one function would load each other's machine code.
+    """
+    serial = types.FunctionType(
+        func.__code__, func.__globals__, f"{func.__name__}_serial", func.__defaults__
+    )
+    serial.__qualname__ = f"{func.__qualname__}_serial"
+    serial.__doc__ = func.__doc__
+    return njit(parallel=True)(func), njit(serial)
 
 
 @njit
@@ -139,62 +270,55 @@ def _copy_frame(frames, visible, i, dst, src):
 
 
 @njit
-def _kinematic_step_robot(
-    i, active, dv, track_id,
-    vertices, segments, vertex_off, segment_off, closed, length, lap_length,
-    edges, frames_table, frame_off, s0, ds, max_curvature, margin,
-    footprints, planes, homographies, robots, frame_state, uniforms,
-    motor, dt, substeps, search, ts, laps,
-    state, frames, visible, lap, n_laps, lap_times, advance, true_centroid, true_visible,
-):  # fmt: skip
-    """Robot ``i`` of :func:`kinematic_step`."""
-    v_nominal, v_max = motor
-    half_window, max_shifts = search
-    if not active[i]:
-        return
-    t = track_id[i]
-    vt = vertices[vertex_off[t] : vertex_off[t + 1]]
-    sg = segments[segment_off[t] : segment_off[t + 1]]
-    rp = robots[i]
+def _kinematic_step_robot(i, dv, t, tracks, cameras, robots, state, laps, constants):
+    """Robot ``i`` (on track ``t``) of :func:`kinematic_step`."""
+    v_nominal, v_max, ts = constants.v_nominal, constants.v_max, constants.ts
+    half_window, max_shifts = constants.half_window, constants.max_shifts
+    st = state.state
+    frames, visible = state.frames, state.visible
+    vt = tracks.vertices[tracks.vertex_off[t] : tracks.vertex_off[t + 1]]
+    sg = tracks.segments[tracks.segment_off[t] : tracks.segment_off[t + 1]]
+    closed, length = tracks.closed[t], tracks.length[t]
+    rp = robots.params[i]
     dead_zone, gain = rp[RP_DEAD_ZONE], rp[RP_GAIN]
     level = _py_max(rp[RP_LEVEL0] - rp[RP_SAG] * rp[RP_TIME] / 60.0, 0.0)
     target_r = wheel_speed_target(level * (v_nominal + dv[i]), v_max, dead_zone, gain)
     target_l = wheel_speed_target(level * (v_nominal - dv[i]), v_max, dead_zone, gain)
     target_r, target_l = target_r * rp[RP_GAIN_R], target_l * rp[RP_GAIN_L]
     x, y, theta, vr, vl = drive_substeps(
-        state[i, KX], state[i, KY], state[i, KTHETA], state[i, KVR], state[i, KVL],
-        target_r, target_l, rp[RP_WHEEL_BASE], dt, rp[RP_DECAY], rp[RP_MEAN_GAP],
-        substeps,
+        st[i, KX], st[i, KY], st[i, KTHETA], st[i, KVR], st[i, KVL],
+        target_r, target_l, rp[RP_WHEEL_BASE], constants.dt, rp[RP_DECAY], rp[RP_MEAN_GAP],
+        constants.substeps,
     )  # fmt: skip
     rp[RP_TIME] += ts
     theta = _wrap_angle(theta)
     s, lateral, heading_error, _ = polyline_project(
-        vt, sg, closed[t], length[t], x, y, theta, state[i, KS], half_window, max_shifts
+        vt, sg, closed, length, x, y, theta, st[i, KS], half_window, max_shifts
     )
-    state[i, KX], state[i, KY], state[i, KTHETA] = x, y, theta
-    state[i, KVR], state[i, KVL] = vr, vl
-    state[i, KS], state[i, KLAT], state[i, KHE] = s, lateral, heading_error
-    fs = frame_state[i]
+    st[i, KX], st[i, KY], st[i, KTHETA] = x, y, theta
+    st[i, KVR], st[i, KVL] = vr, vl
+    st[i, KS], st[i, KLAT], st[i, KHE] = s, lateral, heading_error
+    fs = robots.frame_state[i]
     latency = fs[FS_LATENCY]
     arrival = -1
     if fs[FS_IDEAL]:
         take = True
     else:
         fs[FS_STEP] += 1
-        u = uniforms[i, fs[FS_UPOS]]
+        u = robots.uniforms[i, fs[FS_UPOS]]
         fs[FS_UPOS] += 1
         take = u >= rp[RP_DROP]
         arrival = fs[FS_STEP] + latency + (1 if u < rp[RP_LATE] else 0)
     # The frame of the pose now: the ground truth (AMRTrack-v1), and the frame taken.
+    lo, hi = cameras.frame_off[t], cameras.frame_off[t + 1]
     area, cu, _ = line_centroid(
-        edges[frame_off[t] : frame_off[t + 1]],
-        frames_table[frame_off[t] : frame_off[t + 1]],
-        closed[t], s0[t], ds[t], footprints[i], planes[i], homographies[i],
-        max_curvature[t], margin[t], rp[RP_RADIUS], x, y, theta, s,
+        cameras.edges[lo:hi], cameras.frames[lo:hi], closed, cameras.s0[t], cameras.ds[t],
+        robots.footprints[i], robots.planes[i], robots.homographies[i],
+        cameras.max_curvature[t], cameras.margin[t], rp[RP_RADIUS], x, y, theta, s,
     )  # fmt: skip
     seen = area >= rp[RP_MIN_PIXELS]
     centroid = cu if seen else math.nan
-    true_centroid[i], true_visible[i] = centroid, seen
+    state.true_centroid[i], state.true_visible[i] = centroid, seen
     if take:
         if fs[FS_IDEAL]:
             for k in range(latency):
@@ -211,154 +335,50 @@ def _kinematic_step_robot(
             for k in range(1, fs[FS_PENDING]):
                 _copy_frame(frames, visible, i, k, k + 1)
             fs[FS_PENDING] -= 1
-    lap[i, LTIME] += 1.0
-    advance[i] = lap_update(
-        i, s, closed[t], length[t], lap_length[t], laps, lap, n_laps, lap_times, ts
+    laps.state[i, LTIME] += 1.0
+    laps.advance[i] = lap_update(
+        i, s, closed, length, tracks.lap_length[t], constants.laps, laps, ts
     )
 
 
-@njit(parallel=True)
-def kinematic_step(
-    active, dv, track_id,
-    vertices, segments, vertex_off, segment_off, closed, length, lap_length,
-    edges, frames_table, frame_off, s0, ds, max_curvature, margin,
-    footprints, planes, homographies, robots, frame_state, uniforms,
-    motor, dt, substeps, search, ts, laps,
-    state, frames, visible, lap, n_laps, lap_times, advance, true_centroid, true_visible,
-):  # fmt: skip
+def _kinematic_step(active, dv, track_id, tracks, cameras, robots, state, laps, constants):
     """One control period of every ``active`` robot on the kinematic plant.
 
-    ``motor`` is ``(v_nominal, v_max)``, ``search`` the local projection's
-    ``(half_window, max_shifts)``; each robot's own parameters are its rows of ``robots``
-    (``RP_*`` columns), ``frame_state`` (``FS_*``) and of its camera's ``footprints``,
-    ``planes`` and ``homographies``. Updates ``state``, ``frames``, ``visible``, the lap
-    counter, and writes each robot's signed progress into ``advance`` and the ground truth
-    of its pose now (the fast centroid of the frame of this pose, taken or dropped; NaN
-    out of view) into ``true_centroid`` and ``true_visible``.
+    ``tracks`` (:class:`Tracks`) and ``cameras`` (:class:`Cameras`) are the packed tables
+    of the batch's tracks, ``track_id`` each robot's; ``robots`` (:class:`KinematicRobots`)
+    each robot's parameters and camera rows. Updates ``state`` (:class:`KinematicState`)
+    and ``laps`` (:class:`Laps`): the pose, the frames, the lap counter, each robot's
+    signed progress (``laps.advance``) and the ground truth of its pose now (the fast
+    centroid of the frame of this pose, taken or dropped; NaN out of view:
+    ``state.true_centroid`` and ``state.true_visible``).
 
     Motors (:meth:`KinematicRobot._wheel_targets`): the targets of the battery's level
     and the motors' asymmetry (level and gains 1.0 for a nominal robot, which leave the
     target as it is, bit for bit). Frames (:meth:`KinematicRobot._step_world`): an ideal
     robot keeps ``latency + 1`` frames, oldest first in slot 0; any other keeps the frame
     the controller has in slot 0 and those in flight after it, each with its arrival step,
-    one uniform draw of ``uniforms`` per step deciding late or lost.
+    one uniform draw of ``robots.uniforms`` per step deciding late or lost.
     """
     for i in prange(active.shape[0]):
-        _kinematic_step_robot(
-            i,
-            active,
-            dv,
-            track_id,
-            vertices,
-            segments,
-            vertex_off,
-            segment_off,
-            closed,
-            length,
-            lap_length,
-            edges,
-            frames_table,
-            frame_off,
-            s0,
-            ds,
-            max_curvature,
-            margin,
-            footprints,
-            planes,
-            homographies,
-            robots,
-            frame_state,
-            uniforms,
-            motor,
-            dt,
-            substeps,
-            search,
-            ts,
-            laps,
-            state,
-            frames,
-            visible,
-            lap,
-            n_laps,
-            lap_times,
-            advance,
-            true_centroid,
-            true_visible,
-        )
+        if active[i]:
+            _kinematic_step_robot(
+                i, dv, track_id[i], tracks, cameras, robots, state, laps, constants
+            )
+
+
+#: :func:`_kinematic_step` on numba's threads, and in one thread (:func:`_compiled_twice`).
+kinematic_step, kinematic_step_serial = _compiled_twice(_kinematic_step)
 
 
 @njit
-def kinematic_step_serial(
-    active, dv, track_id,
-    vertices, segments, vertex_off, segment_off, closed, length, lap_length,
-    edges, frames_table, frame_off, s0, ds, max_curvature, margin,
-    footprints, planes, homographies, robots, frame_state, uniforms,
-    motor, dt, substeps, search, ts, laps,
-    state, frames, visible, lap, n_laps, lap_times, advance, true_centroid, true_visible,
-):  # fmt: skip
-    """:func:`kinematic_step` in one thread, robot after robot: the same numbers, bit for bit,
-    without the thread pool's launch (about 0.2 ms a call), for a vector env of one kernel
-    thread.
-    """
-    for i in range(active.shape[0]):
-        _kinematic_step_robot(
-            i,
-            active,
-            dv,
-            track_id,
-            vertices,
-            segments,
-            vertex_off,
-            segment_off,
-            closed,
-            length,
-            lap_length,
-            edges,
-            frames_table,
-            frame_off,
-            s0,
-            ds,
-            max_curvature,
-            margin,
-            footprints,
-            planes,
-            homographies,
-            robots,
-            frame_state,
-            uniforms,
-            motor,
-            dt,
-            substeps,
-            search,
-            ts,
-            laps,
-            state,
-            frames,
-            visible,
-            lap,
-            n_laps,
-            lap_times,
-            advance,
-            true_centroid,
-            true_visible,
-        )
-
-
-@njit
-def _identified_step_robot(
-    i, active, dv, track_id,
-    vertices, segments, vertex_off, segment_off, closed, length, lap_length,
-    model, robots, search, ts, laps, state, lap, n_laps, lap_times, advance,
-):  # fmt: skip
-    """Robot ``i`` of :func:`identified_step`."""
-    a11, a12, a21, a22, b1, b2 = model
-    half_window, max_shifts = search
-    if not active[i]:
-        return
-    t = track_id[i]
-    vt = vertices[vertex_off[t] : vertex_off[t + 1]]
-    sg = segments[segment_off[t] : segment_off[t + 1]]
-    closed_t, length_t = closed[t], length[t]
+def _identified_step_robot(i, dv, t, tracks, robots, state, laps, constants):
+    """Robot ``i`` (on track ``t``) of :func:`identified_step`."""
+    c = constants
+    a11, a12, a21, a22, b1, b2 = c.a11, c.a12, c.a21, c.a22, c.b1, c.b2
+    half_window, max_shifts = c.half_window, c.max_shifts
+    vt = tracks.vertices[tracks.vertex_off[t] : tracks.vertex_off[t + 1]]
+    sg = tracks.segments[tracks.segment_off[t] : tracks.segment_off[t + 1]]
+    closed_t, length_t = tracks.closed[t], tracks.length[t]
     wheel_base, headroom = robots[i, IP_WHEEL_BASE], robots[i, IP_HEADROOM]
     metres_per_pixel, step_length = robots[i, IP_MPP], robots[i, IP_STEP_LENGTH]
     s_line, before, dy = state[i, IS_LINE], state[i, IY], state[i, IDY]
@@ -380,84 +400,27 @@ def _identified_step_robot(
         vt, sg, closed_t, length_t, x, y, theta, state[i, IS], half_window, max_shifts
     )
     state[i, IS], state[i, ILAT], state[i, IHE] = s, lat, he
-    lap[i, LTIME] += 1.0
-    advance[i] = lap_update(
-        i, s, closed_t, length_t, lap_length[t], laps, lap, n_laps, lap_times, ts
+    laps.state[i, LTIME] += 1.0
+    laps.advance[i] = lap_update(
+        i, s, closed_t, length_t, tracks.lap_length[t], constants.laps, laps, constants.ts
     )
 
 
-@njit(parallel=True)
-def identified_step(
-    active, dv, track_id,
-    vertices, segments, vertex_off, segment_off, closed, length, lap_length,
-    model, robots, search, ts, laps, state, lap, n_laps, lap_times, advance,
-):  # fmt: skip
+def _identified_step(active, dv, track_id, tracks, robots, state, laps, constants):
     """One control period of every ``active`` robot on the identified plant
     (:meth:`amr_gym.plants.identified.IdentifiedRobot.step`, then its ``local``).
 
-    ``model`` is ``(a11, a12, a21, a22, b1, b2)``; each robot's row of ``robots`` its
-    ``IP_*`` parameters.
+    ``robots`` (N, 4) holds each robot's ``IP_*`` parameters, ``state`` (N, 9) its
+    ``IS_LINE...IHE`` columns; ``tracks``, ``laps`` and ``constants`` as
+    :func:`kinematic_step`'s (:class:`IdentifiedConstants`).
     """
     for i in prange(active.shape[0]):
-        _identified_step_robot(
-            i,
-            active,
-            dv,
-            track_id,
-            vertices,
-            segments,
-            vertex_off,
-            segment_off,
-            closed,
-            length,
-            lap_length,
-            model,
-            robots,
-            search,
-            ts,
-            laps,
-            state,
-            lap,
-            n_laps,
-            lap_times,
-            advance,
-        )
+        if active[i]:
+            _identified_step_robot(i, dv, track_id[i], tracks, robots, state, laps, constants)
 
 
-@njit
-def identified_step_serial(
-    active, dv, track_id,
-    vertices, segments, vertex_off, segment_off, closed, length, lap_length,
-    model, robots, search, ts, laps, state, lap, n_laps, lap_times, advance,
-):  # fmt: skip
-    """:func:`identified_step` in one thread, robot after robot: the same numbers, bit for bit,
-    without the thread pool's launch (about 0.2 ms a call), for a vector env of one kernel
-    thread.
-    """
-    for i in range(active.shape[0]):
-        _identified_step_robot(
-            i,
-            active,
-            dv,
-            track_id,
-            vertices,
-            segments,
-            vertex_off,
-            segment_off,
-            closed,
-            length,
-            lap_length,
-            model,
-            robots,
-            search,
-            ts,
-            laps,
-            state,
-            lap,
-            n_laps,
-            lap_times,
-            advance,
-        )
+#: :func:`_identified_step` on numba's threads, and in one thread (:func:`_compiled_twice`).
+identified_step, identified_step_serial = _compiled_twice(_identified_step)
 
 
 @njit
