@@ -301,6 +301,18 @@ class AMRTrackVectorEnv(VectorEnv):
         self._needs_reset = np.zeros(n, dtype=np.bool_)
         self._random = SubEnvRandom(n, self.measurement_noise_px)
         self._two = 2.0
+        self._kernel_arguments()
+
+    def _kernel_arguments(self) -> None:
+        """The batch kernel's records after ``active, dv, track_id`` (again when one
+        changes: :meth:`_frame_depth`).
+        """
+        if self._kinematic:
+            records = (self._packed.cameras, self._robots, self._kinematic_state)
+        else:
+            records = (self._robots, self._state)
+        records += (self._laps, self._kernel_constants)
+        self._kernel_args = bk.as_arguments(self._packed.tracks, *records)
 
     def _frame_depth(self, depth: int) -> None:
         """Room for ``depth`` frames per robot (a world with more latency grows it)."""
@@ -311,6 +323,7 @@ class AMRTrackVectorEnv(VectorEnv):
             self._kinematic_state = ks._replace(
                 frames=np.pad(ks.frames, (*pad, (0, 0))), visible=np.pad(ks.visible, pad)
             )
+            self._kernel_arguments()
 
     # ------------------------------------------------------------------ properties
     @property
@@ -489,10 +502,9 @@ class AMRTrackVectorEnv(VectorEnv):
             numba.set_num_threads(before)
 
     def _kernels(self, active: np.ndarray, dv: np.ndarray, parallel: bool = True) -> None:
-        common = (active, dv, self._track_id, self._packed.tracks)
         if not self._kinematic:
             step = bk.identified_step if parallel else bk.identified_step_serial
-            step(*common, self._robots, self._state, self._laps, self._kernel_constants)
+            step(active, dv, self._track_id, *self._kernel_args)
             c = paper.REFERENCE_PX + self._state[:, bk.IY]
             self._centroid[active] = c[active]
             self._visible[active] = ((c >= 0.0) & (c <= paper.IMAGE_WIDTH_PX))[active]
@@ -504,7 +516,7 @@ class AMRTrackVectorEnv(VectorEnv):
                 robots.uniforms[i] = self._frame_rngs[i].random(vc.UNIFORM_BLOCK)
             robots.frame_state[spent, bk.FS_UPOS] = 0
         step = bk.kinematic_step if parallel else bk.kinematic_step_serial
-        step(*common, self._packed.cameras, robots, ks, self._laps, self._kernel_constants)
+        step(active, dv, self._track_id, *self._kernel_args)
         if self._v1:
             truth = ks.true_centroid
             for i in np.flatnonzero(active & np.isnan(truth)):  # lost: the episode ends

@@ -24,9 +24,10 @@ the robots' rows set at their resets (:class:`KinematicRobots`; the identified p
 one (N, 4) array of ``IP_*``), their state (:class:`KinematicState`; the identified
 plant's one (N, 9) array), their lap counters (:class:`Laps`) and the batch's constants
 (:class:`KinematicConstants`, :class:`IdentifiedConstants`). A new field is one line of a
-record. Each batch kernel is one Python function compiled twice (:func:`_compiled_twice`):
-``kinematic_step`` on numba's threads and ``kinematic_step_serial`` in one thread, the
-same numbers.
+record. They cross into a kernel as plain tuples (:func:`as_arguments`: numba types a
+NamedTuple argument more slowly) and the kernel names them again. Each batch kernel is one
+Python function compiled twice (:func:`_compiled_twice`): ``kinematic_step`` on numba's
+threads and ``kinematic_step_serial`` in one thread, the same numbers.
 
 Robot state layout (one row per robot):
 
@@ -237,6 +238,17 @@ def lap_update(
     return d
 
 
+def as_arguments(*records) -> tuple:
+    """The records (and arrays) as a batch kernel takes them: each record as a plain tuple.
+
+    numba types each argument at every call; a NamedTuple takes it about 1.5 us longer
+    than a plain tuple of the same values, a few percent of a call on 32 robots. So the
+    records cross into the kernel as plain tuples (the caller converts them once and
+    again only when a record changes), and the kernel names them again first thing.
+    """
+    return tuple(tuple(r) if isinstance(r, tuple) else r for r in records)
+
+
 def _compiled_twice(func):
     """``func`` compiled with ``parallel=True`` (``prange`` on numba's threads) and without
     (``prange`` runs as ``range``: the same numbers, bit for bit, without the thread pool's
@@ -342,7 +354,8 @@ def _kinematic_step_robot(i, dv, t, tracks, cameras, robots, state, laps, consta
 
 
 def _kinematic_step(active, dv, track_id, tracks, cameras, robots, state, laps, constants):
-    """One control period of every ``active`` robot on the kinematic plant.
+    """One control period of every ``active`` robot on the kinematic plant (the records
+    as plain tuples: :func:`as_arguments`).
 
     ``tracks`` (:class:`Tracks`) and ``cameras`` (:class:`Cameras`) are the packed tables
     of the batch's tracks, ``track_id`` each robot's; ``robots`` (:class:`KinematicRobots`)
@@ -359,6 +372,9 @@ def _kinematic_step(active, dv, track_id, tracks, cameras, robots, state, laps, 
     the controller has in slot 0 and those in flight after it, each with its arrival step,
     one uniform draw of ``robots.uniforms`` per step deciding late or lost.
     """
+    tracks, cameras, laps = Tracks(*tracks), Cameras(*cameras), Laps(*laps)
+    robots, state = KinematicRobots(*robots), KinematicState(*state)
+    constants = KinematicConstants(*constants)
     for i in prange(active.shape[0]):
         if active[i]:
             _kinematic_step_robot(
@@ -408,12 +424,14 @@ def _identified_step_robot(i, dv, t, tracks, robots, state, laps, constants):
 
 def _identified_step(active, dv, track_id, tracks, robots, state, laps, constants):
     """One control period of every ``active`` robot on the identified plant
-    (:meth:`amr_gym.plants.identified.IdentifiedRobot.step`, then its ``local``).
+    (:meth:`amr_gym.plants.identified.IdentifiedRobot.step`, then its ``local``; the
+    records as plain tuples: :func:`as_arguments`).
 
     ``robots`` (N, 4) holds each robot's ``IP_*`` parameters, ``state`` (N, 9) its
     ``IS_LINE...IHE`` columns; ``tracks``, ``laps`` and ``constants`` as
     :func:`kinematic_step`'s (:class:`IdentifiedConstants`).
     """
+    tracks, laps, constants = Tracks(*tracks), Laps(*laps), IdentifiedConstants(*constants)
     for i in prange(active.shape[0]):
         if active[i]:
             _identified_step_robot(i, dv, track_id[i], tracks, robots, state, laps, constants)
