@@ -261,6 +261,20 @@ class Polyline:
         )
 
 
+def piece_end(
+    x: float, y: float, h: float, length: float, kappa: float
+) -> tuple[float, float, float]:
+    """The pose ``(x, y, heading)`` after a straight (``|kappa| < 1e-12``) or a circular
+    arc of ``length`` metres and curvature ``kappa`` from ``(x, y, h)``, exactly.
+    """
+    if abs(kappa) < 1e-12:
+        return x + length * math.cos(h), y + length * math.sin(h), h
+    h1 = h + kappa * length
+    x += (math.sin(h1) - math.sin(h)) / kappa
+    y -= (math.cos(h1) - math.cos(h)) / kappa
+    return x, y, h1
+
+
 def integrate_segments(
     pieces: list[tuple[float, float]],
     *,
@@ -292,13 +306,7 @@ def integrate_segments(
         ys.append(py)
         hs.append(ph)
         ks.append(np.full(n, kappa))
-        if abs(kappa) < 1e-12:
-            x, y = x + length * math.cos(h), y + length * math.sin(h)
-        else:
-            h1 = h + kappa * length
-            x += (math.sin(h1) - math.sin(h)) / kappa
-            y -= (math.cos(h1) - math.cos(h)) / kappa
-            h = h1
+        x, y, h = piece_end(x, y, h, length, kappa)
     xy = np.stack([np.concatenate(xs), np.concatenate(ys)], axis=1)
     heading = np.angle(np.exp(1j * np.concatenate(hs)))
     return xy, heading, np.concatenate(ks)

@@ -44,7 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from amr_gym.world.geometry import Polyline, Pose, integrate_segments, wrap_angle
+from amr_gym.world.geometry import Polyline, Pose, integrate_segments, piece_end, wrap_angle
 from amr_gym.world.track import SAMPLE_SPACING_M, Track
 
 #: Lane width of every family, metres (the PRO rules' 0.75 m, as the built-in tracks).
@@ -109,13 +109,7 @@ def end_pose(pieces: list[Piece], start: Pose) -> Pose:
     """
     x, y, h = start.x, start.y, start.theta
     for length, kappa in pieces:
-        if abs(kappa) < 1e-12:
-            x, y = x + length * math.cos(h), y + length * math.sin(h)
-        else:
-            h1 = h + kappa * length
-            x += (math.sin(h1) - math.sin(h)) / kappa
-            y -= (math.cos(h1) - math.cos(h)) / kappa
-            h = h1
+        x, y, h = piece_end(x, y, h, length, kappa)
     return Pose(x, y, h)
 
 
