@@ -213,10 +213,15 @@ def load_model(path: str | Path, *, unsafe: bool = False):
     Raises:
         FileNotFoundError: no such file.
         amr_gym.baselines.sb3_zip.UnsafeModelError: the zip needs the unsafe load.
+        amr_gym.baselines.sb3_zip.ZipLimitError: a member (or the members' count or
+            total) beyond the limits of :func:`~amr_gym.baselines.sb3_zip.check_zip_limits`.
     """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no model file at {path}")
+    from amr_gym.baselines.sb3_zip import check_zip_limits
+
+    check_zip_limits(path)  # before SB3 decompresses anything, unsafe or not
     with torch_threads(1):
         if unsafe:
             from stable_baselines3 import PPO

@@ -71,8 +71,61 @@ _TYPES = {
 }
 
 
+#: Most members a model zip may have (SB3 writes six).
+MAX_ZIP_MEMBERS = 64
+#: Largest uncompressed size of one member, bytes (the shipped pixel policy's weights are
+#: 0.6 MB; an MLP of 4 x 1024 units is 17 MB).
+MAX_MEMBER_BYTES = 256 * 2**20
+#: Largest uncompressed size of all members together, bytes.
+MAX_ZIP_BYTES = 512 * 2**20
+
+
 class UnsafeModelError(ValueError):
     """The zip cannot be loaded without unpickling (or is not an SB3 PPO zip)."""
+
+
+class ZipLimitError(UnsafeModelError):
+    """The zip has too many members or a member too large once decompressed."""
+
+
+def check_zip_limits(path: str | Path, archive: zipfile.ZipFile | None = None) -> None:
+    """Refuse a zip whose directory declares more than :data:`MAX_ZIP_MEMBERS` members,
+    a member larger than :data:`MAX_MEMBER_BYTES` or a total beyond :data:`MAX_ZIP_BYTES`
+    once decompressed. Reads only the central directory: nothing is decompressed.
+
+    A zip may not lie its way past this: :mod:`zipfile` stops decompressing a member at
+    its declared size (and a member that decompresses to more or less fails its CRC).
+
+    Raises:
+        ZipLimitError: a limit is exceeded.
+        UnsafeModelError: not a readable zip.
+    """
+    if archive is None:
+        try:
+            with zipfile.ZipFile(path) as opened:
+                check_zip_limits(path, opened)
+        except (zipfile.BadZipFile, OSError) as exc:
+            raise UnsafeModelError(f"{path}: not a readable zip: {exc}") from exc
+        return
+    members = archive.infolist()
+    if len(members) > MAX_ZIP_MEMBERS:
+        raise ZipLimitError(
+            f"{path}: {len(members)} members in the zip, more than the {MAX_ZIP_MEMBERS} a "
+            "model zip may have (SB3 writes six)"
+        )
+    for info in members:
+        if info.file_size > MAX_MEMBER_BYTES:
+            raise ZipLimitError(
+                f"{path}: member {info.filename!r} decompresses to {info.file_size:,} bytes "
+                f"({info.compress_size:,} in the zip), more than the limit of "
+                f"{MAX_MEMBER_BYTES:,} bytes per member (a decompression bomb?)"
+            )
+    total = sum(info.file_size for info in members)
+    if total > MAX_ZIP_BYTES:
+        raise ZipLimitError(
+            f"{path}: the members decompress to {total:,} bytes in all, more than the limit "
+            f"of {MAX_ZIP_BYTES:,} bytes"
+        )
 
 
 _HINT = "; loading it fully executes code stored in the file: only with --unsafe-load"
@@ -215,12 +268,15 @@ def load_safe(path: str | Path) -> SafeModel:
     docstring).
 
     Raises:
+        ZipLimitError: too many members, or one too large (:func:`check_zip_limits`),
+            refused before anything is decompressed.
         UnsafeModelError: the zip is not one of the kinds readable without pickles.
     """
     import torch
 
     try:
         with zipfile.ZipFile(path) as archive:
+            check_zip_limits(path, archive)
             names = set(archive.namelist())
             if not {"data", "policy.pth"} <= names:
                 raise UnsafeModelError(
