@@ -364,7 +364,7 @@ class AMRTrackEnv(gym.Env):
         ``options`` must be None or a dict of the keys in :data:`RESET_OPTIONS` (none yet).
         """
         check.check_reset_options(options, RESET_OPTIONS)
-        super().reset(seed=seed)
+        super().reset(seed=check.check_seed(seed))
         if self.disturbances is not None:
             self._draw_floor()
         offset = 0.0
@@ -445,16 +445,7 @@ class AMRTrackEnv(gym.Env):
 
     def _refuse(self, what: str) -> None:
         """Raise the error of calling ``what`` outside a running episode."""
-        if self._phase == "closed":
-            raise gym.error.ClosedEnvironmentError(
-                f"{what}() on a closed AMRTrackEnv: call reset() to start a new episode"
-            )
-        if self._phase == "new":
-            raise gym.error.ResetNeeded(f"{what}() before reset(): call reset() first")
-        raise gym.error.ResetNeeded(
-            f"{what}() after the episode terminated (lap count reached or line lost): "
-            "call reset() to start a new episode"
-        )
+        raise check.lifecycle_error(what, self._phase, "AMRTrackEnv")
 
     def _validate_action(self, action) -> float:
         if (

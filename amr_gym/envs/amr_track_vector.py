@@ -10,8 +10,10 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from amr_gym import paper
+from amr_gym.envs import _validation as check
 from amr_gym.envs import _vector_conditions as vc
 from amr_gym.envs import _vector_info, _vector_tables
+from amr_gym.envs._vector_attrs import SubEnvAttributes
 from amr_gym.envs._vector_random import SubEnvRandom
 from amr_gym.envs.amr_track import DV_MAX, EFFORT_WEIGHT, FAILURE_REWARD, AMRTrackEnv
 from amr_gym.plants import _batch_kernels as bk
@@ -28,9 +30,11 @@ _SYNC = 'gym.make_vec("AMRTrack-v0", num_envs, vectorization_mode="sync", ...)'
 
 #: The plants the batch kernels step (:mod:`amr_gym.plants._batch_kernels`).
 BATCHED_PLANTS: tuple[str, ...] = ("kinematic", "identified")
+#: The keys ``reset(options=...)`` takes.
+RESET_OPTIONS = frozenset({"reset_mask"})
 
 
-class AMRTrackVectorEnv(VectorEnv):
+class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
     r"""``num_envs`` copies of :class:`~amr_gym.envs.amr_track.AMRTrackEnv`, stepped together.
 
     ``gym.make_vec("AMRTrack-v0", num_envs=N, vectorization_mode="vector_entry_point",
@@ -92,6 +96,14 @@ class AMRTrackVectorEnv(VectorEnv):
     as the scalar env's ``np_random``; every draw (start offset, measurement noise) comes
     from that sub-env's generator, in the scalar env's order (the noise is drawn in
     blocks and rewound at an episode's end: :mod:`amr_gym.envs._vector_random`).
+
+    ## Checks
+    Every action, seed and option the scalar env refuses is refused, with its message
+    (:mod:`amr_gym.envs._validation`); ``step`` before ``reset`` raises ``ResetNeeded``, and
+    ``step``, ``call``, ``get_attr`` and ``set_attr`` after ``close`` raise
+    ``ClosedEnvironmentError`` until ``reset``. ``call`` / ``get_attr`` / ``set_attr`` follow
+    ``SyncVectorEnv`` (:mod:`amr_gym.envs._vector_attrs`: per sub-env ``track``,
+    ``np_random``, ``np_random_seed``; other names are the vector env's, shared).
 
     ## Arguments
     The scalar env's (``plant``, ``track``, ``laps``, ``start_offset_px``,
@@ -403,28 +415,13 @@ class AMRTrackVectorEnv(VectorEnv):
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
         """Reset every sub-env (or those of ``options["reset_mask"]``); see Seeding."""
-        if seed is None:
-            seeds: list = [None] * self.num_envs
-        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-            seeds = [int(seed) + i for i in range(self.num_envs)]
-        else:
-            seeds = list(seed)
-            if len(seeds) != self.num_envs:
-                raise ValueError(
-                    f"a list of seeds needs one per sub-env ({self.num_envs}), got {len(seeds)}"
-                )
+        seeds = check.vector_seeds(seed, self.num_envs)
+        check.check_reset_options(options, RESET_OPTIONS)
         mask = np.ones(self.num_envs, dtype=np.bool_)
-        options = dict(options or {})
-        if "reset_mask" in options:
-            mask = options.pop("reset_mask")
-            if not (isinstance(mask, np.ndarray) and mask.dtype == np.bool_):
-                raise TypeError("options['reset_mask'] must be a numpy bool array")
-            if mask.shape != (self.num_envs,) or not mask.any():
-                raise ValueError(
-                    f"options['reset_mask'] must have shape ({self.num_envs},) and a True value"
-                )
-        if options:
-            raise ValueError(f"unknown reset options {sorted(options)}: only 'reset_mask'")
+        if options and "reset_mask" in options:
+            mask = check.check_reset_mask(options["reset_mask"], self.num_envs)
+        self.closed = False
+        self._phase = "running"
         for i in np.flatnonzero(mask):
             self._reset_one(int(i), seeds[i])
         self._needs_reset[mask] = False
@@ -432,18 +429,9 @@ class AMRTrackVectorEnv(VectorEnv):
 
     # ------------------------------------------------------------------ step
     def _actions(self, actions) -> np.ndarray:
-        arr = np.asarray(actions, dtype=np.float64)
-        if arr.shape == (self.num_envs,):
-            arr = arr[:, None]
-        if arr.shape != (self.num_envs, 1):
-            raise ValueError(
-                f"actions must have shape ({self.num_envs}, 1) (dV in volts), got {arr.shape}"
-            )
-        dv = arr[:, 0]
-        bad = ~np.isfinite(dv)
-        if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            raise ValueError(f"actions must be finite, got {float(dv[i])!r} for sub-env {i}")
+        if self._phase != "running":
+            raise check.lifecycle_error("step", self._phase, type(self).__name__)
+        dv = check.actions_to_dv(actions, self.num_envs)
         dv = np.where(-DV_MAX > dv, -DV_MAX, dv)  # min(max(dv, -DV_MAX), DV_MAX)
         return np.where(DV_MAX < dv, DV_MAX, dv)
 
@@ -579,4 +567,7 @@ class AMRTrackVectorEnv(VectorEnv):
         return _vector_info.batched_info(self, mask, reset)
 
     def close_extras(self, **kwargs: Any) -> None:
-        """Nothing to release (no processes, no renderer)."""
+        """Nothing to release (no processes, no renderer); ``step``, ``call``,
+        ``get_attr`` and ``set_attr`` then raise ``ClosedEnvironmentError`` until ``reset()``.
+        """
+        self._phase = "closed"
