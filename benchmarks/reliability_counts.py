@@ -195,8 +195,9 @@ BAD_VALUES: list[tuple[str, object]] = [
     ("dict", {}),
 ]
 #: (field, value label) pairs that are valid: camera and disturbances may be None, a
-#: patch's centre and heading any finite number, member None.
+#: patch's centre and heading any finite number, member None, no friction patches.
 VALID = {("member", "None"), ("camera", "None"), ("disturbances", "None")}
+VALID |= {("friction_patches", "list")}
 VALID |= {(f"friction_patches.0.{k}", v) for k in ("x", "y", "heading") for v in ("-5", "1e300")}
 
 

@@ -126,6 +126,11 @@ class World:
         _check("frame_drop", self.frame_drop, 0.0, MAX_FRAME_PROBABILITY)
         _check("measurement_noise_px", self.measurement_noise_px, 0.0, 50.0)
         _check_disturbances(self.disturbances)
+        member = self.member
+        if member is not None and not (
+            isinstance(member, (int, np.integer)) and not isinstance(member, bool) and member >= 0
+        ):
+            raise ValueError(f"member must be None or an integer >= 0, got {member!r}")
         for name in ("seed", "disturbance_seed"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
@@ -151,33 +156,108 @@ class World:
         return max(self.battery_start - self.battery_sag_per_min * t / 60.0, 0.0)
 
     def to_info(self) -> dict:
-        """The world as plain JSON types (``info["conditions"]``)."""
-        out = asdict(self)
+        """The world as plain JSON types (``info["conditions"]``), with the format's
+        version (:data:`FORMAT_VERSION`) for :func:`world_from_info`.
+        """
+        out = {"format_version": FORMAT_VERSION, **asdict(self)}
         out["robot"] = asdict(self.robot)
         out["camera"] = None if self.camera is None else asdict(self.camera)
         return out
 
 
+#: The version of :meth:`World.to_info`'s format. A later release that changes the
+#: format bumps it and still reads every earlier version (or refuses it by name).
+FORMAT_VERSION = 1
+#: The versions :func:`world_from_info` reads (an info without ``format_version`` was
+#: recorded by amr-gym 0.2, whose format is version 1 without the field).
+FORMAT_VERSIONS: tuple[int, ...] = (1,)
+
+
 def world_from_info(info: dict) -> World:
     """The :class:`World` an episode drew, from its reset ``info`` (or from
     ``info["conditions"]`` itself); pass it as ``conditions=`` to replay that world.
+
+    Strict: every field of the world (and of its ``robot``, ``camera`` and each friction
+    patch) is required, typed and range-checked as the dataclasses check them, and a
+    field that is not one of them is an error: nothing is filled with a default. The
+    info's ``format_version`` (:data:`FORMAT_VERSION`) must be one this release reads
+    (:data:`FORMAT_VERSIONS`); without it, the info is taken as version 1.
+
+    Raises:
+        ValueError: a missing, unknown or out-of-range field, or another format version;
+            the message names the field, the value and what is allowed.
+        TypeError: ``info`` (or its ``conditions``) is not a dict.
     """
-    data = dict(info.get("conditions", info))
-    if "robot" not in data:
+    if not isinstance(info, dict):
+        raise TypeError(
+            "world_from_info needs a reset info dict (or its info['conditions']), got "
+            f"{type(info).__name__} {info!r}"
+        )
+    if "conditions" in info:
+        data = info["conditions"]
+        if not isinstance(data, dict):
+            raise TypeError(
+                f"info['conditions'] must be a dict (a World's to_info()), got "
+                f"{type(data).__name__} {data!r}"
+            )
+        where = "info['conditions']"
+    elif "format_version" in info or {f.name for f in fields(World)} & set(info):
+        data, where = info, "conditions"
+    else:
         raise ValueError("info has no 'conditions' (was the env made with conditions=?)")
-    data["robot"] = RobotParameters(**data["robot"])
-    if data.get("camera") is not None:
-        data["camera"] = CameraParameters(**data["camera"])
-    if "friction_patches" in data:
-        patches = data["friction_patches"]
-        if not isinstance(patches, (list, tuple)) or not all(isinstance(p, dict) for p in patches):
-            raise ValueError(f"friction_patches must be a list of dicts, got {patches!r}")
-        data["friction_patches"] = tuple(FrictionPatch(**p) for p in patches)
-    names = {f.name for f in fields(World)}
-    unknown = set(data) - names
-    if unknown:
-        raise ValueError(f"unknown world fields {sorted(unknown)}: expected {sorted(names)}")
-    return World(**data)
+    data = dict(data)
+    version = data.pop("format_version", 1)
+    if version not in FORMAT_VERSIONS or isinstance(version, bool) or not isinstance(version, int):
+        later = isinstance(version, int) and not isinstance(version, bool) and version > 1
+        hint = ": recorded by a later amr-gym, upgrade to replay it" if later else ""
+        raise ValueError(
+            f"{where}['format_version'] is {version!r}; this amr-gym reads format_version "
+            f"{', '.join(map(str, FORMAT_VERSIONS))}{hint}"
+        )
+    patches = data.get("friction_patches", ())
+    if not isinstance(patches, (list, tuple)):
+        raise ValueError(
+            f"{where}: friction_patches must be a list of dicts (of the FrictionPatch "
+            f"fields), got {type(patches).__name__} {patches!r}"
+        )
+    _check_fields(where, data, [f.name for f in fields(World)])
+    data["robot"] = _record(f"{where}['robot']", data["robot"], RobotParameters)
+    if data["camera"] is not None:
+        data["camera"] = _record(f"{where}['camera']", data["camera"], CameraParameters)
+    data["friction_patches"] = tuple(
+        _record(f"{where}['friction_patches'][{i}]", p, FrictionPatch)
+        for i, p in enumerate(patches)
+    )
+    try:
+        return World(**data)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{where}: {exc}") from None
+
+
+def _check_fields(where: str, data: dict, names: list[str]) -> None:
+    """Every one of ``names`` in ``data`` and nothing else."""
+    missing = [n for n in names if n not in data]
+    unknown = sorted(map(repr, set(data) - set(names)))
+    if missing or unknown:
+        parts = [f"missing {', '.join(missing)}"] if missing else []
+        parts += [f"unknown {', '.join(unknown)}"] if unknown else []
+        raise ValueError(
+            f"{where}: {'; '.join(parts)} (every field is required: {', '.join(names)})"
+        )
+
+
+def _record(where: str, value, cls: type):
+    """The dataclass ``cls`` from the dict ``value`` of all its fields, or ValueError."""
+    if not isinstance(value, dict):
+        raise ValueError(
+            f"{where} must be a dict of the {cls.__name__} fields, got "
+            f"{type(value).__name__} {value!r}"
+        )
+    _check_fields(where, value, [f.name for f in fields(cls)])
+    try:
+        return cls(**value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{where}: {exc}") from None
 
 
 @dataclass(frozen=True)
@@ -480,7 +560,7 @@ def _check_patches(patches) -> None:
 
 
 def _check_disturbances(name) -> None:
-    if name is not None and name not in DISTURBANCE_PRESETS:
+    if name is not None and not (isinstance(name, str) and name in DISTURBANCE_PRESETS):
         raise ValueError(
             f"unknown disturbances {name!r}: expected None or one of "
             f"{', '.join(DISTURBANCE_PRESETS)}"
@@ -530,4 +610,4 @@ PRESETS: dict[str, Conditions] = {
 
 __all__ = ["DISTURBANCE_PRESETS", "EFFECTS", "PRESETS", "Conditions", "World", "check_plant"]
 __all__ += ["FrictionPatch", "FrictionPatchRanges", "condition_effects", "resolve_conditions"]
-__all__ += ["world_from_info"]
+__all__ += ["FORMAT_VERSION", "world_from_info"]
