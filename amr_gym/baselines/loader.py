@@ -148,6 +148,36 @@ def builtin_entries() -> dict[str, Any]:
     }
 
 
+#: The built-in entries that need the ``train`` extra (torch, stable-baselines3).
+LEARNED_ENTRIES: tuple[str, ...] = ("PPO", "PPO-DR", "PPO-CNN", "RPPO")
+
+
+def train_extra_missing() -> str | None:
+    """Why the learned entries cannot load here (the ``train`` extra is not installed:
+    torch or stable-baselines3 does not import), or None.
+    """
+    try:
+        import torch  # noqa: F401, I001  (torch first: the module a base install lacks)
+        import stable_baselines3  # noqa: F401
+    except ImportError as exc:
+        return f"{type(exc).__name__}: {exc}"
+    return None
+
+
+def canonical_spec(spec: str) -> str:
+    """``spec`` with a built-in entry's name spelled as the registry spells it, matched
+    case-insensitively (``ppo`` is ``PPO``, ``Lead`` is ``lead``); anything else as given.
+    """
+    name, bare = split_spec(spec)
+    if bare in builtin_entries() or bare.endswith(".zip") or ":" in bare:
+        return spec
+    folded = {key.casefold(): key for key in builtin_entries()}
+    match = folded.get(bare.casefold())
+    if match is None:
+        return spec
+    return match if name is None else f"{name}={match}"
+
+
 def split_spec(spec: str) -> tuple[str | None, str]:
     """``(name, spec)`` of ``NAME=SPEC`` (``name`` None when the spec gives no name)."""
     match = _NAMED.match(spec)
@@ -195,6 +225,15 @@ def load_entry(spec: str, *, unsafe_load: bool = False) -> Entry:
     if spec in builtins:
         try:
             controller = builtins[spec]()
+        except ImportError as exc:
+            if spec in LEARNED_ENTRIES:
+                raise EntryError(
+                    f"entry {spec!r} needs the 'train' extra: pip install 'amr-gym[train]' "
+                    f"({type(exc).__name__}: {exc})"
+                ) from exc
+            raise EntryError(
+                f"entry {spec!r}: could not be built: {type(exc).__name__}: {exc}"
+            ) from exc
         except Exception as exc:
             raise EntryError(
                 f"entry {spec!r}: could not be built: {type(exc).__name__}: {exc}"
@@ -204,9 +243,14 @@ def load_entry(spec: str, *, unsafe_load: bool = False) -> Entry:
         return _load_zip(spec, label, unsafe_load)
     if ":" in spec:
         return _load_callable(spec, label)
+    import difflib
+
+    folded = {key.casefold(): key for key in builtins}
+    close = difflib.get_close_matches(spec.casefold(), list(folded), n=1, cutoff=0.6)
+    hint = f" (did you mean {folded[close[0]]!r}?)" if close else ""
     raise EntryError(
         f"entry {spec!r}: expected one of {', '.join(builtins)}, "
-        "'path/to/file.py:callable' or 'path/to/model.zip'"
+        f"'path/to/file.py:callable' or 'path/to/model.zip'{hint}"
     )
 
 

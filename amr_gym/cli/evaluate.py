@@ -21,9 +21,17 @@ HELP = (
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``amr-gym evaluate``."""
     parser.add_argument(
+        "policy_arg",
+        nargs="?",
+        default=None,
+        metavar="POLICY",
+        help="the policy, as --policy (amr-gym evaluate ppo)",
+    )
+    parser.add_argument(
         "--policy",
-        default="lead",
-        help="a built-in entry (P, lead, PID, LQG, PPO, feedforward; p is P), "
+        default=None,
+        help="a built-in entry (P, lead, PID, LQG, PPO, feedforward, ...; in any case: ppo "
+        "is PPO), "
         "'path/to/file.py:callable' or an SB3 model zip (default: lead)",
     )
     parser.add_argument(
@@ -73,6 +81,7 @@ def run(args: argparse.Namespace) -> int:
     from amr_gym.baselines.loader import (
         EntryError,
         builtin_entries,
+        canonical_spec,
         entry_name,
         load_entry,
         split_spec,
@@ -81,7 +90,10 @@ def run(args: argparse.Namespace) -> int:
     from amr_gym.bench.evaluation import PolicyError
     from amr_gym.utils.atomic import result_set
 
-    spec = "P" if args.policy == "p" else args.policy
+    if args.policy is not None and args.policy_arg is not None:
+        raise UsageError(f"give the policy once: {args.policy_arg!r} or --policy {args.policy}")
+    policy = args.policy or args.policy_arg or "lead"
+    spec = canonical_spec(policy)  # built-in names in any case: ppo is PPO
     try:
         name = entry_name(spec)
     except EntryError as exc:

@@ -84,6 +84,24 @@ def _ppo_seed_section() -> list[str]:
     return [path.read_text(encoding="utf-8")] if path.exists() else []
 
 
+def _builtins(entries: tuple[str, ...]) -> list[str]:
+    """The built-in ``entries`` that can run here: without the ``train`` extra the
+    learned ones are skipped, with one line that says so (before anything runs).
+    """
+    from amr_gym.baselines.loader import LEARNED_ENTRIES, train_extra_missing
+
+    learned = [e for e in entries if e in LEARNED_ENTRIES]
+    why = train_extra_missing() if learned else None
+    if why is None:
+        return list(entries)
+    print(
+        f"skipping the learned entries {', '.join(learned)}: they need the 'train' extra "
+        f"(pip install 'amr-gym[train]'; {why})",
+        file=sys.stderr,
+    )
+    return [e for e in entries if e not in LEARNED_ENTRIES]
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the leaderboard; exit status 1 if an entry failed (the others are written)."""
     from amr_gym.baselines.loader import EntryError
@@ -96,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
         return _run_v2(args)
     if args.tiers is not None:
         raise UsageError("--tiers needs --protocol v2")
-    specs = ([] if args.no_builtins else list(DEFAULT_ENTRIES)) + list(args.entries)
+    specs = ([] if args.no_builtins else _builtins(DEFAULT_ENTRIES)) + list(args.entries)
     if not specs:
         raise UsageError("no entries: give some, or drop --no-builtins")
     try:
@@ -154,7 +172,7 @@ def _run_v2(args: argparse.Namespace) -> int:
             check_address(args.ray)
         except ValueError as exc:
             raise UsageError(str(exc)) from exc
-    specs = ([] if args.no_builtins else list(V2_ENTRIES)) + list(args.entries)
+    specs = ([] if args.no_builtins else _builtins(V2_ENTRIES)) + list(args.entries)
     if not specs:
         raise UsageError("no entries: give some, or drop --no-builtins")
     try:
