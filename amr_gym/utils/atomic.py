@@ -10,9 +10,10 @@ destination is replaced by the new file; the file it pointed to is left alone.
 
 Result sets (:func:`result_set`): the files of one run (a leaderboard's tables and chart,
 a report and its figures) live together in one directory, ``<parent>/<name>/``, with
-``MANIFEST.json`` (size and sha256 of every file). A run writes its files into a staging
-directory ``<parent>/.<name>.stage-<random>/``, fsyncs them and the manifest, and then
-swaps the staging directory with the published one in a single ``renameat2(...,
+``MANIFEST.json`` (size and sha256 of every file; the environment: Python, platform and
+every package's version, :func:`amr_gym.utils.environment.describe`). A run writes its
+files into a staging directory ``<parent>/.<name>.stage-<random>/``, fsyncs them and the
+manifest, and then swaps the staging directory with the published one in a single ``renameat2(...,
 RENAME_EXCHANGE)`` (Linux); the old set, now under the staging name, is deleted. Where
 that call is missing (other systems, some file systems) the swap is two renames, and a
 run killed between them leaves the old set as ``.<name>.old-<random>/``. Either way a
@@ -176,7 +177,13 @@ class ResultSet:
         return self.write_bytes(name, figure_bytes(fig, fmt, **savefig_kwargs))
 
     def _write_manifest(self) -> None:
-        manifest = {"version": 1, "files": dict(sorted(self.files.items()))}
+        from amr_gym.utils.environment import describe
+
+        manifest = {
+            "version": 1,
+            "files": dict(sorted(self.files.items())),
+            "environment": describe(),  # Python, platform and every package's version
+        }
         data = (json.dumps(manifest, indent=1) + "\n").encode("utf-8")
         with open(self.stage / MANIFEST, "wb") as fh:
             fh.write(data)
