@@ -77,9 +77,7 @@ BATCHES = st.one_of(
 
 def _real(x) -> float | None:
     """The oracle's value of one real number, or None."""
-    if isinstance(x, (bool, np.bool_)) or not isinstance(
-        x, (int, float, np.integer, np.floating)
-    ):
+    if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, float, np.integer, np.floating)):
         return None
     try:
         value = float(x)
@@ -171,7 +169,7 @@ VALUES = st.one_of(
 
 def _paths(data, prefix=()):
     out = []
-    for key, value in (data.items() if isinstance(data, dict) else enumerate(data)):
+    for key, value in data.items() if isinstance(data, dict) else enumerate(data):
         out.append((*prefix, key))
         if isinstance(value, (dict, list)):
             out += _paths(value, (*prefix, key))
