@@ -299,6 +299,8 @@ def _load_callable(spec: str, label: str) -> Entry:
     module_name = f"amr_gym_user_{abs(hash(str(path.resolve())))}"
     try:
         module_spec = importlib.util.spec_from_file_location(module_name, path)
+        if module_spec is None or module_spec.loader is None:
+            raise ImportError(f"cannot import {path} as a module")
         module = importlib.util.module_from_spec(module_spec)
         sys.modules[module_name] = module
         module_spec.loader.exec_module(module)

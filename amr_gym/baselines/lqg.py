@@ -275,7 +275,7 @@ class LQGController:
 
     def reset(self) -> None:
         """Forget the estimate; the first observation initialises it."""
-        self._x = None
+        self._x: np.ndarray | None = None
 
     def _initial_state(self, y: float) -> np.ndarray:
         """At rest on a straight, ``y`` off the reference: the offset is put in the

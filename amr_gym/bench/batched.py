@@ -28,7 +28,13 @@ from amr_gym.bench import evaluation, scoring
 from amr_gym.bench.evaluation import Episode, PolicyError
 
 #: Keyword arguments the vector env batches (anything else: the scalar loop).
-_BATCHED_KWARGS = ("plant", "laps", "start_offset_px", "measurement_noise_px", "robot")
+_BATCHED_KWARGS: tuple[str, ...] = (
+    "plant",
+    "laps",
+    "start_offset_px",
+    "measurement_noise_px",
+    "robot",
+)
 _BATCHED_KWARGS += ("camera", "physics_substeps", "max_episode_steps", "num_threads")
 _BATCHED_KWARGS += ("conditions",)
 
@@ -100,7 +106,7 @@ def run_batched(
     running = np.ones(n, dtype=np.bool_)
     steps = np.zeros(n, dtype=np.int64)
     ends = np.array(["time_limit"] * n, dtype=object)
-    finals: list[dict[str, Any] | None] = [None] * n
+    finals: list[Any] = [None] * n  # each episode's last info values
     k = 0
     while running.any():
         action = _checked(batch, obs, name, k)
@@ -119,7 +125,7 @@ def run_batched(
             finals[i]["lap_times"] = info["lap_times"][i]
         running &= ~done
     out = []
-    for i, (_, seed) in enumerate(episodes):
+    for i, (_, seed) in enumerate(episodes):  # type: ignore[assignment]
         m = int(steps[i])
         dv = np.array([d[i] for d in dvs[:m]])
         total = 0.0

@@ -122,7 +122,7 @@ def run_episode(
     Raises:
         PolicyError: naming the policy, the track, the seed and the step.
     """
-    base = env.unwrapped
+    base: Any = env.unwrapped  # the AMRTrackEnv under the wrappers
     where_base = f"policy {name!r} on track {base.track.name!r}, seed {seed}"
     try:
         if type(controller) is FeedforwardController:  # steers from the track's geometry
@@ -137,7 +137,7 @@ def run_episode(
         action = _checked_action(controller, obs, f"{where_base}, step {k}")
         obs, reward, terminated, truncated, info = env.step(action)
         k += 1
-        total += reward
+        total += float(reward)
         centroids.append(info["centroid_px"])
         errors.append(info["tracking_error_px"])
         dvs.append(info["dv"])

@@ -107,7 +107,7 @@ def _child(job_dir: str, spec: str, job: dict[str, Any]) -> None:
             env_id=job["env_id"],
             env_kwargs=job["env_kwargs"],
             row_fields=row_fields,
-            tick=lambda: progress.write(b"."),
+            tick=lambda: (progress.write(b"."), None)[1],
         )
     except (EntryError, PolicyError) as exc:
         result["error"] = str(exc)
@@ -139,7 +139,7 @@ class _Server:
         root = str(Path(amr_gym.__file__).resolve().parents[1])
         env = dict(os.environ)
         env["PYTHONPATH"] = os.pathsep.join([root, *filter(None, [env.get("PYTHONPATH")])])
-        self.process = subprocess.Popen(
+        self.process: Any = subprocess.Popen(  # text pipes on stdin and stdout
             [sys.executable, "-m", __name__],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,

@@ -141,7 +141,7 @@ def run_entry(
     from amr_gym.bench.batched import can_batch, run_batched
     from amr_gym.bench.evaluation import run_episodes, trained_on_warning
 
-    message = trained_on_warning(entry.controller, protocol.plant, entry.name)
+    message = trained_on_warning(entry.controller, str(protocol.plant), entry.name)
     if message is not None:
         import warnings
 

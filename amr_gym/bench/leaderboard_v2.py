@@ -259,7 +259,7 @@ def run(
                     bar.update(done + per_entry - bar.n)
                     bar.write(f"leaderboard v2: {error}")
                 continue
-            result.rows.extend(rows)
+            result.rows.extend(rows or [])
     finally:
         if bar is not None:
             bar.close()

@@ -146,7 +146,7 @@ class TierStats:
 
     def half_widths(self) -> list[str]:
         """Achieved 95 % half-widths of the mean paired error difference (power check)."""
-        lines = []
+        lines: list[str] = []
         if self.strongest is None:
             return lines
         for e in self.entries:

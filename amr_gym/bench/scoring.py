@@ -86,7 +86,7 @@ def aggregate(rows: Iterable[Mapping[str, object]]) -> dict[str, float]:
     rows = list(rows)
     out: dict[str, float] = {"episodes": float(len(rows))}
     for key in METRICS:
-        values = np.array([float(r[key]) for r in rows], dtype=np.float64)
+        values = np.array([float(r[key]) for r in rows], dtype=np.float64)  # type: ignore[arg-type]
         finite = values[np.isfinite(values)]
         out[key] = float(np.mean(finite)) if finite.size else math.nan
     return out

@@ -72,12 +72,14 @@ def resampling_comparison(
         f"| resampled unit ({entry}, laps completed) | matrix | mean, % [95 % CI] |",
         "|---|---|---|",
         f"| episodes, protocol v1's `leaderboard.bootstrap_ci` | {len(rows)} x 1 | "
-        f"{_fmt(*v1, 0)} |",
+        f"{_fmt(v1[0], v1[1], v1[2], 0)} |",
     ]
     for label, m in units.items():
         p, ci = interval_estimates({entry: m}, func=_mean, reps=reps, seed=seed)
         pct = 100.0 * np.array([p[entry][0], *ci[entry][:, 0]])
-        lines.append(f"| {label} | {m.shape[0]} x {m.shape[1]} | {_fmt(*pct, 0)} |")
+        lines.append(
+            f"| {label} | {m.shape[0]} x {m.shape[1]} | {_fmt(pct[0], pct[1], pct[2], 0)} |"
+        )
     return "\n".join(lines)
 
 
@@ -140,7 +142,7 @@ def _power_rows(
         x, y = sm.error_px[a], sm.error_px[b]
         vt, vr, vc = variance_components(x, y)
         assumed = run_var_px2 is not None and len(x) == 1
-        vr += run_var_px2 if assumed else 0.0
+        vr += run_var_px2 if assumed and run_var_px2 is not None else 0.0
         now = ci_half_width(vt, vr, vc, len(sm.tasks), max(len(x), len(y)))
         need = ["/".join(str(tasks_needed(vt, vr, vc, w, s) or "-") for s in seeds) for w in widths]
         vr_text = f"{vr:.1f}" + (" (assumed)" if assumed else "")

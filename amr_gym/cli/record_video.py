@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any
 
 NAME = "record-video"
 HELP = (
@@ -50,7 +51,7 @@ def record(
 
     policy = LeadCompensator() if controller == "lead" else PController()
     prefix = name or f"{controller}-{track}"
-    kwargs = {"max_episode_steps": max_steps} if max_steps else {}
+    kwargs: dict[str, Any] = {"max_episode_steps": max_steps} if max_steps else {}
     env = gym.make("AMRTrack-v0", plant=plant, track=track, render_mode="rgb_array", **kwargs)
     env = RecordVideo(env, str(out), episode_trigger=lambda k: k == 0, name_prefix=prefix)
     policy.reset()

@@ -127,7 +127,8 @@ def drive(names: list[str], progress: bool = True) -> dict[str, dict[str, tuple[
             env = gym.make("AMRTrack-v0", track=name)
             obs, _ = env.reset(seed=0)
             controller.reset()
-            done, info, peak = False, {}, 0.0
+            done, peak = False, 0.0
+            info: dict = {}
             while not done:
                 obs, _, terminated, truncated, info = env.step(controller.act(obs))
                 done = terminated or truncated

@@ -199,7 +199,7 @@ def vector_seeds(seed: Any, num_envs: int) -> list[int | None]:
     return [None if s is None else int(s) for s in seed]
 
 
-def lifecycle_error(what: str, phase: str, owner: str) -> gym.error.Error:
+def lifecycle_error(what: str, phase: str, owner: str) -> Exception:
     """The error of calling ``what`` on ``owner`` (an env's class name) outside a running
     episode: ``phase`` is ``"new"`` (before the first reset), ``"closed"`` or ``"ended"``.
     """

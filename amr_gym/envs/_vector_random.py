@@ -10,6 +10,8 @@ episode's end; so the state before each block is kept, and at the episode's end
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from gymnasium.utils import seeding
 
@@ -22,11 +24,12 @@ class SubEnvRandom:
 
     def __init__(self, n: int, sigma: float) -> None:
         self.sigma = float(sigma)
-        self.generators: list[np.random.Generator | None] = [None] * n
+        # None until a sub-env's first reset (typed Any: every use comes after it).
+        self.generators: list[Any] = [None] * n
         self.seeds: list[int | None] = [None] * n
         self.block = np.zeros((n, NOISE_BLOCK))
         self.pos = np.full(n, -1, dtype=np.int64)  # -1: no block drawn
-        self._state: list[dict | None] = [None] * n
+        self._state: list[Any] = [None] * n
 
     def start_episode(self, i: int, seed: int | None) -> np.random.Generator:
         """Sub-env ``i``'s generator, positioned as the scalar env's at ``reset(seed=)``:

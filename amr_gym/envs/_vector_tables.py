@@ -11,6 +11,7 @@ from __future__ import annotations
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -70,13 +71,13 @@ class PackedTracks:
     closed: np.ndarray
     length: np.ndarray
     lap_length: np.ndarray
-    camera: tuple | None
+    camera: Any  # a tuple, None without cameras
 
 
 def pack_tracks(tracks: list[str | Track], make_env) -> PackedTracks:
     """Build ``make_env(track)`` once per unique track and pack their tables."""
     index: dict = {}
-    envs = []
+    envs: list = []
     track_id = np.empty(len(tracks), dtype=np.int64)
     for i, track in enumerate(tracks):
         key = _key(track)

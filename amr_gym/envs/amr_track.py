@@ -313,7 +313,8 @@ class AMRTrackEnv(gym.Env):
         # The plant behind its interface (amr_gym.plants.base.Plant): the env uses nothing
         # else of it.
         self._has_camera = spec.camera
-        self.sim = make_plant(plant, track, self.robot, paper.TS, **options)
+        # Any: the camera plants add image(), set_floor()... to the Plant protocol.
+        self.sim: Any = make_plant(plant, track, self.robot, paper.TS, **options)
         self.lap_counter = LapCounter(track, self.laps)
         #: Arc length of one step at the nominal speed: the unit of the progress term.
         self._nominal_step_length = self.robot.nominal_speed * paper.TS
@@ -329,7 +330,7 @@ class AMRTrackEnv(gym.Env):
     ) -> None:
         """Validate ``disturbances`` (see the class docstring) and keep its parameters."""
         self.disturbances = resolve_disturbances(disturbances)
-        self._floor = None  # the floor drawn at the last reset
+        self._floor: Any = None  # the floor drawn at the last reset
         if self.disturbances is None:
             return
         if not has_camera:
@@ -347,6 +348,7 @@ class AMRTrackEnv(gym.Env):
         """Draw this episode's floor from a generator spawned from ``np_random`` (the
         env's own draws stay the same) and give it to the plant.
         """
+        assert self.disturbances is not None  # called only with disturbances=
         self._floor = self.disturbances.draw(self.np_random.spawn(1)[0], self.track)
         self.sim.set_floor(self._floor)
 
@@ -398,6 +400,7 @@ class AMRTrackEnv(gym.Env):
         if self.disturbances is not None or world.disturbances in (None, "none"):
             return
         params = resolve_disturbances(world.disturbances)
+        assert params is not None  # a preset name, not "none"
         self._floor = params.from_seed(world.disturbance_seed, self.track)
         self.sim.set_floor(self._floor, centroid_blind=True)
 

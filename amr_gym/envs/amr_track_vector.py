@@ -162,11 +162,11 @@ class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
         if num_threads is not None and (
             isinstance(num_threads, bool)
             or not isinstance(num_threads, (int, np.integer))
-            or not 1 <= num_threads <= numba.config.NUMBA_NUM_THREADS
+            or not 1 <= num_threads <= numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]
         ):
             raise ValueError(
                 f"num_threads must be None or an integer in [1, "
-                f"{numba.config.NUMBA_NUM_THREADS}], got {num_threads!r}"
+                f"{numba.config.NUMBA_NUM_THREADS}], got {num_threads!r}"  # type: ignore[attr-defined]
             )
         self.num_threads = None if num_threads is None else int(num_threads)
         if render_mode is not None:
@@ -306,7 +306,7 @@ class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
 
     # ------------------------------------------------------------------ properties
     @property
-    def np_random_seed(self) -> tuple[int | None, ...]:
+    def np_random_seed(self) -> tuple[int | None, ...]:  # type: ignore[override]
         """The seed each sub-env's generator was last seeded with."""
         return tuple(self._random.seeds)
 
@@ -457,7 +457,8 @@ class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
         identified_step=bk.identified_step,
     ) -> None:
         pk = self._packed
-        tables = (pk.vertices, pk.segments, pk.vertex_off, pk.segment_off, pk.closed, pk.length)
+        tables: tuple = (pk.vertices, pk.segments, pk.vertex_off, pk.segment_off, pk.closed)
+        tables += (pk.length,)
         tables += (pk.lap_length,)
         if self._kinematic:
             if self._drawn.any():

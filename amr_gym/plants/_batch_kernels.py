@@ -61,7 +61,7 @@ from amr_gym.world._kernels import (
 )
 
 if "NUMBA_THREADING_LAYER" not in os.environ:
-    numba.config.THREADING_LAYER = "workqueue"
+    numba.config.THREADING_LAYER = "workqueue"  # type: ignore[attr-defined]
 
 #: Columns of the kinematic state.
 KX, KY, KTHETA, KVR, KVL, KS, KLAT, KHE = range(8)

@@ -83,7 +83,8 @@ class DynamicParameters:
     rolling_resistance: float = 0.015
 
     def __post_init__(self) -> None:
-        signed, nonnegative = ("cg_x", "caster_x"), ("coulomb_torque", "viscous_torque")
+        signed: tuple[str, ...] = ("cg_x", "caster_x")
+        nonnegative: tuple[str, ...] = ("coulomb_torque", "viscous_torque")
         nonnegative += ("rolling_resistance", "rotor_inertia")
         for f in fields(self):
             value = getattr(self, f.name)

@@ -240,7 +240,7 @@ class RigidBodyDrive:
         volts = tuple(
             None if v is None else min(max(float(v), -sat), sat) for v in (v_right, v_left)
         )
-        self.voltages = volts
+        self.voltages = (volts[0], volts[1])
         p = self.params
         # The motor force is a V - b u over the period (DynamicParameters.motor_force).
         gains = [
@@ -391,7 +391,9 @@ class DynamicRobot(KinematicRobot):
         params: DynamicParameters | None = None,
     ) -> None:
         super().__init__(track, robot, camera, ts, substeps, centroid_method)
-        self.drive = RigidBodyDrive(self.robot, params, ts, substeps)
+        self.drive: RigidBodyDrive = RigidBodyDrive(  # type: ignore[assignment]
+            self.robot, params, ts, substeps
+        )
         self.params = self.drive.params
         self.reset()
 

@@ -161,7 +161,7 @@ class IdentifiedRobot:
         """
         if self._sample_s != self.s:
             self._sample_s, self._sample = self.s, self.track.reference.sample(self.s)
-        return self._sample
+        return self._sample  # type: ignore[return-value]
 
     def step(self, dv: float) -> None:
         """Apply ``dv`` volts for one control period.

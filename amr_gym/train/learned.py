@@ -70,7 +70,7 @@ class ImageObservation(PolicyObservation):
 
     def __init__(self, env: gym.Env, features: ImageFeatureConfig, **shaping: float) -> None:
         super().__init__(env, None, **shaping)
-        self.features = ImageFeatures(features)
+        self.features = ImageFeatures(features)  # type: ignore[assignment]
         self.observation_space = spaces.Box(0, 255, shape=features.shape, dtype=np.uint8)
 
 

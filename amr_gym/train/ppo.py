@@ -151,7 +151,7 @@ def make_vec_env(config: dict[str, Any], seed: int, run_dir: Path | None, start_
         def factory():
             return make_training_env(tracks, kwargs, features, steps, shaping)
 
-        venv = DummyVecEnv([factory] * int(config["n_envs"]))
+        venv = DummyVecEnv([factory] * int(config["n_envs"]))  # type: ignore[assignment]
     else:
         raise ValueError(f"unknown vec_env {kind!r}: expected 'native' or 'dummy'")
     venv.seed(seed)
@@ -502,7 +502,7 @@ def plot_curve(run_dir: Path) -> Path | None:
     if evals.exists():
         with evals.open(encoding="utf-8") as fh:
             rows = list(csv.DictReader(fh))
-        t = [float(r["timesteps"]) for r in rows]
+        t = np.array([float(r["timesteps"]) for r in rows])
         ax2.plot(t, [float(r["rms_error_px"]) for r in rows], "o-", label="RMS error, px")
         ax2b = ax2.twinx()
         ax2b.plot(

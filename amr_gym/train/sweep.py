@@ -166,7 +166,7 @@ def sweep(
         )
         grid = tuner.fit()
     rows = []
-    for result in grid:
+    for result in grid:  # type: ignore[attr-defined]
         frame = result.metrics_dataframe
         if result.error is not None or frame is None or frame.empty:
             continue

@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 from dataclasses import fields, replace
 from pathlib import Path
+from typing import Any
 
 import control
 import numpy as np
@@ -197,7 +198,7 @@ def _sensitivity_cases() -> list[tuple[str, RobotParameters, dict]]:
     keyword changes.
     """
     r = RobotParameters()
-    robots = [
+    robots: list[tuple[str, dict[str, Any]]] = [
         ("defaults", {}),
         ("dead_zone - 0.05 V", {"dead_zone": r.dead_zone - 0.05}),
         ("dead_zone + 0.05 V", {"dead_zone": r.dead_zone + 0.05}),
@@ -208,14 +209,15 @@ def _sensitivity_cases() -> list[tuple[str, RobotParameters, dict]]:
         ("motor_time_constant x 1.5", {"motor_time_constant": r.motor_time_constant * 1.5}),
         ("latency_frames - 1", {"latency_frames": r.latency_frames - 1}),
     ]
-    envs = [
+    envs: list[tuple[str, dict[str, Any]]] = [
         ('centroid_method="raster"', {"centroid_method": "raster"}),
         ('centroid_method="threshold"', {"centroid_method": "threshold"}),
         ("physics_substeps=5", {"physics_substeps": 5}),
     ]
-    return [(label, replace(r, **changes), {}) for label, changes in robots] + [
-        (label, r, changes) for label, changes in envs
+    out: list[tuple[str, RobotParameters, dict[str, Any]]] = [
+        (label, replace(r, **changes), {}) for label, changes in robots
     ]
+    return out + [(label, r, changes) for label, changes in envs]
 
 
 def _sensitivity_rows() -> list[str]:

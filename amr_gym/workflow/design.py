@@ -239,8 +239,8 @@ def nyquist_encirclements(loop: ct.TransferFunction) -> int:
 
 def matched_lead(
     gain: float = paper.LEAD_GAIN,
-    num: tuple[float, float] = paper.LEAD_S_NUM,
-    den: tuple[float, float] = paper.LEAD_S_DEN,
+    num: tuple[float, ...] = paper.LEAD_S_NUM,
+    den: tuple[float, ...] = paper.LEAD_S_DEN,
     ts: float = paper.TS,
 ) -> ct.TransferFunction:
     """``G_c(z)`` by pole-zero matching (``z = exp(s Ts)`` for the pole and the zero, DC

@@ -17,6 +17,7 @@ import argparse
 import os
 import tempfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -34,11 +35,11 @@ def snapshot(preset: str, seed: int = 0, at_step: int | None = None, max_steps: 
     (every 5th from the 20th) where the camera image differs most from the nominal
     floor's at the same pose.
     """
-    env = AMRTrackEnv(centroid_method="raster", disturbances=preset, render_mode="rgb_array")
+    env: Any = AMRTrackEnv(centroid_method="raster", disturbances=preset, render_mode="rgb_array")
     obs, info = env.reset(seed=seed)
     lead = LeadCompensator()
     nominal = TrackCamera(env.track)
-    best, best_step = -1, at_step
+    best, best_step = -1, -1 if at_step is None else at_step
     poses = []
     for step in range(max_steps):
         obs, _, terminated, _, info = env.step(lead.act(np.array([info["centroid_px"]])))
@@ -48,7 +49,7 @@ def snapshot(preset: str, seed: int = 0, at_step: int | None = None, max_steps: 
         if at_step is None and step >= 20 and step % 5 == 0:
             diff = np.abs(env.sim.image().astype(int) - nominal.image(env.sim.frame_pose))
             if np.count_nonzero(diff > 30) > best:
-                best, best_step = np.count_nonzero(diff > 30), step
+                best, best_step = int(np.count_nonzero(diff > 30)), step
     # Replay to the chosen step (same seed, same rollout) and take the pictures there.
     obs, info = env.reset(seed=seed)
     lead.reset()
@@ -74,7 +75,7 @@ def make_figure(out: Path) -> Path:
     paper_step = None
     shots = {}
     for name in presets[::-1]:  # "none" last: it is shown where "paper" was
-        at = paper_step if name == "none" else None
+        at: int | None = paper_step if name == "none" else None
         shots[name] = snapshot(name, at_step=at)
         if name == "paper":
             paper_step = shots[name][2]

@@ -10,6 +10,8 @@ noise. Nothing is fitted to these laps.
 
 from __future__ import annotations
 
+from typing import Any
+
 import gymnasium as gym
 import numpy as np
 
@@ -31,14 +33,14 @@ PATCH_LENGTH, PATCH_WIDTH = 3.0, 1.5
 def slip_episode(controller, s: float, mu_scale: float) -> dict:
     """One lap of ``competition`` on the dynamic plant with the patch at ``s``."""
     track = make_track("competition")
-    kwargs = {}
+    kwargs: dict[str, Any] = {}
     if mu_scale < 1.0:
         patch = patch_on_track(track, s, PATCH_LENGTH, PATCH_WIDTH, mu_scale)
         kwargs["conditions"] = World(RobotParameters(), friction_patches=(patch,))
     env = gym.make("AMRTrack-v0", plant="dynamic", **kwargs)
     obs, info = env.reset(seed=0)
     controller.reset()
-    drive = env.unwrapped.sim.drive
+    drive = env.unwrapped.sim.drive  # type: ignore[attr-defined]
     errors, slide, done = [], 0.0, False
     while not done:
         obs, _, terminated, truncated, info = env.step(controller.act(obs))

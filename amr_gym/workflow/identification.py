@@ -42,6 +42,7 @@ import math
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import control as ct
 import numpy as np
@@ -166,7 +167,7 @@ def run_experiment(
         measurement_noise_px=measurement_noise_px,
         max_episode_steps=100_000,
     )
-    base = env.unwrapped
+    base: Any = env.unwrapped  # the AMRTrackEnv under the wrappers
     horizon = max_steps or int(base.track.lap_length / (base.robot.nominal_speed * paper.TS))
     if excitation is None:
         excitation = prbs(

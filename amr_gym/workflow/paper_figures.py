@@ -13,6 +13,7 @@ import json
 import math
 import sys
 from pathlib import Path
+from typing import Any
 
 import control as ct
 import matplotlib
@@ -53,7 +54,8 @@ def identification_numbers(plant: str, seed: int = 0) -> dict:
     """Run the pipeline on ``plant`` (straight and soft-curve tracks); returns numbers and
     the soft-curve :class:`~amr_gym.workflow.identification.Identification` (for Figs. 3, 4).
     """
-    out, results = {}, {}
+    out: dict[str, dict[str, Any]] = {}
+    results: dict = {}
     reference = design.paper_plant()
     structure = model_structure(plant)
     for label, track in (("straight", "straight"), ("curves", None)):
@@ -341,7 +343,7 @@ def fig11_fig12(out: Path, plant: str) -> tuple[list[Path], dict]:
         title=f"Fig. 11: one lap of 'competition' with the lead (reference 160, {plant})",
     )
     paths = [_save(fig, out, "fig11_lap_lead.png")]
-    numbers = {
+    numbers: dict[str, Any] = {
         "lap_completed": bool(episode.row["completed"]),
         "lap_rms_error_px": float(episode.row["rms_error_px"]),
     }

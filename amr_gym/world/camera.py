@@ -341,7 +341,7 @@ class TrackCamera:
         if x1 <= max(x0, 0) or y1 <= max(y0, 0):
             return 0.0, math.nan, math.nan
         k = RASTER_SUPERSAMPLE
-        gray = np.full(((y1 - y0) * k, (x1 - x0) * k), FLOOR_GRAY, np.uint8)
+        gray: np.ndarray = np.full(((y1 - y0) * k, (x1 - x0) * k), FLOOR_GRAY, np.uint8)
         fill_polygon(
             gray, (uv - (x0, y0)) * k, PAINT_GRAY, erase_outline=True, background=FLOOR_GRAY
         )

@@ -178,12 +178,14 @@ class DisturbanceParameters:
             flaws.append(Patch(kind, shape, centre, size, angle, 1.0, offset))
         n_gaps = int(rng.poisson(self.gaps_per_m * length))
         starts = rng.uniform(0.0, length, n_gaps)
-        lengths = np.array([_uniform(rng, self.gap_length_m) for _ in range(n_gaps)])
+        gap_lengths = np.array([_uniform(rng, self.gap_length_m) for _ in range(n_gaps)])
         order = np.argsort(starts, kind="stable")
-        gaps = np.column_stack([starts[order], starts[order] + lengths[order]]).reshape(-1, 2)
+        ends = starts[order] + gap_lengths[order]
+        gaps = np.column_stack([starts[order], ends]).reshape(-1, 2)
         level = _uniform(rng, self.illumination)
         slope, direction = _uniform(rng, self.illumination_gradient), rng.uniform(0, 2 * math.pi)
-        origin = tuple(float(v) for v in line.xy.mean(axis=0))
+        cx, cy = (float(v) for v in line.xy.mean(axis=0))
+        origin = (cx, cy)
         return FloorDisturbances(
             seed=int(seed),
             shadows=tuple(shadows),

@@ -244,6 +244,7 @@ def pro(rng: np.random.Generator) -> Road | None:
     # The crossing is on the first or the last piece, a straight: there arc lengths on the
     # centre and the followed line differ by a constant (0, or the difference of lengths).
     at = road.zebra_s
+    assert at is not None  # a pro road has its zebra
     if at > road.pieces[0][0]:
         at += track.reference.length - track.centre.length
     start_s = track.reference.wrap_s(at - 1.0)

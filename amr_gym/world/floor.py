@@ -116,7 +116,7 @@ class FloorView:
         inverse[2, 0] = 0.0
         self._camera_inverse = inverse.tolist()
         self._uniform_light = floor.gradient == (0.0, 0.0)
-        self._noise = None
+        self._noise: np.ndarray | None = None
         if floor.noise_std > 0.0:
             rng = np.random.default_rng(floor.noise_seed)
             h, w = camera.params.height_px + _NOISE_PAD, camera.params.width_px + _NOISE_PAD
@@ -223,6 +223,7 @@ class FloorView:
         ``field[v + oy, u + ox]``.
         """
         oy, ox = self._offsets[(frame // NOISE_FIELDS) % NOISE_OFFSETS]
+        assert self._noise is not None  # a floor with noise has its fields
         return self._noise[frame % NOISE_FIELDS], int(oy), int(ox)
 
     def _noise_crop(self, frame: int, x0: int, y0: int, h: int, w: int) -> np.ndarray:

@@ -92,7 +92,7 @@ class TopDownRenderer:
                 pts = self.to_pixels(patch.polygon)
                 cv2.polylines(image, [pts], True, _SHADOW_OUTLINE, 1, cv2.LINE_AA)
             self._floor_background = (floor, image)
-        return self._floor_background[1].copy()
+        return self._floor_background[1].copy()  # type: ignore[index]
 
     def _mask(self, polygon: np.ndarray) -> np.ndarray:
         mask = np.zeros(self.background.shape[:2], np.uint8)

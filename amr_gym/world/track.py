@@ -131,6 +131,7 @@ class Track:
         return out
 
     def _zebra(self, stripes: int = 6, depth: float = 0.5) -> list[np.ndarray]:
+        assert self.zebra_s is not None
         x, y, h, _ = self.centre.sample(self.zebra_s)
         t = np.array([math.cos(h), math.sin(h)])
         n = np.array([-math.sin(h), math.cos(h)])
