@@ -43,6 +43,7 @@ N = 3
 SETTINGS = dict(
     deadline=None,
     derandomize=True,
+    database=None,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
 )
 pytestmark = pytest.mark.slow
