@@ -38,7 +38,8 @@ case "${1:-}" in
         venv="$(mktemp -d)/venv"
         lock=()
         setup
-        python -m amr_gym.utils.environment --write constraints.txt
+        python -m amr_gym.utils.environment > constraints.txt.tmp
+        mv constraints.txt.tmp constraints.txt
         rm -rf "$(dirname "$venv")"
         ;;
     *)

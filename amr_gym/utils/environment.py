@@ -9,9 +9,10 @@ gymnasium releases have changed v0's digests before, with no change of our code.
   ``./run.sh`` installs (the base install, every extra, the CPU build of torch); ``run.sh``
   (and so CI) installs with ``pip install -c constraints.txt``;
 - ``./run.sh lock`` regenerates it: a fresh virtual environment, the unpinned install,
-  then ``python -m amr_gym.utils.environment --write constraints.txt`` in it.
+  then ``python -m amr_gym.utils.environment`` in it (the lock on stdout; run.sh writes it
+  to a temporary file and renames it over ``constraints.txt``).
 
-This module imports nothing of amr_gym but :mod:`amr_gym.utils.atomic` (to write).
+This module imports nothing of amr_gym (:mod:`amr_gym.utils.atomic` imports it).
 """
 
 from __future__ import annotations
@@ -100,23 +101,17 @@ def lock_text() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m amr_gym.utils.environment``: print, write or check the lock file."""
+    """``python -m amr_gym.utils.environment``: print this environment's lock file, or
+    (``--check PATH``) exit 1 naming each package that is not at its pinned version.
+    """
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--write", type=Path, help="write this environment's lock file here")
     parser.add_argument("--check", type=Path, help="exit 1 if the environment is not this lock")
     args = parser.parse_args(argv)
     if args.check is not None:
         diff = lock_differences(args.check)
         print("\n".join(diff) if diff else f"the environment is {args.check}'s")
         return 1 if diff else 0
-    text = lock_text()
-    if args.write is None:
-        sys.stdout.write(text)
-        return 0
-    from amr_gym.utils.atomic import write_text
-
-    write_text(args.write, text)
-    print(f"wrote {args.write} ({text.count(chr(10)) - 3} pins)")
+    sys.stdout.write(lock_text())
     return 0
 
 
