@@ -38,6 +38,7 @@ case "${1:-}" in
         venv="$(mktemp -d)/venv"
         lock=()
         setup
+        python -m pip install -q --disable-pip-version-check -e ".[docs]"  # CI's extra too
         python -m amr_gym.utils.environment > constraints.txt.tmp
         mv constraints.txt.tmp constraints.txt
         rm -rf "$(dirname "$venv")"
