@@ -52,6 +52,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -189,7 +190,7 @@ class LQGDelayController:
 
     def reset(self) -> None:
         """Forget the estimate; the first observation initialises it."""
-        self._x = None
+        self._x: Any = None
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         """dV for the observed centroid."""
@@ -214,7 +215,7 @@ class BatchLQGDelay:
 
     def reset(self, n: int) -> None:
         """Forget the estimates of ``n`` episodes."""
-        self._x = None
+        self._x: Any = None
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         """dV for each observed centroid, shape (n, 1)."""

@@ -50,6 +50,6 @@ def task_generator(rng: np.random.Generator, track: Track) -> np.random.Generato
     ``rng`` (what v0's ``rng.spawn(1)[0]`` is; ``rng``'s own stream is not advanced)
     mixed with :func:`track_digest`.
     """
-    child = rng.bit_generator.seed_seq.spawn(1)[0]
+    child = rng.bit_generator.seed_seq.spawn(1)[0]  # type: ignore[attr-defined]
     entropy = [int(w) for w in child.generate_state(_WORDS, np.uint32)]
     return np.random.default_rng(np.random.SeedSequence(entropy + list(track_digest(track))))

@@ -129,6 +129,7 @@ class AMRTrackV1Env(AMRTrackEnv):
     # ---------------------------------------------------------------- a world per task
     def _draw_floor(self) -> None:
         """This episode's floor, from the task's generator (the seed and the track)."""
+        assert self.disturbances is not None  # called only with disturbances=
         self._floor = self.disturbances.draw(task_generator(self.np_random, self.track), self.track)
         self.sim.set_floor(self._floor)
 

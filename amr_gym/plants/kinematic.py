@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -221,7 +221,7 @@ class KinematicRobot:
         effects; None is the robot this plant was made with.
         """
         self._world = world
-        self._truth = None
+        self._truth: Any = None  # the last fast-centroid measurement
         camera = self.camera
         if world is not None:
             self._enter_world(world)
