@@ -88,7 +88,7 @@ def pack_tracks(tracks: list[str | Track], make_env) -> PackedTracks:
     cameras = None
     if hasattr(envs[0].sim, "camera"):
         cameras = _pack_cameras([env.sim.camera for env in envs])
-    tracks = Tracks(
+    table = Tracks(
         vertices=np.ascontiguousarray(np.concatenate([r._vertex_table for r in refs])),
         segments=np.ascontiguousarray(np.concatenate([r._segment_table for r in refs])),
         vertex_off=vertex_off,
@@ -97,7 +97,7 @@ def pack_tracks(tracks: list[str | Track], make_env) -> PackedTracks:
         length=np.array([r.length for r in refs], dtype=np.float64),
         lap_length=np.array([env.track.lap_length for env in envs], dtype=np.float64),
     )
-    return PackedTracks(envs=envs, track_id=track_id, tracks=tracks, cameras=cameras)
+    return PackedTracks(envs=envs, track_id=track_id, tracks=table, cameras=cameras)
 
 
 def _pack_cameras(cameras) -> Cameras:

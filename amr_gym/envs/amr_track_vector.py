@@ -249,6 +249,7 @@ class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
             DV_MAX,
             FAILURE_REWARD,
         )
+        self._kernel_constants: bk.KinematicConstants | bk.IdentifiedConstants
         if self._kinematic:
             self._kernel_constants = bk.KinematicConstants(
                 paper.V_NOMINAL, paper.V_MAX, sim.drive.dt, sim.drive.substeps,
@@ -263,6 +264,8 @@ class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
     def _allocate(self) -> None:
         n = self.num_envs
         self._track_id = self._packed.track_id.copy()
+        #: The robot table: a record of arrays (kinematic) or one (N, 4) array (identified).
+        self._robots: Any
         if self._kinematic:
             width = vc.UNIFORM_BLOCK if self._drawn.any() else 1
             self._robots = bk.KinematicRobots(
@@ -319,6 +322,7 @@ class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
         """The batch kernel's records after ``active, dv, track_id`` (again when one
         changes: :meth:`_frame_depth`).
         """
+        records: tuple[Any, ...]
         if self._kinematic:
             records = (self._packed.cameras, self._robots, self._kinematic_state)
         else:
