@@ -127,11 +127,15 @@ class BatchPPO:
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         """dV for each observed centroid (deterministic)."""
-        action, _ = self.model.predict(self.features(obs), deterministic=True)
+        action = self._predict(self.features(obs))
         a = np.clip(np.asarray(action, dtype=np.float64).reshape(-1), -1.0, 1.0)
         self._actions = np.roll(self._actions, 1, axis=1)
         self._actions[:, 0] = a
         return (a * self.config.action_limit_v).astype(np.float32)[:, None]
+
+    def _predict(self, features: np.ndarray) -> np.ndarray:
+        action, _ = self.model.predict(features, deterministic=True)
+        return action
 
 
 #: Scalar controller classes and their batch twins.
@@ -148,7 +152,9 @@ def as_batch(controller):
     the controller itself if it declares ``batched = True`` (it then has ``reset(n)`` and
     a batched ``act``), or None.
     """
-    twin = BATCH_TWINS.get(type(controller))
+    from amr_gym.baselines.batched_entries import ENTRY_TWINS  # (it imports this module)
+
+    twin = BATCH_TWINS.get(type(controller)) or ENTRY_TWINS.get(type(controller))
     if twin is not None:
         return twin(controller)
     if getattr(controller, "batched", False):

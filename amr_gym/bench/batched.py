@@ -16,6 +16,7 @@ the scalar env does.
 
 from __future__ import annotations
 
+import pickle
 from collections.abc import Sequence
 from typing import Any
 
@@ -24,6 +25,7 @@ import numpy as np
 
 from amr_gym import paper
 from amr_gym.baselines.batched import as_batch
+from amr_gym.baselines.batched_entries import BatchFeedforward
 from amr_gym.bench import evaluation, scoring
 from amr_gym.bench.evaluation import Episode, PolicyError
 
@@ -35,22 +37,35 @@ _BATCHED_KWARGS += ("conditions",)
 
 def can_batch(controller, env_kwargs: dict[str, Any] | None = None) -> bool:
     """Whether :func:`evaluate_batched` runs ``controller`` under ``env_kwargs`` batched."""
+    return scalar_reason(controller, env_kwargs) is None
+
+
+def scalar_reason(controller, env_kwargs: dict[str, Any] | None = None) -> str | None:
+    """Why ``controller`` under ``env_kwargs`` runs in the scalar loop (a short phrase for
+    the log, e.g. ``"image observations are not batched"``), or None if the vector env
+    serves it. The one place that says what the vector env batches.
+    """
     from amr_gym.envs.amr_track_vector import BATCHED_PLANTS
 
     kwargs = dict(env_kwargs or {})
     if kwargs.get("plant") not in (None, *BATCHED_PLANTS):
-        return False
+        return f"plant {kwargs['plant']!r} is not batched"
     if kwargs.get("obs_mode", "centroid") != "centroid":
-        return False
-    if kwargs.get("centroid_method") not in (None, "fast") or kwargs.get("render_mode"):
-        return False
+        return "image observations are not batched"
+    if kwargs.get("centroid_method") not in (None, "fast"):
+        return f"the {kwargs['centroid_method']} centroid is not batched"
+    if kwargs.get("render_mode"):
+        return "rendering is not batched"
     kwargs.pop("obs_mode", None), kwargs.pop("centroid_method", None)
     kwargs.pop("render_mode", None)
-    if not set(kwargs) <= set(_BATCHED_KWARGS):
-        return False
+    unknown = sorted(set(kwargs) - set(_BATCHED_KWARGS))
+    if unknown:
+        return f"env keyword {', '.join(unknown)} is not batched"
     if "conditions" in kwargs and not _batched_conditions(kwargs["conditions"]):
-        return False
-    return as_batch(controller) is not None
+        return "conditions the vector env does not apply"
+    if as_batch(controller) is None:
+        return f"no batch twin for {type(controller).__name__}"
+    return None
 
 
 def _batched_conditions(conditions) -> bool:
@@ -91,6 +106,8 @@ def run_batched(
     env = _vector_env([t for t, _ in episodes], kwargs, limit)
     venv = env.unwrapped
     try:
+        if type(batch) is BatchFeedforward:  # as run_episode gives FeedforwardController
+            batch.set_tracks([venv.track_of(i) for i in range(n)])
         batch.reset(n)
     except Exception as exc:
         raise PolicyError(f"policy {name!r}: reset() raised {type(exc).__name__}: {exc}") from exc
@@ -164,10 +181,11 @@ def _vector_env(tracks: list, kwargs: dict[str, Any], limit: int):
     """The native vector env of ``tracks`` (the last one if it has the same key)."""
     key = None
     if all(isinstance(t, str) for t in tracks):
-        key = (tuple(tracks), tuple(sorted(kwargs.items())), limit)
+        # Pickled, so that settings holding dicts (a shifted robot) have a key too: equal
+        # bytes are equal settings (a dict in another order: a new env, never a wrong one).
         try:
-            hash(key)
-        except TypeError:  # a dict among the settings: no reuse
+            key = pickle.dumps((tuple(tracks), sorted(kwargs.items()), limit))
+        except Exception:  # something that does not pickle: no reuse
             key = None
     if key is not None and _LAST_ENV and _LAST_ENV[0][0] == key:
         return _LAST_ENV[0][1]

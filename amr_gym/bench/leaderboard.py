@@ -23,6 +23,7 @@ per episode) and ``leaderboard.png``.
 from __future__ import annotations
 
 import functools
+import logging
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -33,6 +34,8 @@ import numpy as np
 
 from amr_gym.bench import scoring
 from amr_gym.bench.protocol import ENV_ID, Protocol, default_protocol
+
+_log = logging.getLogger(__name__)
 
 #: Built-in entries, in the order they are listed.
 DEFAULT_ENTRIES: tuple[str, ...] = ("P", "lead", "PID", "PPO")
@@ -126,19 +129,24 @@ def run_entry(
     *,
     tick: Callable[[], None] | None = None,
     batched: bool = True,
+    label: str | None = None,
 ) -> list[dict[str, Any]]:
     """Every episode of the protocol for one loaded entry, in this process; raises
     ``PolicyError``.
 
     With ``batched`` (the default), an entry that can act on a batch
-    (:func:`amr_gym.bench.batched.can_batch`: P, lead, PID, PPO) runs all its episodes
-    together in the native vector env (:func:`amr_gym.bench.batched.run_batched`): the
-    same rows as the scalar loop, bit for bit for the classical entries; PPO's network
-    sums a batch in another order than one observation, so its scores agree to about
-    1e-6 relative (same steps, ends and laps). ``batched=False`` is the scalar loop.
+    (:func:`amr_gym.bench.batched.can_batch`: P, lead, PID, LQG, feedforward, PPO, PPO-DR,
+    RPPO, on the settings the vector env batches) runs all its episodes together in the
+    native vector env (:func:`amr_gym.bench.batched.run_batched`): the same rows as the
+    scalar loop, bit for bit for the classical entries; a network sums a batch in
+    another order than one observation, so PPO's and RPPO's scores agree to about 1e-6
+    relative (same steps, ends and laps). ``batched=False`` is the scalar loop. The
+    logger ``amr_gym.bench.leaderboard`` says which path ran and why, one line (INFO)
+    per call: ``"PPO-CNN on tier c: scalar loop (image observations are not batched)"``,
+    the block named by ``label`` (default: the protocol's name).
     """
     from amr_gym.baselines.ppo import torch_threads
-    from amr_gym.bench.batched import can_batch, run_batched
+    from amr_gym.bench.batched import run_batched, scalar_reason
     from amr_gym.bench.evaluation import run_episodes, trained_on_warning
 
     message = trained_on_warning(entry.controller, protocol.plant, entry.name)
@@ -147,8 +155,15 @@ def run_entry(
 
         warnings.warn(message, stacklevel=2)
     fields = {"source": entry.source, **protocol.row_fields()}
+    reason = scalar_reason(entry.controller, protocol.env_kwargs) if batched else "batched=False"
+    where = label or f"protocol {protocol.name}"
+    n = len(protocol.episodes)
+    if reason is None:
+        _log.info("%s on %s: vector env (%d episodes batched)", entry.name, where, n)
+    else:
+        _log.info("%s on %s: scalar loop (%s)", entry.name, where, reason)
     with torch_threads(1):
-        if batched and can_batch(entry.controller, protocol.env_kwargs):
+        if reason is None:
             episodes = run_batched(
                 entry.controller,
                 protocol.episodes,
@@ -298,6 +313,11 @@ def run(
 
             error = None
             if isolate and split_spec(spec)[1] not in builtins:
+                _log.info(
+                    "%s on protocol %s: scalar loop (a user entry, in a process of its own)",
+                    name,
+                    protocol.name,
+                )
                 outcome = isolation.run_protocol(
                     spec, protocol, timeout_s=timeout_s, unsafe_load=unsafe_load, tick=tick
                 )

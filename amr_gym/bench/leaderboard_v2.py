@@ -2,7 +2,9 @@
 
 Each entry runs each tier's blocks through :func:`amr_gym.bench.leaderboard.run_entry`
 (batched in the native vector env where :func:`amr_gym.bench.batched.can_batch` allows,
-the scalar loop otherwise); a user's entry (a file or a zip) runs in a process of its own,
+the scalar loop otherwise, one log line per entry and block saying which and why); block
+by block, every entry on a block before the next (they share its vector env), with one
+progress bar per tier; a user's entry (a file or a zip) runs in a process of its own,
 as in v1 (:mod:`amr_gym.bench.isolation`). An entry whose controller (or entry object) has
 ``obs_mode == "image"`` gets ``obs_mode="image"`` in its env keyword arguments (built-in
 and in-process entries; an isolated entry is not loaded in this process, so it gets the
@@ -17,9 +19,11 @@ written all or nothing (:func:`amr_gym.utils.atomic.result_set`).
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import math
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -34,6 +38,8 @@ from amr_gym.bench.protocol_v2 import (  # noqa: F401  (ENTRY_FAMILIES: re-expor
     family_of,
     tier_blocks,
 )
+
+_log = logging.getLogger(__name__)
 
 #: The entries of ``amr-gym leaderboard --protocol v2`` (extend with the learned ones).
 V2_ENTRIES: tuple[str, ...] = (
@@ -97,18 +103,29 @@ def _block_rows(rows, block: Block, name: str, obs_mode: str) -> list[dict[str, 
     return [{**r, **extra, "policy": name} for r in rows]
 
 
-def _run_builtin(spec, blocks, unsafe_load, tick, name):
+def block_label(block: Block) -> str:
+    """How the log names a block: ``tier d, shift latency 2``, ``tier e, member 3``."""
+    parts = [f"tier {block.tier}"]
+    if block.labels.get("shift"):
+        parts.append(f"shift {block.labels['shift']} {block.labels.get('shift_size', '')}".strip())
+    if block.labels.get("member", "") != "":
+        parts.append(f"member {block.labels['member']}")
+    return ", ".join(parts)
+
+
+def _run_builtin(spec, blocks, unsafe_load, tick, name, entry=None):
     from amr_gym.baselines.loader import load_entry
     from amr_gym.bench.leaderboard import run_entry
 
-    entry = load_entry(spec, unsafe_load=unsafe_load)
+    entry = entry if entry is not None else load_entry(spec, unsafe_load=unsafe_load)
     mode = obs_mode_of(entry)
     rows = []
     for block in blocks:
         protocol = block.protocol()
         if mode == "image":
             protocol = replace(protocol, conditions={**protocol.conditions, "obs_mode": "image"})
-        rows += _block_rows(run_entry(entry, protocol, tick=tick), block, name, mode)
+        label = block_label(block)
+        rows += _block_rows(run_entry(entry, protocol, tick=tick, label=label), block, name, mode)
     return rows
 
 
@@ -146,11 +163,13 @@ def _on_ray(specs, blocks, unsafe_load, address, bar) -> dict[str, tuple]:
     return out
 
 
-def _run_isolated(spec, blocks, timeout_s, unsafe_load, tick, name, result):
+def _run_isolated(spec, blocks, timeout_s, unsafe_load, tick, name, result, warned=None):
     from amr_gym.bench import isolation
 
-    rows, warned = [], set()
+    rows, warned = [], set() if warned is None else warned
     for block in blocks:
+        where = block_label(block)
+        _log.info("%s on %s: scalar loop (a user entry, in a process of its own)", name, where)
         outcome = isolation.run_protocol(
             spec,
             block.protocol(),
@@ -207,7 +226,7 @@ def run(
     """
     import time
 
-    from amr_gym.baselines.loader import EntryError, builtin_entries, split_spec
+    from amr_gym.baselines.loader import EntryError, builtin_entries, load_entry, split_spec
     from amr_gym.bench.evaluation import PolicyError
     from amr_gym.bench.leaderboard import check_names
 
@@ -215,57 +234,91 @@ def run(
     names = check_names(specs)
     blocks = [b for t in tiers for b in tier_blocks(t, scale=scale)]
     result = ResultV2(tiers, scale)
-    bar = None
-    per_entry = sum(len(b.episodes) for b in blocks)
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=len(specs) * per_entry, unit="episode", desc="leaderboard v2")
-
-    def tick() -> None:
-        if bar is not None:
-            bar.update(1)
-
     builtins = builtin_entries()
     remote: dict[str, tuple] = {}
-    try:
-        if ray_address is not None:
-            on_ray = [
-                (s, n)
-                for s, n in zip(specs, names, strict=True)
-                if not isolate or split_spec(s)[1] in builtins
-            ]
+    if ray_address is not None:
+        on_ray = [
+            (s, n)
+            for s, n in zip(specs, names, strict=True)
+            if not isolate or split_spec(s)[1] in builtins
+        ]
+        with _bar(progress, sum(len(b.episodes) for b in blocks) * len(on_ray), "Ray") as bar:
             remote = _on_ray(on_ray, blocks, unsafe_load, ray_address, bar)
-        for spec, name in zip(specs, names, strict=True):
-            if bar is not None:
-                bar.set_postfix_str(name, refresh=True)
-            start, done = time.perf_counter(), bar.n if bar is not None else 0
-            rows, error = None, None
-            if name in remote:
-                rows, error = remote[name]
-            elif isolate and split_spec(spec)[1] not in builtins:
-                rows, error = _run_isolated(
-                    spec, blocks, timeout_s, unsafe_load, tick, name, result
-                )
-            else:
-                try:
-                    rows = _run_builtin(spec, blocks, unsafe_load, tick, name)
-                except (EntryError, PolicyError) as exc:
-                    error = str(exc)
-            result.seconds[name] = time.perf_counter() - start
-            if error is not None:
-                result.failures.append(Failure(spec, error))
+    here = [(s, n) for s, n in zip(specs, names, strict=True) if n not in remote]
+    rows_of: dict[str, list[dict[str, Any]]] = {n: [] for _, n in here}
+    errors: dict[str, str] = {}
+    entries: dict[str, Any] = {}
+    warned: dict[str, set[str]] = {n: set() for _, n in here}
+    seconds = dict.fromkeys(names, 0.0)
+    # Block by block, every entry on a block before the next: the entries share the block's
+    # vector env (amr_gym.bench.batched reuses it), and each tier has a bar with an ETA.
+    for tier in tiers:
+        mine = [b for b in blocks if b.tier == tier]
+        total = len(here) * sum(len(b.episodes) for b in mine)
+        with _bar(progress, total, f"tier {tier}") as bar:
+
+            def tick(bar=bar) -> None:
                 if bar is not None:
-                    bar.update(done + per_entry - bar.n)
-                    bar.write(f"leaderboard v2: {error}")
-                continue
-            result.rows.extend(rows)
-    finally:
-        if bar is not None:
-            bar.close()
+                    bar.update(1)
+
+            for block in mine:
+                for spec, name in here:
+                    done = bar.n if bar is not None else 0
+                    if name in errors:
+                        if bar is not None:
+                            bar.update(len(block.episodes))
+                        continue
+                    if bar is not None:
+                        bar.set_postfix_str(name, refresh=False)
+                    start = time.perf_counter()
+                    rows, error = None, None
+                    if isolate and split_spec(spec)[1] not in builtins:
+                        rows, error = _run_isolated(
+                            spec, [block], timeout_s, unsafe_load, tick, name, result,
+                            warned[name],
+                        )  # fmt: skip
+                    else:
+                        try:
+                            if name not in entries:
+                                entries[name] = load_entry(spec, unsafe_load=unsafe_load)
+                            rows = _run_builtin(
+                                spec, [block], unsafe_load, tick, name, entries[name]
+                            )
+                        except (EntryError, PolicyError) as exc:
+                            error = str(exc)
+                    seconds[name] += time.perf_counter() - start
+                    if error is not None:
+                        errors[name] = error
+                        if bar is not None:
+                            bar.update(done + len(block.episodes) - bar.n)
+                            bar.write(f"leaderboard v2: {error}")
+                        continue
+                    rows_of[name] += rows
+    for spec, name in zip(specs, names, strict=True):
+        rows, error = remote[name] if name in remote else (rows_of[name], errors.get(name))
+        result.seconds[name] = seconds[name]
+        if error is not None:
+            result.failures.append(Failure(spec, error))
+            continue
+        result.rows.extend(rows)
     if out_dir is not None:
         result.files = write(result, Path(out_dir), reps=reps)
     return result
+
+
+@contextlib.contextmanager
+def _bar(progress: bool, total: int, desc: str) -> Iterator[Any]:
+    """A tqdm bar of ``total`` episodes (with its ETA), or None without ``progress``."""
+    if not progress or total == 0:
+        yield None
+        return
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=total, unit="episode", desc=desc)
+    try:
+        yield bar
+    finally:
+        bar.close()
 
 
 def write(result: ResultV2, out_dir: Path, *, reps: int = 2000) -> list[Path]:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import logging
 import re
 import sys
 
@@ -55,9 +56,33 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _TqdmHandler(logging.Handler):
+    """Log records on stderr through ``tqdm.write``, so they do not break a bar."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        from tqdm.auto import tqdm
+
+        try:
+            tqdm.write(self.format(record), file=sys.stderr)
+        except Exception:
+            self.handleError(record)
+
+
+def show_log() -> None:
+    """Print amr-gym's INFO log (e.g. which loop ran each leaderboard entry) on stderr,
+    once per process however often :func:`main` runs.
+    """
+    log = logging.getLogger("amr_gym")
+    if not any(isinstance(h, _TqdmHandler) for h in log.handlers):
+        log.addHandler(_TqdmHandler())
+    if log.level == logging.NOTSET:
+        log.setLevel(logging.INFO)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``amr-gym`` script."""
     args = build_parser().parse_args(argv)
+    show_log()
     try:
         return int(args._run(args) or 0)
     except UsageError as exc:

@@ -27,6 +27,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="regenerate amr_gym/plants/data/ensemble.json first",
     )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -35,12 +36,12 @@ def run(args: argparse.Namespace) -> int:
         from amr_gym.plants.ensemble import load_ensemble
         from amr_gym.workflow import ensemble
 
-        data = ensemble.generate()
+        data = ensemble.generate(progress=not args.no_progress)
         print(f"wrote {ensemble.write(data)}: {len(data['members'])} members")
         load_ensemble.cache_clear()
     from amr_gym.workflow.conditions_report import write_report
 
-    print(f"wrote {write_report(args.out)}")
+    print(f"wrote {write_report(args.out, progress=not args.no_progress)}")
     return 0
 
 

@@ -62,6 +62,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="seconds a file or zip policy may run before it is killed (default: 1800)",
     )
     parser.add_argument("--unsafe-load", action="store_true", help=_checks.UNSAFE_LOAD_HELP)
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -109,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
                     seeds=range(args.episodes),
                     name=name,
                     env_kwargs=env_kwargs,
-                    progress=True,
+                    progress=not args.no_progress,
                 )
         except (EntryError, PolicyError) as exc:
             raise SystemExit(f"error: {exc}") from exc
@@ -133,7 +134,10 @@ def _isolated(spec, tracks, args, env_kwargs, isolation) -> list:
     from tqdm.auto import tqdm
 
     episodes = [(t, s) for t in tracks for s in range(args.episodes)]
-    with tqdm(total=len(episodes), desc=f"evaluate {spec}", unit="episode") as bar:
+    bar = tqdm(
+        total=len(episodes), desc=f"evaluate {spec}", unit="episode", disable=args.no_progress
+    )
+    with bar:
         outcome = isolation.run_isolated(
             spec,
             episodes,

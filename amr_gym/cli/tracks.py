@@ -51,6 +51,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=10,
         help="seeds per family on which P and the lead drive a lap (default: 10; 0 skips)",
     )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
 def _positive(text: str) -> int:
@@ -301,10 +302,10 @@ def run(args: argparse.Namespace) -> int:
     """Write the report and print its path."""
     from amr_gym.world.tracks import FAMILIES
 
-    sampled = sample_families(args.seeds)
+    sampled = sample_families(args.seeds, progress=not args.no_progress)
     ref_ms = reference_ms(min(args.seeds, 50))
     names = [f"{f}-{s}" for f in FAMILIES for s in range(args.controller_seeds)]
-    laps = drive(names) if names else {}
+    laps = drive(names, progress=not args.no_progress) if names else {}
     plot_samples(args.out / "samples.png", args.samples)
     plot_curvature(args.out / "curvature.png", sampled)
     text = report(sampled, ref_ms, laps)

@@ -1,0 +1,156 @@
+"""Protocol v2 tier by tier: every entry's wall time in the scalar loop and batched (the
+native vector env), in one run; writes its section of ``results/benchmarks.md``.
+
+Run: ``python benchmarks/bench_tiers.py [--scale 0.05] [--max-steps N] [--entries P,LQG]``.
+
+Per tier and entry, :func:`amr_gym.bench.leaderboard.run_entry` runs the tier's blocks
+with ``batched=False`` and then ``batched=True`` (the leaderboard's path); both are timed
+and their rows compared (equal for the classical entries; for the networks the same
+steps, ends and laps, scores within 1e-5 relative). Where the vector env cannot serve an
+entry (``amr_gym.bench.batched.scalar_reason``: image observations, the raster
+centroid), both paths are the scalar loop: the table gives the reason and times it once.
+Each entry's batched run builds its vector envs afresh (the leaderboard shares one per
+block among the entries, so it is a little faster than this). Before timing, a short
+episode of each entry on each path compiles numba's kernels and loads the models.
+``--scale`` shrinks the tiers' track counts (at least one track per family) and
+``--max-steps`` caps the episodes, for a run of a few minutes on a shared machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _sections import markers, write_section  # noqa: E402
+
+from amr_gym.baselines.loader import load_entry  # noqa: E402
+from amr_gym.baselines.ppo import torch_threads  # noqa: E402
+from amr_gym.bench import batched as bench_batched  # noqa: E402
+from amr_gym.bench import protocol_v2 as pv  # noqa: E402
+from amr_gym.bench.leaderboard import run_entry  # noqa: E402
+from amr_gym.bench.leaderboard_v2 import V2_ENTRIES, obs_mode_of  # noqa: E402
+
+NAME = "bench_tiers"
+
+
+def protocols(tier: str, scale: float, max_steps: int | None, image: bool) -> list:
+    """The v1 protocols of ``tier``'s blocks (image observations for an image entry)."""
+    out = []
+    for block in pv.tier_blocks(tier, scale=scale):
+        conditions = dict(block.env_kwargs)
+        if max_steps is not None:
+            conditions["max_episode_steps"] = max_steps
+        if image:
+            conditions["obs_mode"] = "image"
+        out.append(replace(block.protocol(), conditions=conditions))
+    return out
+
+
+def timed(entry, blocks: list, batched: bool) -> tuple[float, list[dict]]:
+    """Wall-clock seconds of ``entry`` on every block, and its rows."""
+    bench_batched._LAST_ENV.clear()
+    start = time.perf_counter()
+    rows = [r for p in blocks for r in run_entry(entry, p, batched=batched)]
+    return time.perf_counter() - start, rows
+
+
+def agreement(scalar: list[dict], batched: list[dict]) -> str:
+    """``"identical"``, or the largest relative score difference among rows with the same
+    steps, ends and laps, or what differs.
+    """
+    if scalar == batched:
+        return "identical"
+    worst = 0.0
+    for a, b in zip(scalar, batched, strict=True):
+        if (a["steps"], a["end"], a["completed"]) != (b["steps"], b["end"], b["completed"]):
+            return f"DIFFERENT episode ({a['track']}, seed {a['seed']})"
+        for key, value in a.items():
+            if isinstance(value, float) and math.isfinite(value) and value != b[key]:
+                worst = max(worst, abs(value - b[key]) / max(abs(value), 1e-12))
+    return f"same episodes, scores within {worst:.1e}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Time both paths per tier and entry, print and write the section."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=Path("results/benchmarks.md"))
+    parser.add_argument("--scale", type=float, default=0.05, help="tier scale (default 0.05)")
+    parser.add_argument("--max-steps", type=int, default=None, help="cap on episode steps")
+    parser.add_argument("--tiers", default="a,b,c,d,e")
+    parser.add_argument("--entries", default=",".join(V2_ENTRIES))
+    args = parser.parse_args(argv)
+    tiers = pv.check_tiers(args.tiers)
+    specs = args.entries.split(",")
+    entries = {spec: load_entry(spec) for spec in specs}
+    lines = []
+    totals = {"scalar": 0.0, "batched": 0.0}
+    with torch_threads(1):
+        for entry in entries.values():  # warm-up: numba, the models, both paths
+            image = obs_mode_of(entry) == "image"
+            warm = protocols("a", 0.01, 5, image)[:1]
+            timed(entry, warm, False), timed(entry, warm, True)
+        for tier in tiers:
+            for spec, entry in entries.items():
+                blocks = protocols(tier, args.scale, args.max_steps, obs_mode_of(entry) == "image")
+                episodes = sum(len(p.episodes) for p in blocks)
+                reasons = {
+                    bench_batched.scalar_reason(entry.controller, p.env_kwargs) for p in blocks
+                }
+                if None not in reasons:  # the scalar loop on both paths: time it once
+                    t, _ = timed(entry, blocks, False)
+                    why = "; ".join(sorted(reasons))
+                    lines.append(
+                        f"| {tier} | {spec} | {episodes} | {t:.2f} | - | - | scalar: {why} |"
+                    )
+                    totals["scalar"] += t
+                    totals["batched"] += t
+                    continue
+                t_scalar, rows_scalar = timed(entry, blocks, False)
+                t_batched, rows_batched = timed(entry, blocks, True)
+                totals["scalar"] += t_scalar
+                totals["batched"] += t_batched
+                note = agreement(rows_scalar, rows_batched)
+                if len(reasons) > 1:
+                    note += (
+                        f"; blocks in the scalar loop: {'; '.join(sorted(r for r in reasons if r))}"
+                    )
+                lines.append(
+                    f"| {tier} | {spec} | {episodes} | {t_scalar:.2f} | {t_batched:.2f} | "
+                    f"{t_scalar / t_batched:.1f} | {note} |"
+                )
+                print(lines[-1], flush=True)
+    begin, end = markers(NAME)
+    steps = f", episodes capped at {args.max_steps} steps" if args.max_steps else ""
+    text = "\n".join(
+        [
+            begin,
+            "## Protocol v2 tier by tier, scalar and batched (`benchmarks/bench_tiers.py`)",
+            "",
+            f"Same run; tiers at scale {args.scale} (at least one track per family){steps}; "
+            f"load average at the end {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores. "
+            "Wall seconds of `run_entry` over each tier's blocks; where the vector env cannot "
+            "serve an entry both paths are the scalar loop (timed once, the reason given).",
+            "",
+            "| tier | entry | episodes | scalar s | batched s | speed-up | rows |",
+            "|---|---|---|---|---|---|---|",
+            *lines,
+            "",
+            f"All tiers and entries: scalar {totals['scalar']:.1f} s, as the leaderboard runs "
+            f"them {totals['batched']:.1f} s ({totals['scalar'] / totals['batched']:.1f} x).",
+            end,
+        ]
+    )
+    print(text)
+    print(f"wrote {write_section(args.out, NAME, text)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
