@@ -1,5 +1,5 @@
-"""The batch twins of LQG, feedforward and the SB3 policies (amr_gym/baselines/
-batched_entries.py) give the scalar loop's episodes, and the leaderboards say which path
+"""The batch twins of LQG, feedforward and the SB3 policies (amr_gym/baselines/batched.py)
+give the scalar loop's episodes, and the leaderboards say which path
 each entry and block took."""
 
 import csv
@@ -11,8 +11,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from amr_gym.baselines.batched import as_batch
-from amr_gym.baselines.batched_entries import BatchFeedforward
+from amr_gym.baselines.batched import BatchFeedforward, as_batch
 from amr_gym.baselines.feedforward import FeedforwardController
 from amr_gym.baselines.lqg import LQGController
 from amr_gym.baselines.ppo import torch_threads

@@ -24,8 +24,7 @@ import gymnasium as gym
 import numpy as np
 
 from amr_gym import paper
-from amr_gym.baselines.batched import as_batch
-from amr_gym.baselines.batched_entries import BatchFeedforward
+from amr_gym.baselines.batched import BatchFeedforward, as_batch
 from amr_gym.bench import evaluation, scoring
 from amr_gym.bench.evaluation import Episode, PolicyError
 
