@@ -313,3 +313,28 @@ def test_batched_rows_are_the_committed_v2_rows():
     for row in fresh:
         key = (row["policy"], row["tier"], row["shift"], row["shift_size"], row["track"])
         assert row == stored[(*key, row["seed"])]
+
+
+def test_cli_logs_the_paths_and_no_progress_hides_the_bars(tmp_path, capsys):
+    from amr_gym.cli import main
+
+    args = ["leaderboard", "--protocol", "tiny", "--no-builtins", "--out", str(tmp_path)]
+    assert main([*args, "--no-progress", "P"]) == 0
+    err = capsys.readouterr().err
+    assert "P on protocol tiny: vector env (2 episodes batched)" in err
+    assert "episode/s" not in err and "%|" not in err
+    assert main([*args, "P"]) == 0
+    assert "%|" in capsys.readouterr().err  # the bar, with its rate and ETA
+
+
+def test_evaluate_no_progress_hides_the_bar(tmp_path, capsys):
+    """A user's file runs in its own process, with a bar unless --no-progress."""
+    from amr_gym.cli import main
+
+    policy = tmp_path / "zero.py"
+    policy.write_text("import numpy as np\n\ndef act(obs):\n    return np.zeros(1, np.float32)\n")
+    args = ["evaluate", "--policy", f"{policy}:act", "--track", "oval", "--out", str(tmp_path)]
+    assert main([*args, "--no-progress"]) == 0
+    assert "%|" not in capsys.readouterr().err
+    assert main(args) == 0
+    assert "%|" in capsys.readouterr().err
