@@ -85,7 +85,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--max-steps", type=int, default=None, help="cap on episode steps")
     parser.add_argument("--tiers", default="a,b,c,d,e")
     parser.add_argument("--entries", default=",".join(V2_ENTRIES))
+    parser.add_argument(
+        "--skip",
+        default="",
+        help="ENTRY or ENTRY:TIER pairs not timed (comma-separated), e.g. PPO-CNN,RPPO:d",
+    )
     args = parser.parse_args(argv)
+    skip = {s for s in args.skip.split(",") if s}
     tiers = pv.check_tiers(args.tiers)
     specs = args.entries.split(",")
     entries = {spec: load_entry(spec) for spec in specs}
@@ -98,6 +104,9 @@ def main(argv: list[str] | None = None) -> int:
             timed(entry, warm, False), timed(entry, warm, True)
         for tier in tiers:
             for spec, entry in entries.items():
+                if spec in skip or f"{spec}:{tier}" in skip:
+                    lines.append(f"| {tier} | {spec} | | | | | not timed (--skip) |")
+                    continue
                 blocks = protocols(tier, args.scale, args.max_steps, obs_mode_of(entry) == "image")
                 episodes = sum(len(p.episodes) for p in blocks)
                 reasons = {
@@ -142,8 +151,8 @@ def main(argv: list[str] | None = None) -> int:
             "|---|---|---|---|---|---|---|",
             *lines,
             "",
-            f"All tiers and entries: scalar {totals['scalar']:.1f} s, as the leaderboard runs "
-            f"them {totals['batched']:.1f} s ({totals['scalar'] / totals['batched']:.1f} x).",
+            f"All tiers and entries timed: scalar {totals['scalar']:.1f} s, as the leaderboard "
+            f"runs them {totals['batched']:.1f} s ({totals['scalar'] / totals['batched']:.1f} x).",
             end,
         ]
     )
