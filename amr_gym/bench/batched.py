@@ -10,8 +10,10 @@ so :func:`run_batched` gives the :class:`~amr_gym.bench.evaluation.Episode` of
 :func:`~amr_gym.bench.evaluation.evaluate` (``tests/test_batched_eval.py``). Entries that
 cannot act on a batch, and env settings the vector env does not batch (images, the raster
 centroid, disturbances, condition fields it does not know, other keywords), fall back to
-the scalar loop. Conditions are batched: each episode draws its world from its seed as
-the scalar env does.
+the scalar loop; :func:`scalar_reason` says why, for the leaderboards' log. The
+feed-forward twin is given each sub-env's track, as the scalar loop gives its
+controller. Conditions are batched: each episode draws its world from its seed as the
+scalar env does.
 """
 
 from __future__ import annotations
