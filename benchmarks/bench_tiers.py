@@ -77,6 +77,37 @@ def agreement(scalar: list[dict], batched: list[dict]) -> str:
     return f"same episodes, scores within {worst:.1e}"
 
 
+def tier_line(tier: str, spec: str, entry, args, totals: dict[str, float]) -> str:
+    """One table row: ``entry`` on ``tier``, its batchable blocks timed both ways and the
+    others once; adds the seconds to ``totals``.
+    """
+    blocks = protocols(tier, args.scale, args.max_steps, obs_mode_of(entry) == "image")
+    reasons = [bench_batched.scalar_reason(entry.controller, p.env_kwargs) for p in blocks]
+    fast = [p for p, r in zip(blocks, reasons, strict=True) if r is None]
+    slow = [p for p, r in zip(blocks, reasons, strict=True) if r is not None]
+    cells = ["", "-", "-", "-", "-"]
+    if fast:
+        t_scalar, rows_scalar = timed(entry, fast, False)
+        t_batched, rows_batched = timed(entry, fast, True)
+        totals["scalar"] += t_scalar
+        totals["batched"] += t_batched
+        cells = [
+            str(sum(len(p.episodes) for p in fast)),
+            f"{t_scalar:.2f}",
+            f"{t_batched:.2f}",
+            f"{t_scalar / t_batched:.1f}",
+            agreement(rows_scalar, rows_batched),
+        ]
+    last = "-"
+    if slow:
+        t, _ = timed(entry, slow, False)
+        totals["scalar"] += t
+        totals["batched"] += t
+        why = "; ".join(sorted({r for r in reasons if r is not None}))
+        last = f"{sum(len(p.episodes) for p in slow)} episodes, {t:.2f} s ({why})"
+    return f"| {tier} | {spec} | {' | '.join(cells)} | {last} |"
+
+
 def main(argv: list[str] | None = None) -> int:
     """Time both paths per tier and entry, print and write the section."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -105,36 +136,11 @@ def main(argv: list[str] | None = None) -> int:
         for tier in tiers:
             for spec, entry in entries.items():
                 if spec in skip or f"{spec}:{tier}" in skip:
-                    lines.append(f"| {tier} | {spec} | | | | | not timed (--skip) |")
+                    lines.append(f"| {tier} | {spec} | | | | | | not timed (--skip) |")
                     continue
-                blocks = protocols(tier, args.scale, args.max_steps, obs_mode_of(entry) == "image")
-                episodes = sum(len(p.episodes) for p in blocks)
-                reasons = {
-                    bench_batched.scalar_reason(entry.controller, p.env_kwargs) for p in blocks
-                }
-                if None not in reasons:  # the scalar loop on both paths: time it once
-                    t, _ = timed(entry, blocks, False)
-                    why = "; ".join(sorted(reasons))
-                    lines.append(
-                        f"| {tier} | {spec} | {episodes} | {t:.2f} | - | - | scalar: {why} |"
-                    )
-                    totals["scalar"] += t
-                    totals["batched"] += t
-                    continue
-                t_scalar, rows_scalar = timed(entry, blocks, False)
-                t_batched, rows_batched = timed(entry, blocks, True)
-                totals["scalar"] += t_scalar
-                totals["batched"] += t_batched
-                note = agreement(rows_scalar, rows_batched)
-                if len(reasons) > 1:
-                    note += (
-                        f"; blocks in the scalar loop: {'; '.join(sorted(r for r in reasons if r))}"
-                    )
-                lines.append(
-                    f"| {tier} | {spec} | {episodes} | {t_scalar:.2f} | {t_batched:.2f} | "
-                    f"{t_scalar / t_batched:.1f} | {note} |"
-                )
-                print(lines[-1], flush=True)
+                line = tier_line(tier, spec, entry, args, totals)
+                lines.append(line)
+                print(line, flush=True)
     begin, end = markers(NAME)
     steps = f", episodes capped at {args.max_steps} steps" if args.max_steps else ""
     text = "\n".join(
@@ -144,11 +150,14 @@ def main(argv: list[str] | None = None) -> int:
             "",
             f"Same run; tiers at scale {args.scale} (at least one track per family){steps}; "
             f"load average at the end {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores. "
-            "Wall seconds of `run_entry` over each tier's blocks; where the vector env cannot "
-            "serve an entry both paths are the scalar loop (timed once, the reason given).",
+            "Wall seconds of `run_entry` over the tier's blocks the vector env serves, in the "
+            "scalar loop and batched (vector envs built afresh for each entry); the blocks it "
+            "cannot serve run the scalar loop on both paths (last column: episodes, seconds "
+            "timed once, and why).",
             "",
-            "| tier | entry | episodes | scalar s | batched s | speed-up | rows |",
-            "|---|---|---|---|---|---|---|",
+            "| tier | entry | episodes batched | scalar s | batched s | speed-up | rows "
+            "| scalar on both paths |",
+            "|---|---|---|---|---|---|---|---|",
             *lines,
             "",
             f"All tiers and entries timed: scalar {totals['scalar']:.1f} s, as the leaderboard "
