@@ -3,10 +3,11 @@ an SB3 model zip.
 
 Specs (optionally ``NAME=SPEC`` to choose the entry's name):
 
-- ``P``, ``lead``, ``PID``, ``LQG``, ``PPO``: the built-in entries (``PPO`` is the shipped
-  model); ``PPO-DR``, ``PPO-CNN``, ``RPPO``: the shipped learned entries of
-  :mod:`amr_gym.baselines.learned` (domain-randomised, pixel and recurrent PPO;
-  ``PPO-CNN`` has ``obs_mode = "image"``); ``feedforward``, the diagnostic floor that
+- ``P``, ``lead``, ``PID``, ``LQG``, ``LQG-delay``, ``PPO``: the built-in entries (``PPO``
+  is the shipped model; ``LQG-delay`` the LQG designed for a longer latency,
+  :mod:`amr_gym.baselines.lqg_delay`); ``PPO-DR``, ``PPO-CNN``, ``RPPO``: the shipped
+  learned entries of :mod:`amr_gym.baselines.learned` (domain-randomised, pixel and
+  recurrent PPO; ``PPO-CNN`` has ``obs_mode = "image"``); ``feedforward``, the diagnostic floor that
   never reads the observation (the evaluation loop gives it each episode's track:
   :mod:`amr_gym.baselines.feedforward`).
 - ``path/to/file.py:obj``: ``obj`` is looked up in the file, then
@@ -116,6 +117,7 @@ def builtin_entries() -> dict[str, Any]:
     from amr_gym.baselines.classical import LeadCompensator, PController
     from amr_gym.baselines.feedforward import FeedforwardController
     from amr_gym.baselines.lqg import LQGController
+    from amr_gym.baselines.lqg_delay import LQGDelayController
     from amr_gym.baselines.pid import PIDController
 
     def ppo():
@@ -145,7 +147,38 @@ def builtin_entries() -> dict[str, Any]:
         "PPO-DR": learned("PPO-DR"),
         "PPO-CNN": learned("PPO-CNN"),
         "RPPO": learned("RPPO"),
+        "LQG-delay": LQGDelayController,
     }
+
+
+#: The built-in entries that need the ``train`` extra (torch, stable-baselines3).
+LEARNED_ENTRIES: tuple[str, ...] = ("PPO", "PPO-DR", "PPO-CNN", "RPPO")
+
+
+def train_extra_missing() -> str | None:
+    """Why the learned entries cannot load here (the ``train`` extra is not installed:
+    torch or stable-baselines3 does not import), or None.
+    """
+    try:
+        import torch  # noqa: F401, I001  (torch first: the module a base install lacks)
+        import stable_baselines3  # noqa: F401
+    except ImportError as exc:
+        return f"{type(exc).__name__}: {exc}"
+    return None
+
+
+def canonical_spec(spec: str) -> str:
+    """``spec`` with a built-in entry's name spelled as the registry spells it, matched
+    case-insensitively (``ppo`` is ``PPO``, ``Lead`` is ``lead``); anything else as given.
+    """
+    name, bare = split_spec(spec)
+    if bare in builtin_entries() or bare.endswith(".zip") or ":" in bare:
+        return spec
+    folded = {key.casefold(): key for key in builtin_entries()}
+    match = folded.get(bare.casefold())
+    if match is None:
+        return spec
+    return match if name is None else f"{name}={match}"
 
 
 def split_spec(spec: str) -> tuple[str | None, str]:
@@ -195,6 +228,15 @@ def load_entry(spec: str, *, unsafe_load: bool = False) -> Entry:
     if spec in builtins:
         try:
             controller = builtins[spec]()
+        except ImportError as exc:
+            if spec in LEARNED_ENTRIES:
+                raise EntryError(
+                    f"entry {spec!r} needs the 'train' extra: pip install 'amr-gym[train]' "
+                    f"({type(exc).__name__}: {exc})"
+                ) from exc
+            raise EntryError(
+                f"entry {spec!r}: could not be built: {type(exc).__name__}: {exc}"
+            ) from exc
         except Exception as exc:
             raise EntryError(
                 f"entry {spec!r}: could not be built: {type(exc).__name__}: {exc}"
@@ -204,9 +246,14 @@ def load_entry(spec: str, *, unsafe_load: bool = False) -> Entry:
         return _load_zip(spec, label, unsafe_load)
     if ":" in spec:
         return _load_callable(spec, label)
+    import difflib
+
+    folded = {key.casefold(): key for key in builtins}
+    close = difflib.get_close_matches(spec.casefold(), list(folded), n=1, cutoff=0.6)
+    hint = f" (did you mean {folded[close[0]]!r}?)" if close else ""
     raise EntryError(
         f"entry {spec!r}: expected one of {', '.join(builtins)}, "
-        "'path/to/file.py:callable' or 'path/to/model.zip'"
+        f"'path/to/file.py:callable' or 'path/to/model.zip'{hint}"
     )
 
 
@@ -255,6 +302,8 @@ def _load_callable(spec: str, label: str) -> Entry:
     module_name = f"amr_gym_user_{abs(hash(str(path.resolve())))}"
     try:
         module_spec = importlib.util.spec_from_file_location(module_name, path)
+        if module_spec is None or module_spec.loader is None:
+            raise ImportError(f"cannot import {path} as a module")
         module = importlib.util.module_from_spec(module_spec)
         sys.modules[module_name] = module
         module_spec.loader.exec_module(module)

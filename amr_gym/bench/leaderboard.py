@@ -149,7 +149,7 @@ def run_entry(
     from amr_gym.bench.batched import run_batched, scalar_reason
     from amr_gym.bench.evaluation import run_episodes, trained_on_warning
 
-    message = trained_on_warning(entry.controller, protocol.plant, entry.name)
+    message = trained_on_warning(entry.controller, str(protocol.plant), entry.name)
     if message is not None:
         import warnings
 

@@ -300,7 +300,7 @@ def run(
         if error is not None:
             result.failures.append(Failure(spec, error))
             continue
-        result.rows.extend(rows)
+        result.rows.extend(rows or [])
     if out_dir is not None:
         result.files = write(result, Path(out_dir), reps=reps)
     return result

@@ -10,8 +10,11 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from amr_gym import paper
+from amr_gym.envs import _validation as check
 from amr_gym.envs import _vector_conditions as vc
 from amr_gym.envs import _vector_info, _vector_tables
+from amr_gym.envs._task_random import task_generator
+from amr_gym.envs._vector_attrs import SubEnvAttributes
 from amr_gym.envs._vector_random import SubEnvRandom
 from amr_gym.envs.amr_track import DV_MAX, EFFORT_WEIGHT, FAILURE_REWARD, AMRTrackEnv
 from amr_gym.plants import _batch_kernels as bk
@@ -28,9 +31,11 @@ _SYNC = 'gym.make_vec("AMRTrack-v0", num_envs, vectorization_mode="sync", ...)'
 
 #: The plants the batch kernels step (:mod:`amr_gym.plants._batch_kernels`).
 BATCHED_PLANTS: tuple[str, ...] = ("kinematic", "identified")
+#: The keys ``reset(options=...)`` takes.
+RESET_OPTIONS = frozenset({"reset_mask"})
 
 
-class AMRTrackVectorEnv(VectorEnv):
+class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
     r"""``num_envs`` copies of :class:`~amr_gym.envs.amr_track.AMRTrackEnv`, stepped together.
 
     ``gym.make_vec("AMRTrack-v0", num_envs=N, vectorization_mode="vector_entry_point",
@@ -93,6 +98,14 @@ class AMRTrackVectorEnv(VectorEnv):
     from that sub-env's generator, in the scalar env's order (the noise is drawn in
     blocks and rewound at an episode's end: :mod:`amr_gym.envs._vector_random`).
 
+    ## Checks
+    Every action, seed and option the scalar env refuses is refused, with its message
+    (:mod:`amr_gym.envs._validation`); ``step`` before ``reset`` raises ``ResetNeeded``, and
+    ``step``, ``call``, ``get_attr`` and ``set_attr`` after ``close`` raise
+    ``ClosedEnvironmentError`` until ``reset``. ``call`` / ``get_attr`` / ``set_attr`` follow
+    ``SyncVectorEnv`` (:mod:`amr_gym.envs._vector_attrs`: per sub-env ``track``,
+    ``np_random``, ``np_random_seed``; other names are the vector env's, shared).
+
     ## Arguments
     The scalar env's (``plant``, ``track``, ``laps``, ``start_offset_px``,
     ``measurement_noise_px``, ``robot``, ``obs_mode``, ``camera``, ``centroid_method``,
@@ -108,6 +121,8 @@ class AMRTrackVectorEnv(VectorEnv):
     """
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+    #: AMRTrack-v1's semantics (:class:`~amr_gym.envs.amr_track_vector_v1.AMRTrackV1VectorEnv`).
+    _v1 = False
 
     def __init__(
         self,
@@ -150,11 +165,11 @@ class AMRTrackVectorEnv(VectorEnv):
         if num_threads is not None and (
             isinstance(num_threads, bool)
             or not isinstance(num_threads, (int, np.integer))
-            or not 1 <= num_threads <= numba.config.NUMBA_NUM_THREADS
+            or not 1 <= num_threads <= numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]
         ):
             raise ValueError(
                 f"num_threads must be None or an integer in [1, "
-                f"{numba.config.NUMBA_NUM_THREADS}], got {num_threads!r}"
+                f"{numba.config.NUMBA_NUM_THREADS}], got {num_threads!r}"  # type: ignore[attr-defined]
             )
         self.num_threads = None if num_threads is None else int(num_threads)
         if render_mode is not None:
@@ -219,7 +234,7 @@ class AMRTrackVectorEnv(VectorEnv):
         self.single_action_space = first.action_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self._kinematic = self._packed.camera is not None
+        self._kinematic = self._packed.cameras is not None
         self._constants()
         self._allocate()
 
@@ -235,27 +250,39 @@ class AMRTrackVectorEnv(VectorEnv):
             FAILURE_REWARD,
         )
         if self._kinematic:
-            self._motor = (paper.V_NOMINAL, paper.V_MAX)
-            self._dt, self._substeps = sim.drive.dt, sim.drive.substeps
+            self._kernel_constants = bk.KinematicConstants(
+                paper.V_NOMINAL, paper.V_MAX, sim.drive.dt, sim.drive.substeps,
+                *self._search, paper.TS, self.laps,
+            )  # fmt: skip
         else:
             p = sim.plant
-            self._model = (p._a11, p._a12, p._a21, p._a22, p._b1, p._b2)
+            self._kernel_constants = bk.IdentifiedConstants(
+                p._a11, p._a12, p._a21, p._a22, p._b1, p._b2, *self._search, paper.TS, self.laps
+            )
 
     def _allocate(self) -> None:
         n = self.num_envs
         self._track_id = self._packed.track_id.copy()
         if self._kinematic:
-            self._state = np.zeros((n, 8))
-            self._robots = np.zeros((n, 14))
-            self._frame_state = np.zeros((n, 5), dtype=np.int64)
-            depth = self.robot.latency_frames + 1
-            self._frames = np.zeros((n, depth, bk.FRAME_COLUMNS))
-            self._visible_frames = np.zeros((n, depth), dtype=np.bool_)
-            self._footprints = np.zeros((n, 4, 2))
-            self._planes = np.zeros((n, 4, 3))
-            self._homographies = np.zeros((n, 3, 3))
             width = vc.UNIFORM_BLOCK if self._drawn.any() else 1
-            self._uniforms = np.zeros((n, width))
+            self._robots = bk.KinematicRobots(
+                params=np.zeros((n, 14)),
+                frame_state=np.zeros((n, 5), dtype=np.int64),
+                uniforms=np.zeros((n, width)),
+                footprints=np.zeros((n, 4, 2)),
+                planes=np.zeros((n, 4, 3)),
+                homographies=np.zeros((n, 3, 3)),
+            )
+            depth = self.robot.latency_frames + 1
+            # The ground truth of the pose now (v1 scores and ends on it).
+            self._kinematic_state = bk.KinematicState(
+                state=np.zeros((n, 8)),
+                frames=np.zeros((n, depth, bk.FRAME_COLUMNS)),
+                visible=np.zeros((n, depth), dtype=np.bool_),
+                true_centroid=np.zeros(n),
+                true_visible=np.ones(n, dtype=np.bool_),
+            )
+            self._state = self._kinematic_state.state
             self._frame_rngs: list = [None] * n
             self._cameras: list = [None] * n
         else:
@@ -266,13 +293,16 @@ class AMRTrackVectorEnv(VectorEnv):
         self._normals = vc.EpisodeNormals(n if self._drawn.any() else 0)  # none if nominal
         self._noise_mode = np.zeros(n, dtype=np.int8)  # see bk.finish_step
         self._world_info = np.full(n, None, dtype=object)
-        self._lap = np.zeros((n, 4))
-        self._n_laps = np.zeros(n, dtype=np.int64)
-        self._lap_times = np.full((n, self.laps), np.nan)
+        self._laps = bk.Laps(
+            state=np.zeros((n, 4)),
+            n_laps=np.zeros(n, dtype=np.int64),
+            times=np.full((n, self.laps), np.nan),
+            advance=np.zeros(n),
+        )
+        self._lap, self._n_laps, self._lap_times = self._laps[:3]
         self._lap_tuples = np.empty(n, dtype=object)
         self._lap_tuples[:] = [()] * n
         self._laps_seen = np.zeros(n, dtype=np.int64)  # laps in _lap_tuples
-        self._advance = np.zeros(n)
         self._centroid = np.zeros(n)
         self._visible = np.ones(n, dtype=np.bool_)
         self._measured = np.zeros(n)
@@ -283,18 +313,33 @@ class AMRTrackVectorEnv(VectorEnv):
         self._needs_reset = np.zeros(n, dtype=np.bool_)
         self._random = SubEnvRandom(n, self.measurement_noise_px)
         self._two = 2.0
+        self._kernel_arguments()
+
+    def _kernel_arguments(self) -> None:
+        """The batch kernel's records after ``active, dv, track_id`` (again when one
+        changes: :meth:`_frame_depth`).
+        """
+        if self._kinematic:
+            records = (self._packed.cameras, self._robots, self._kinematic_state)
+        else:
+            records = (self._robots, self._state)
+        records += (self._laps, self._kernel_constants)
+        self._kernel_args = bk.as_arguments(self._packed.tracks, *records)
 
     def _frame_depth(self, depth: int) -> None:
         """Room for ``depth`` frames per robot (a world with more latency grows it)."""
-        have = self._frames.shape[1]
+        ks = self._kinematic_state
+        have = ks.frames.shape[1]
         if depth > have:
             pad = ((0, 0), (0, depth - have))
-            self._frames = np.pad(self._frames, (*pad, (0, 0)))
-            self._visible_frames = np.pad(self._visible_frames, pad)
+            self._kinematic_state = ks._replace(
+                frames=np.pad(ks.frames, (*pad, (0, 0))), visible=np.pad(ks.visible, pad)
+            )
+            self._kernel_arguments()
 
     # ------------------------------------------------------------------ properties
     @property
-    def np_random_seed(self) -> tuple[int | None, ...]:
+    def np_random_seed(self) -> tuple[int | None, ...]:  # type: ignore[override]
         """The seed each sub-env's generator was last seeded with."""
         return tuple(self._random.seeds)
 
@@ -341,6 +386,9 @@ class AMRTrackVectorEnv(VectorEnv):
             self._robots[i] = vc.identified_row(sim)
         self._centroid[i] = sim.centroid_px
         self._visible[i] = bool(sim.line_visible)
+        if self._kinematic and self._v1:
+            truth, ks = sim.true_measurement, self._kinematic_state
+            ks.true_centroid[i], ks.true_visible[i] = truth.centroid_px, truth.visible
         self._lap[i] = (0.0, env.track.start_s, 0.0, 0.0)
         self._n_laps[i] = 0
         self._lap_times[i] = np.nan
@@ -363,6 +411,8 @@ class AMRTrackVectorEnv(VectorEnv):
             self._random.refill(i)
             self._noise_mode[i] = 1
         self._measured[i] = min(max(measured, 0.0), _WIDTH)
+        if self._v1 and not self._visible[i]:  # nothing detected yet: hold the reference
+            self._measured[i] = paper.REFERENCE_PX
 
     def _draw_world(self, i: int, rng: np.random.Generator):
         """Sub-env ``i``'s world of this episode (``AMRTrackEnv._draw_world``), or None."""
@@ -370,7 +420,8 @@ class AMRTrackVectorEnv(VectorEnv):
         if world is None:
             return None
         if isinstance(world, Conditions):
-            world = world.draw(rng.spawn(1)[0], self.robot, self._camera_params)
+            child = task_generator(rng, self.track_of(i)) if self._v1 else rng.spawn(1)[0]
+            world = world.draw(child, self.robot, self._camera_params)
             vc.check_known(world)
         self._noise[i] = vc.noise_px(self.measurement_noise_px, world)
         self._normals.start(i)
@@ -384,47 +435,33 @@ class AMRTrackVectorEnv(VectorEnv):
             pose.x, pose.y, pose.theta, drive.v_right, drive.v_left,
             local.s, local.lateral, local.heading_error,
         )  # fmt: skip
+        robots = self._robots
         row, frame_state = vc.kinematic_row(sim, world)
-        self._robots[i], self._frame_state[i] = row, frame_state
+        robots.params[i], robots.frame_state[i] = row, frame_state
         latency, ideal = frame_state[bk.FS_LATENCY], frame_state[bk.FS_IDEAL]
         self._frame_depth(latency + 1 if ideal else latency + 3)
-        m = sim.measurement
-        self._frames[i, : latency + 1 if ideal else 1] = (
+        ks, m = self._kinematic_state, sim.measurement
+        ks.frames[i, : latency + 1 if ideal else 1] = (
             pose.x, pose.y, pose.theta, local.s, m.centroid_px, -1.0,
         )  # fmt: skip
-        self._visible_frames[i] = m.visible
+        ks.visible[i] = m.visible
         camera = sim.camera
         args = camera._kernel_args
-        self._footprints[i], self._planes[i], self._homographies[i] = args[5], args[6], args[7]
+        robots.footprints[i], robots.planes[i], robots.homographies[i] = args[5:8]
         self._cameras[i] = camera
         if not ideal:
             self._frame_rngs[i] = np.random.default_rng(world.seed)
-            self._uniforms[i] = self._frame_rngs[i].random(vc.UNIFORM_BLOCK)
+            robots.uniforms[i] = self._frame_rngs[i].random(vc.UNIFORM_BLOCK)
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
         """Reset every sub-env (or those of ``options["reset_mask"]``); see Seeding."""
-        if seed is None:
-            seeds: list = [None] * self.num_envs
-        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-            seeds = [int(seed) + i for i in range(self.num_envs)]
-        else:
-            seeds = list(seed)
-            if len(seeds) != self.num_envs:
-                raise ValueError(
-                    f"a list of seeds needs one per sub-env ({self.num_envs}), got {len(seeds)}"
-                )
+        seeds = check.vector_seeds(seed, self.num_envs)
+        check.check_reset_options(options, RESET_OPTIONS)
         mask = np.ones(self.num_envs, dtype=np.bool_)
-        options = dict(options or {})
-        if "reset_mask" in options:
-            mask = options.pop("reset_mask")
-            if not (isinstance(mask, np.ndarray) and mask.dtype == np.bool_):
-                raise TypeError("options['reset_mask'] must be a numpy bool array")
-            if mask.shape != (self.num_envs,) or not mask.any():
-                raise ValueError(
-                    f"options['reset_mask'] must have shape ({self.num_envs},) and a True value"
-                )
-        if options:
-            raise ValueError(f"unknown reset options {sorted(options)}: only 'reset_mask'")
+        if options and "reset_mask" in options:
+            mask = check.check_reset_mask(options["reset_mask"], self.num_envs)
+        self.closed = False
+        self._phase = "running"
         for i in np.flatnonzero(mask):
             self._reset_one(int(i), seeds[i])
         self._needs_reset[mask] = False
@@ -432,24 +469,15 @@ class AMRTrackVectorEnv(VectorEnv):
 
     # ------------------------------------------------------------------ step
     def _actions(self, actions) -> np.ndarray:
-        arr = np.asarray(actions, dtype=np.float64)
-        if arr.shape == (self.num_envs,):
-            arr = arr[:, None]
-        if arr.shape != (self.num_envs, 1):
-            raise ValueError(
-                f"actions must have shape ({self.num_envs}, 1) (dV in volts), got {arr.shape}"
-            )
-        dv = arr[:, 0]
-        bad = ~np.isfinite(dv)
-        if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            raise ValueError(f"actions must be finite, got {float(dv[i])!r} for sub-env {i}")
+        if self._phase != "running":
+            raise check.lifecycle_error("step", self._phase, type(self).__name__)
+        dv = check.actions_to_dv(actions, self.num_envs)
         dv = np.where(-DV_MAX > dv, -DV_MAX, dv)  # min(max(dv, -DV_MAX), DV_MAX)
         return np.where(DV_MAX < dv, DV_MAX, dv)
 
     def _simulate(self, active: np.ndarray, dv: np.ndarray) -> None:
         if self.num_threads == 1:  # the serial twins: no thread pool to launch
-            self._kernels(active, dv, bk.kinematic_step_serial, bk.identified_step_serial)
+            self._kernels(active, dv, parallel=False)
             return
         before = numba.get_num_threads()
         if self.num_threads is None or before == self.num_threads:
@@ -461,50 +489,40 @@ class AMRTrackVectorEnv(VectorEnv):
         finally:
             numba.set_num_threads(before)
 
-    def _kernels(
-        self,
-        active: np.ndarray,
-        dv: np.ndarray,
-        kinematic_step=bk.kinematic_step,
-        identified_step=bk.identified_step,
-    ) -> None:
-        pk = self._packed
-        tables = (pk.vertices, pk.segments, pk.vertex_off, pk.segment_off, pk.closed, pk.length)
-        tables += (pk.lap_length,)
-        if self._kinematic:
-            if self._drawn.any():
-                spent = np.flatnonzero(self._frame_state[:, bk.FS_UPOS] >= vc.UNIFORM_BLOCK)
-                for i in spent:  # the scalar plant's next block of 256
-                    self._uniforms[i] = self._frame_rngs[i].random(vc.UNIFORM_BLOCK)
-                self._frame_state[spent, bk.FS_UPOS] = 0
-            kinematic_step(
-                active, dv, self._track_id, *tables, *pk.camera[:7], self._footprints,
-                self._planes, self._homographies, self._robots, self._frame_state,
-                self._uniforms, self._motor, self._dt, self._substeps, self._search,
-                paper.TS, self.laps, self._state, self._frames, self._visible_frames,
-                self._lap, self._n_laps, self._lap_times, self._advance,
-            )  # fmt: skip
-            centroid = self._frames[:, 0, 4]
-            visible = self._visible_frames[:, 0]
-            for i in np.flatnonzero(active & np.isnan(centroid)):
-                centroid[i] = self._lost_centroid(int(i))
-            self._centroid[active] = centroid[active]
-            self._visible[active] = visible[active]
-        else:
-            identified_step(
-                active, dv, self._track_id, *tables, self._model, self._robots,
-                self._search, paper.TS, self.laps, self._state, self._lap, self._n_laps,
-                self._lap_times, self._advance,
-            )  # fmt: skip
+    def _kernels(self, active: np.ndarray, dv: np.ndarray, parallel: bool = True) -> None:
+        if not self._kinematic:
+            step = bk.identified_step if parallel else bk.identified_step_serial
+            step(active, dv, self._track_id, *self._kernel_args)
             c = paper.REFERENCE_PX + self._state[:, bk.IY]
             self._centroid[active] = c[active]
             self._visible[active] = ((c >= 0.0) & (c <= paper.IMAGE_WIDTH_PX))[active]
+            return
+        robots, ks = self._robots, self._kinematic_state
+        if self._drawn.any():
+            spent = np.flatnonzero(robots.frame_state[:, bk.FS_UPOS] >= vc.UNIFORM_BLOCK)
+            for i in spent:  # the scalar plant's next block of 256
+                robots.uniforms[i] = self._frame_rngs[i].random(vc.UNIFORM_BLOCK)
+            robots.frame_state[spent, bk.FS_UPOS] = 0
+        step = bk.kinematic_step if parallel else bk.kinematic_step_serial
+        step(active, dv, self._track_id, *self._kernel_args)
+        if self._v1:
+            truth = ks.true_centroid
+            for i in np.flatnonzero(active & np.isnan(truth)):  # lost: the episode ends
+                x, y, theta = self._state[i, :3]
+                pose = geometry.Pose(x, y, theta)
+                truth[i] = self._cameras[i].measure(pose, self._state[i, bk.KS]).centroid_px
+        centroid = ks.frames[:, 0, 4]
+        visible = ks.visible[:, 0]
+        for i in np.flatnonzero(active & np.isnan(centroid)):
+            centroid[i] = self._lost_centroid(int(i))
+        self._centroid[active] = centroid[active]
+        self._visible[active] = visible[active]
 
     def _lost_centroid(self, i: int) -> float:
         """The scalar camera's centroid of a frame without the line (rare: the episode
         ends with it).
         """
-        x, y, theta, s = self._frames[i, 0, :4]
+        x, y, theta, s = self._kinematic_state.frames[i, 0, :4]
         return self._cameras[i].measure(geometry.Pose(x, y, theta), s).centroid_px
 
     def _finish(self, active: np.ndarray, dv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -519,14 +537,24 @@ class AMRTrackVectorEnv(VectorEnv):
         terminated = np.empty(self.num_envs, dtype=np.bool_)
         truncated = np.empty(self.num_envs, dtype=np.bool_)
         limit = 0 if self.max_episode_steps is None else self.max_episode_steps
+        centroid, visible = self._scored()
         bk.finish_step(
-            active, self._advance, self._step_length, self._centroid, dv, self._visible,
+            active, self._laps.advance, self._step_length, centroid, dv, visible,
             self._reward_constants, self._two, self._noise_mode, self._noise,
             self._random.block, self._random.pos, self._normals.block, self._normals.left,
-            _WIDTH, self._n_laps, self.laps, self._elapsed, limit, self._terms,
-            self._reward, self._dv, self._measured, terminated, truncated,
+            _WIDTH, self._n_laps, self.laps, self._elapsed, limit, self._centroid,
+            self._visible, self._v1, self._terms, self._reward, self._dv, self._measured,
+            terminated, truncated,
         )  # fmt: skip
         return terminated, truncated
+
+    def _scored(self) -> tuple[np.ndarray, np.ndarray]:
+        """The centroid and visibility that score and end an episode: v0 the frame the
+        controller gets; v1 the ground truth of the pose now (identified: its centroid).
+        """
+        if self._v1 and self._kinematic:
+            return self._kinematic_state.true_centroid, self._kinematic_state.true_visible
+        return self._centroid, self._visible
 
     def step(self, actions):
         """Apply ``dV = actions[i, 0]`` to every robot for 0.05 s (see Autoreset)."""
@@ -579,4 +607,7 @@ class AMRTrackVectorEnv(VectorEnv):
         return _vector_info.batched_info(self, mask, reset)
 
     def close_extras(self, **kwargs: Any) -> None:
-        """Nothing to release (no processes, no renderer)."""
+        """Nothing to release (no processes, no renderer); ``step``, ``call``,
+        ``get_attr`` and ``set_attr`` then raise ``ClosedEnvironmentError`` until ``reset()``.
+        """
+        self._phase = "closed"
