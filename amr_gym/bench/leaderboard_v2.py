@@ -293,7 +293,7 @@ def run(
                             bar.update(done + len(block.episodes) - bar.n)
                             bar.write(f"leaderboard v2: {error}")
                         continue
-                    rows_of[name] += rows
+                    rows_of[name] += rows or []
     for spec, name in zip(specs, names, strict=True):
         rows, error = remote[name] if name in remote else (rows_of[name], errors.get(name))
         result.seconds[name] = seconds[name]
