@@ -65,6 +65,8 @@ def _load(path: str):
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("student", path)
+    if spec is None or spec.loader is None:
+        raise RuntimeError(f"no module loader for {path!r} (expected a .py file)")
     module = importlib.util.module_from_spec(spec)
     sys.modules["student"] = module  # so that a student's dataclasses work
     spec.loader.exec_module(module)
@@ -129,6 +131,15 @@ def _model(out) -> dict:
     return {"num": num, "den": den}
 
 
+def _controller(controller, op: str, assignment: str):
+    """``controller``, or a clear error: a ``reset``/``act`` request without one (only
+    ``beat_lead`` makes a controller) is the grader's bug, not the student's.
+    """
+    if controller is None:
+        raise RuntimeError(f"{op!r} requested, but {assignment!r} has no controller")
+    return controller
+
+
 def _serve(module, assignment: str, fd_in: int, fd_out: int) -> None:
     controller = None
     if assignment == "beat_lead":
@@ -149,14 +160,16 @@ def _serve(module, assignment: str, fd_in: int, fd_out: int) -> None:
         op = request.get("op")
         if op == "quit":
             return
+        answer: dict
         try:
             if op == "reset":
-                controller.reset()
+                _controller(controller, op, assignment).reset()
                 answer = {"ok": True}
             elif op == "act":
                 import numpy as np
 
-                answer = _action(controller.act(np.array(request["obs"], dtype=np.float32)))
+                act = _controller(controller, op, assignment).act
+                answer = _action(act(np.array(request["obs"], dtype=np.float32)))
             elif op == "identify":
                 answer = _model(module.identify(_experiment(request["data"])))
             else:
@@ -168,8 +181,8 @@ def _serve(module, assignment: str, fd_in: int, fd_out: int) -> None:
 
 def main(argv: list[str]) -> None:
     """Entry point (see the module docstring for the arguments)."""
-    root, student, assignment, fd_in, fd_out, cpu_s, fsize_b = argv
-    fd_in, fd_out = int(fd_in), int(fd_out)
+    root, student, assignment, fd_in_arg, fd_out_arg, cpu_s, fsize_b = argv
+    fd_in, fd_out = int(fd_in_arg), int(fd_out_arg)
     _limit_resources(int(cpu_s), int(fsize_b))
     sys.path.insert(0, root)
     sys.path.insert(0, os.path.dirname(os.path.abspath(student)))

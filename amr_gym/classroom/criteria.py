@@ -165,7 +165,6 @@ def make_env(episode: HiddenEpisode, max_steps: int | None = None):
 
     track = copy.copy(make_track(episode.track))
     track.name = episode.label  # rows and messages never name a hidden track
-    kwargs = {} if max_steps is None else {"max_episode_steps": max_steps}
     return gym.make(
         "AMRTrack-v0",
         track=track,
@@ -173,7 +172,7 @@ def make_env(episode: HiddenEpisode, max_steps: int | None = None):
         camera=episode.camera,
         measurement_noise_px=episode.noise_px,
         start_offset_px=CONDITIONS["start_offset_px"],
-        **kwargs,
+        max_episode_steps=max_steps,  # None: the registered limit, as gym.make's default
     )
 
 

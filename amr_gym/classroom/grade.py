@@ -143,7 +143,7 @@ def grade_reidentify(
         data, ref_db, ref_deg = reid.reference(plant)
     else:
         data, ref_db, ref_deg = reid.run_experiment(plant), float("nan"), float("nan")
-    scores = {"reference_db": ref_db, "reference_deg": ref_deg}
+    scores: dict[str, float | list[complex]] = {"reference_db": ref_db, "reference_deg": ref_deg}
     try:
         with Sandbox(path, "reidentify_noise", limits, sandboxed=sandboxed) as box:
             answer = box.request(

@@ -297,8 +297,16 @@ class Sandbox:
 
     # ------------------------------------------------------------------ internals
 
+    def _started(self) -> subprocess.Popen:
+        """The student's process; a bug (not the student's) if :meth:`start` has not run."""
+        if self._proc is None:
+            raise RuntimeError(
+                "Sandbox: no student process (call start() first, or use `with Sandbox(...)`)"
+            )
+        return self._proc
+
     def _kill_session(self) -> None:
-        proc = self._proc
+        proc = self._started()
         try:
             os.killpg(proc.pid, signal.SIGKILL)  # the student's process and its children
         except (ProcessLookupError, PermissionError):
@@ -347,11 +355,12 @@ class Sandbox:
         return f"{seconds.get(what, lim.hang_s):g} s"
 
     def _died(self, what: str) -> str:
+        proc = self._started()
         try:
-            code = self._proc.wait(timeout=5.0)
+            code = proc.wait(timeout=5.0)
         except subprocess.TimeoutExpired:
             self._kill_session()
-            code = self._proc.returncode
+            code = proc.returncode
         if self.sandboxed and code is not None and code - 128 in _SIGNALS:
             code = 128 - code  # bwrap exits with 128 + the signal that killed the child
         if code is not None and -code in _SIGNALS:
