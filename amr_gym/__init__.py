@@ -48,9 +48,5 @@ if "AMRTrack-v1" not in registry:
         vector_entry_point="amr_gym.envs.amr_track_vector_v1:AMRTrackV1VectorEnv",
         max_episode_steps=MAX_EPISODE_STEPS,
     )
-    # v0 is not deprecated (protocols v1 and v2 and their leaderboards run on it): without
-    # this, gymnasium.make("AMRTrack-v0") would warn "out of date" on every call, since it
-    # warns whenever a higher version of a name is registered. v1 is made by its id alone.
-    registry["AMRTrack-v1"].version = None
 
 __all__ = ["MAX_EPISODE_STEPS", "__version__"]

@@ -161,10 +161,11 @@ def test_identified_plant_takes_the_drawn_robot_and_rejects_the_rest():
 
 
 def test_checkers_and_pickle_under_randomized_conditions():
+    env = gym.make("AMRTrack-v0", conditions="randomized").unwrapped  # made outside: gym.make's "v0 is out of date" notice (v1 exists) is not the checker's
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         warnings.filterwarnings("ignore", message=".*symmetric and normalized")
-        check_env(gym.make("AMRTrack-v0", conditions="randomized").unwrapped)
+        check_env(env)
     env = gym.make("AMRTrack-v0", conditions="randomized")
     obs, _ = env.reset(seed=2)
     lead = LeadCompensator()

@@ -182,18 +182,20 @@ def test_paper_outcome_p_against_lead_on_competition_runs_and_is_deterministic()
 
 
 def test_gymnasium_check_env_without_warnings():
+    env = gym.make("AMRTrack-v0", plant="dynamic").unwrapped  # made outside: gym.make's "v0 is out of date" notice (v1 exists) is not the checker's
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         warnings.filterwarnings("ignore", message=ACTION_RANGE_WARNING)
-        check_env(gym.make("AMRTrack-v0", plant="dynamic").unwrapped)
+        check_env(env)
 
 
 def test_sb3_check_env_only_warns_about_the_action_range():
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
+    env = gym.make("AMRTrack-v0", plant="dynamic").unwrapped  # made outside: gym.make's "v0 is out of date" notice (v1 exists) is not the checker's
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        sb3_check_env(gym.make("AMRTrack-v0", plant="dynamic").unwrapped)
+        sb3_check_env(env)
     messages = [str(w.message) for w in caught]
     assert len(messages) == 1 and "symmetric and normalized" in messages[0], messages
 

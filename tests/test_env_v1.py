@@ -27,13 +27,22 @@ def _world_key(info) -> str:
     return json.dumps(info["conditions"], sort_keys=True, default=str)
 
 
-def test_registered_and_v0_not_deprecated():
-    env = gym.make("AMRTrack-v1")
-    assert isinstance(env.unwrapped, AMRTrackV1Env)
-    assert env.spec.max_episode_steps == 6000
+def test_registered_and_v0_points_to_v1():
     with warnings.catch_warnings():
-        warnings.simplefilter("error")  # no "AMRTrack-v0 is out of date"
+        warnings.simplefilter("error")  # the newest version makes without a word
+        env = gym.make("AMRTrack-v1")
+    assert isinstance(env.unwrapped, AMRTrackV1Env)
+    assert env.spec.max_episode_steps == 6000 and env.spec.version == 1
+    # v0 stays (bit for bit), with Gymnasium's usual notice that a newer version exists,
+    # and nothing else.
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
         gym.make("AMRTrack-v0")
+    messages = [(w.category, str(w.message)) for w in caught]
+    assert len(messages) == 1, messages
+    category, message = messages[0]
+    assert category is DeprecationWarning
+    assert "AMRTrack-v0 is out of date" in message and "`v1`" in message
 
 
 @pytest.mark.parametrize("plant", ["identified", "kinematic"])

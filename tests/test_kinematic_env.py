@@ -93,18 +93,20 @@ def test_image_observation_is_a_fresh_array():
 
 @pytest.mark.parametrize("obs_mode", ["centroid", "image"])
 def test_gymnasium_check_env(obs_mode):
+    env = gym.make("AMRTrack-v0", obs_mode=obs_mode).unwrapped  # made outside: gym.make's "v0 is out of date" notice (v1 exists) is not the checker's
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         warnings.filterwarnings("ignore", message=ACTION_RANGE_WARNING)
-        check_env(gym.make("AMRTrack-v0", obs_mode=obs_mode).unwrapped)
+        check_env(env)
 
 
 def test_sb3_check_env_image_without_image_warnings():
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
+    env = gym.make("AMRTrack-v0", obs_mode="image").unwrapped  # made outside: gym.make's "v0 is out of date" notice (v1 exists) is not the checker's
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        sb3_check_env(gym.make("AMRTrack-v0", obs_mode="image").unwrapped)
+        sb3_check_env(env)
     messages = [str(w.message) for w in caught]
     assert len(messages) == 1 and "symmetric and normalized" in messages[0], messages
 

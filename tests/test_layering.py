@@ -231,7 +231,7 @@ def test_the_documented_imports_work_without_a_warning():
         from amr_gym.baselines import LeadCompensator, PController, PIDController  # noqa: F401
         from baselines import LeadCompensator as checkout_lead
 
-        gym.make("AMRTrack-v0").close()
+        gym.make("AMRTrack-v1").close()
     assert checkout_lead is LeadCompensator
 
 
