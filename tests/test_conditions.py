@@ -161,7 +161,8 @@ def test_identified_plant_takes_the_drawn_robot_and_rejects_the_rest():
 
 
 def test_checkers_and_pickle_under_randomized_conditions():
-    env = gym.make("AMRTrack-v0", conditions="randomized").unwrapped  # made outside: gym.make's "v0 is out of date" notice (v1 exists) is not the checker's
+    # Made outside: gym.make's "v0 is out of date" notice is not the checker's.
+    env = gym.make("AMRTrack-v0", conditions="randomized").unwrapped
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         warnings.filterwarnings("ignore", message=".*symmetric and normalized")

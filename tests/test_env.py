@@ -27,7 +27,8 @@ def test_registered_on_import_and_by_module_path():
 
 
 def test_gymnasium_check_env_without_warnings():
-    env = gym.make("AMRTrack-v0", plant=PLANT).unwrapped  # made outside: gym.make's "v0 is out of date" notice (v1 exists) is not the checker's
+    # Made outside: gym.make's "v0 is out of date" notice is not the checker's.
+    env = gym.make("AMRTrack-v0", plant=PLANT).unwrapped
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         warnings.filterwarnings("ignore", message=ACTION_RANGE_WARNING)
@@ -37,7 +38,8 @@ def test_gymnasium_check_env_without_warnings():
 def test_sb3_check_env_only_warns_about_the_action_range():
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
-    env = gym.make("AMRTrack-v0", plant=PLANT).unwrapped  # made outside: gym.make's "v0 is out of date" notice (v1 exists) is not the checker's
+    # Made outside: gym.make's "v0 is out of date" notice is not the checker's.
+    env = gym.make("AMRTrack-v0", plant=PLANT).unwrapped
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         sb3_check_env(env)

@@ -93,7 +93,8 @@ def test_image_observation_is_a_fresh_array():
 
 @pytest.mark.parametrize("obs_mode", ["centroid", "image"])
 def test_gymnasium_check_env(obs_mode):
-    env = gym.make("AMRTrack-v0", obs_mode=obs_mode).unwrapped  # made outside: gym.make's "v0 is out of date" notice (v1 exists) is not the checker's
+    # Made outside: gym.make's "v0 is out of date" notice is not the checker's.
+    env = gym.make("AMRTrack-v0", obs_mode=obs_mode).unwrapped
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         warnings.filterwarnings("ignore", message=ACTION_RANGE_WARNING)
@@ -103,7 +104,8 @@ def test_gymnasium_check_env(obs_mode):
 def test_sb3_check_env_image_without_image_warnings():
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
-    env = gym.make("AMRTrack-v0", obs_mode="image").unwrapped  # made outside: gym.make's "v0 is out of date" notice (v1 exists) is not the checker's
+    # Made outside: gym.make's "v0 is out of date" notice is not the checker's.
+    env = gym.make("AMRTrack-v0", obs_mode="image").unwrapped
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         sb3_check_env(env)
