@@ -72,8 +72,10 @@ def run_batched(
     *,
     name: str = "policy",
     env_kwargs: dict[str, Any] | None = None,
+    env_id: str = "AMRTrack-v0",
 ) -> list[Episode]:
-    """Every ``(track, seed)`` episode of ``controller`` at once.
+    """Every ``(track, seed)`` episode of ``controller`` at once (on the native vector env
+    of ``env_id``).
 
     Raises:
         ValueError: if the controller cannot act on a batch (see :func:`can_batch`).
@@ -85,10 +87,10 @@ def run_batched(
     if batch is None:
         raise ValueError(f"policy {name!r} cannot act on a batch: use evaluation.evaluate")
     kwargs = dict(env_kwargs or {})
-    limit = kwargs.pop("max_episode_steps", gym.spec("AMRTrack-v0").max_episode_steps)
+    limit = kwargs.pop("max_episode_steps", gym.spec(env_id).max_episode_steps)
     n = len(episodes)
     limit = limit if limit is not None else amr_gym.MAX_EPISODE_STEPS
-    env = _vector_env([t for t, _ in episodes], kwargs, limit)
+    env = _vector_env([t for t, _ in episodes], kwargs, limit, env_id)
     venv = env.unwrapped
     try:
         batch.reset(n)
@@ -160,11 +162,11 @@ def run_batched(
 _LAST_ENV: list = []
 
 
-def _vector_env(tracks: list, kwargs: dict[str, Any], limit: int):
+def _vector_env(tracks: list, kwargs: dict[str, Any], limit: int, env_id: str = "AMRTrack-v0"):
     """The native vector env of ``tracks`` (the last one if it has the same key)."""
     key = None
     if all(isinstance(t, str) for t in tracks):
-        key = (tuple(tracks), tuple(sorted(kwargs.items())), limit)
+        key = (env_id, tuple(tracks), tuple(sorted(kwargs.items())), limit)
         try:
             hash(key)
         except TypeError:  # a dict among the settings: no reuse
@@ -172,7 +174,7 @@ def _vector_env(tracks: list, kwargs: dict[str, Any], limit: int):
     if key is not None and _LAST_ENV and _LAST_ENV[0][0] == key:
         return _LAST_ENV[0][1]
     env = gym.make_vec(
-        "AMRTrack-v0",
+        env_id,
         num_envs=len(tracks),
         vectorization_mode="vector_entry_point",
         track=tracks,

@@ -147,13 +147,16 @@ def run_entry(
 
         warnings.warn(message, stacklevel=2)
     fields = {"source": entry.source, **protocol.row_fields()}
+    env_id = getattr(protocol, "env_id", ENV_ID)
     with torch_threads(1):
-        if batched and can_batch(entry.controller, protocol.env_kwargs):
+        if batched and _has_vector_env(env_id) and can_batch(entry.controller, protocol.env_kwargs):
+            kwargs = {} if env_id == ENV_ID else {"env_id": env_id}
             episodes = run_batched(
                 entry.controller,
                 protocol.episodes,
                 name=entry.name,
                 env_kwargs=protocol.env_kwargs,
+                **kwargs,
             )
             rows = [{**episode.row, **fields} for episode in episodes]
             for _ in rows:
@@ -164,11 +167,20 @@ def run_entry(
             entry.controller,
             protocol.episodes,
             name=entry.name,
-            env_id=ENV_ID,
+            env_id=env_id,
             env_kwargs=protocol.env_kwargs,
             row_fields=fields,
             tick=tick,
         )
+
+
+def _has_vector_env(env_id: str) -> bool:
+    """Whether ``env_id`` is registered with a native vector env."""
+    import gymnasium as gym
+
+    import amr_gym  # noqa: F401  (registers the envs)
+
+    return getattr(gym.spec(env_id), "vector_entry_point", None) is not None
 
 
 def summarise(

@@ -25,17 +25,23 @@ def _plt():
     return plt
 
 
-def robustness_figure(family: str, curve_rows: Sequence[Mapping[str, Any]], reference: str | None):
+def robustness_figure(
+    family: str,
+    curve_rows: Sequence[Mapping[str, Any]],
+    reference: str | None,
+    shifts: Mapping[str, tuple[str, str, Sequence[Any]]] | None = None,
+):
     """Completion and lap-equivalent error against each shift's size for the entries of
     ``family`` (``reference``, the strongest classical entry of tier (d), dashed on the
-    non-classical figures).
+    non-classical figures); ``shifts``: name -> (what, unit, sizes), v2's by default.
     """
     plt = _plt()
+    shifts = SHIFTS if shifts is None else shifts
     names = list(dict.fromkeys(c["policy"] for c in curve_rows if c["family"] == family))
     if reference and family != "classical" and reference not in names:
         names.append(reference)
-    fig, axes = plt.subplots(2, len(SHIFTS), figsize=(2.3 * len(SHIFTS), 5.0), sharey="row")
-    for j, (shift, (what, unit, sizes)) in enumerate(SHIFTS.items()):
+    fig, axes = plt.subplots(2, len(shifts), figsize=(2.3 * len(shifts), 5.0), sharey="row")
+    for j, (shift, (what, unit, sizes)) in enumerate(shifts.items()):
         x = np.arange(len(sizes))
         for i, name in enumerate(names):
             pts = {

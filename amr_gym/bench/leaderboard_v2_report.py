@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import csv
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -69,20 +69,27 @@ def _fmt(point: float, lo: float, hi: float, digits: int, scale: float = 1.0) ->
 class TierStats:
     """The statistics of one tier's rows."""
 
-    def __init__(self, tier: str, rows: Sequence[Mapping[str, Any]], reps: int) -> None:
+    def __init__(
+        self,
+        tier: str,
+        rows: Sequence[Mapping[str, Any]],
+        reps: int,
+        family: Callable[[str], str] | None = None,
+    ) -> None:
         self.tier, self.rows, self.reps = tier, list(rows), reps
+        self.family = family or _family
         stat_rows = [{**r, "track": task_of(r)} for r in rows]
         self.sm = stats.score_matrices(stat_rows, run_key="train_seed", normalisation="bounded")
         self.entries = self.sm.entries
         self.completion = stats.interval_estimates(self.sm.scores["completion"], reps=reps)
         self.tracking = stats.interval_estimates(self.sm.scores["tracking"], reps=reps)
         self.error = stats.interval_estimates(self.sm.error_px, func=_mean, reps=reps)
-        classical = [e for e in self.entries if _family(e) == "classical"]
+        classical = [e for e in self.entries if self.family(e) == "classical"]
         self.strongest = max(classical, key=lambda e: self.tracking[0][e][2], default=None)
         self.poi = self._improvements(classical, reps)
 
     def _improvements(self, classical: list[str], reps: int) -> dict[str, tuple]:
-        others = [e for e in self.entries if _family(e) != "classical"]
+        others = [e for e in self.entries if self.family(e) != "classical"]
         pairs = [(x, y) for x in others for y in classical]
         if not pairs:
             return {}
@@ -101,7 +108,7 @@ class TierStats:
     def reference_score(self, entry: str) -> float:
         """Tier-level ``(e_P - e) / (e_P - e_best)`` (0 = P, 1 = best classical), or NaN."""
         err = {e: float(self.sm.error_px[e].mean()) for e in self.entries}
-        classical = [e for e in self.entries if _family(e) == "classical"]
+        classical = [e for e in self.entries if self.family(e) == "classical"]
         if "P" not in err or not classical:
             return math.nan
         best = min(err[c] for c in classical)
@@ -122,7 +129,7 @@ class TierStats:
                 {
                     "tier": self.tier,
                     "policy": e,
-                    "family": _family(e),
+                    "family": self.family(e),
                     "episodes": len(rows),
                     "tasks": len(self.sm.tasks),
                     "runs": len(self.sm.runs[e]),

@@ -75,6 +75,9 @@ class Protocol:
         plant: the plant; None means the env's default (resolved in ``__post_init__``).
         name: a label for result files (``"default"``, ``"tiny"``).
         version: the protocol version written into rows.
+        env_id: the env the episodes run on (rows name it).
+        pairs: an explicit ``(track, seed)`` task list (None: every track with every
+            seed); its tracks and seeds must be among ``tracks`` and ``seeds``.
 
     >>> p = default_protocol()
     >>> len(p.episodes), p.episodes[:2]
@@ -89,6 +92,8 @@ class Protocol:
     plant: str | None = None
     name: str = "default"
     version: str = PROTOCOL_VERSION
+    env_id: str = ENV_ID
+    pairs: tuple[tuple[str, int], ...] | None = None
 
     def __post_init__(self) -> None:
         if self.plant is None:
@@ -102,6 +107,12 @@ class Protocol:
         leaked = sorted(set(self.tracks) & set(TRAIN_TRACKS))
         if leaked:
             raise ValueError(f"test tracks overlap the training split: {', '.join(leaked)}")
+        if self.pairs is not None:
+            pairs = tuple((str(t), int(s)) for t, s in self.pairs)
+            stray = [p for p in pairs if p[0] not in self.tracks or p[1] not in self.seeds]
+            if stray:
+                raise ValueError(f"task {stray[0]} is not among the protocol's tracks and seeds")
+            object.__setattr__(self, "pairs", pairs)
 
     @property
     def env_kwargs(self) -> dict[str, Any]:
@@ -111,12 +122,14 @@ class Protocol:
     @property
     def episodes(self) -> list[tuple[str, int]]:
         """Every (track, seed) pair, in order."""
+        if self.pairs is not None:
+            return list(self.pairs)
         return [(t, s) for t in self.tracks for s in self.seeds]
 
     def row_fields(self) -> dict[str, Any]:
         """What every result row records about the protocol."""
         return {
-            "env_id": ENV_ID,
+            "env_id": self.env_id,
             "package_version": amr_gym.__version__,
             "protocol": self.name,
             "protocol_version": self.version,

@@ -26,15 +26,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--protocol",
         default="default",
-        choices=("default", "tiny", "v2"),
+        choices=("default", "tiny", "v2", "v3"),
         help="default: 9 held-out tracks x 5 seeds; tiny: 2 x 1 (tests); v2: the five tiers "
         "of protocol v2 (held-out tracks, held-out families, randomised robots, shifted "
-        "dynamics, the paper's experiment), written to results/leaderboard_v2/",
+        "dynamics, the paper's experiment), written to results/leaderboard_v2/; v3: v2's "
+        "tiers on AMRTrack-v1, a world per task, tasks screened by the privileged "
+        "reference, written to results/leaderboard_v3/",
     )
     parser.add_argument(
         "--tiers",
         default=None,
-        help="with --protocol v2: the tiers to run, e.g. 'a,b' (default: a,b,c,d,e)",
+        help="with --protocol v2 or v3: the tiers to run, e.g. 'a,b' (default: a,b,c,d,e)",
+    )
+    parser.add_argument(
+        "--scale",
+        type=_checks.positive_float,
+        default=1.0,
+        help="with --protocol v3: keep this fraction (0 < scale <= 1) of every block's tasks "
+        "per track family (a reduced run; default: 1, the protocol)",
     )
     parser.add_argument(
         "--no-builtins",
@@ -93,9 +102,15 @@ def run(args: argparse.Namespace) -> int:
     from amr_gym.cli.evaluate import _print_output
 
     if args.protocol == "v2":
+        if args.scale != 1.0:
+            raise UsageError("--scale needs --protocol v3")
         return _run_v2(args)
+    if args.protocol == "v3":
+        return _run_tiered(args)
     if args.tiers is not None:
-        raise UsageError("--tiers needs --protocol v2")
+        raise UsageError("--tiers needs --protocol v2 or v3")
+    if args.scale != 1.0:
+        raise UsageError("--scale needs --protocol v3")
     specs = ([] if args.no_builtins else list(DEFAULT_ENTRIES)) + list(args.entries)
     if not specs:
         raise UsageError("no entries: give some, or drop --no-builtins")
@@ -180,6 +195,52 @@ def _run_v2(args: argparse.Namespace) -> int:
     if readme is not None:
         print(readme.read_text(encoding="utf-8"))
     print(f"wrote {len(result.files)} files to {Path(args.out) / 'leaderboard_v2'}")
+    for name, text in result.outputs.items():
+        _print_output(name, text)
+    for failure in result.failures:
+        print(f"error: {failure.message}", file=sys.stderr)
+    return 1 if result.failures else 0
+
+
+def _run_tiered(args: argparse.Namespace) -> int:
+    """A protocol given as data (``--protocol v3``): :mod:`amr_gym.bench.runner`."""
+    from amr_gym.baselines.loader import EntryError
+    from amr_gym.bench.leaderboard import check_names
+    from amr_gym.bench.protocols import protocol_by_name
+    from amr_gym.bench.runner import run as run_protocol
+    from amr_gym.cli.evaluate import _print_output
+
+    protocol = protocol_by_name(args.protocol)
+    if args.plant not in (None, "kinematic"):
+        raise UsageError(
+            f"--protocol {args.protocol} runs on the kinematic plant, got --plant {args.plant}"
+        )
+    if args.ray is not None:
+        raise UsageError(f"--ray does not run --protocol {args.protocol} yet: drop --ray")
+    if not 0.0 < args.scale <= 1.0:
+        raise UsageError(f"--scale must be in (0, 1], got {args.scale:g}")
+    specs = ([] if args.no_builtins else list(protocol.entries)) + list(args.entries)
+    if not specs:
+        raise UsageError("no entries: give some, or drop --no-builtins")
+    try:
+        check_names(specs)
+        tiers = protocol.check_tiers(args.tiers)
+    except (EntryError, ValueError) as exc:
+        raise UsageError(str(exc)) from exc
+    result = run_protocol(
+        protocol,
+        specs,
+        tiers,
+        args.out,
+        scale=args.scale,
+        progress=not args.no_progress,
+        timeout_s=args.timeout,
+        unsafe_load=args.unsafe_load,
+    )
+    readme = next((p for p in result.files if p.name == "README.md"), None)
+    if readme is not None:
+        print(readme.read_text(encoding="utf-8"))
+    print(f"wrote {len(result.files)} files to {Path(args.out) / protocol.result_set}")
     for name, text in result.outputs.items():
         _print_output(name, text)
     for failure in result.failures:

@@ -1,0 +1,268 @@
+"""Protocols as data: a protocol is a value (tiers of blocks of ``(track, seed)`` tasks,
+an env id, env keyword arguments, labels, entries and a feasibility rule) that one runner
+(:mod:`amr_gym.bench.runner`) and one report (:mod:`amr_gym.bench.report`) take
+(issue 25). Protocol v3 (issue 20) is the first defined this way
+(:func:`protocol_v3`; its rules and sizes: :mod:`amr_gym.bench.protocol_v3_data`).
+
+A :class:`Block` is a set of tasks run under one set of env keyword arguments; it runs
+through :func:`amr_gym.bench.leaderboard.run_entry` (batched where
+:func:`amr_gym.bench.batched.can_batch` allows) as a v1 :class:`Protocol` with an explicit
+task list. This module imports no gymnasium at import time.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+from amr_gym.bench.protocol import Protocol
+
+
+@dataclass(frozen=True)
+class Block:
+    """Tasks of one tier under one set of env keyword arguments.
+
+    Attributes:
+        tier: the tier name.
+        episodes: the ``(track, reset seed)`` tasks, in order.
+        env_kwargs: keyword arguments of the env (plain data: JSON-able).
+        labels: what the rows record about the block (conditions, shift, size, member).
+        env_id: the env the block runs on.
+        version: the protocol version written into rows.
+    """
+
+    tier: str
+    episodes: tuple[tuple[str, int], ...]
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    labels: dict[str, Any] = field(default_factory=dict)
+    env_id: str = "AMRTrack-v0"
+    version: str = "3"
+
+    def __post_init__(self) -> None:
+        pairs = tuple((str(t), int(s)) for t, s in self.episodes)
+        if not pairs:
+            raise ValueError(f"block of tier {self.tier!r} has no tasks")
+        if len(set(pairs)) != len(pairs):
+            raise ValueError(f"block of tier {self.tier!r} repeats a (track, seed) task")
+        object.__setattr__(self, "episodes", pairs)
+
+    @property
+    def tracks(self) -> tuple[str, ...]:
+        """The block's tracks, in order of first use."""
+        return tuple(dict.fromkeys(t for t, _ in self.episodes))
+
+    def protocol(self, plant: str = "kinematic") -> Protocol:
+        """The v1 :class:`Protocol` that :func:`~amr_gym.bench.leaderboard.run_entry` runs."""
+        return Protocol(
+            tracks=self.tracks,
+            seeds=tuple(dict.fromkeys(s for _, s in self.episodes)),
+            conditions=dict(self.env_kwargs),
+            plant=plant,
+            name=f"v{self.version}-{self.tier}",
+            version=self.version,
+            env_id=self.env_id,
+            pairs=self.episodes,
+        )
+
+    def row_fields(self) -> dict[str, Any]:
+        """What every row of this block records (beyond the v1 fields)."""
+        from amr_gym.bench.protocol_v2 import calibration_id
+
+        return {
+            "tier": self.tier,
+            "calibration_id": calibration_id(),
+            "conditions": self.labels.get("conditions", "nominal"),
+            "shift": self.labels.get("shift", ""),
+            "shift_size": self.labels.get("shift_size", ""),
+            "member": self.labels.get("member", ""),
+        }
+
+    def key(self) -> str:
+        """A short digest of the block's settings (not its tasks): names it in reports."""
+        text = json.dumps(
+            [self.tier, self.env_id, self.env_kwargs, self.labels], sort_keys=True, default=str
+        )
+        return hashlib.sha256(text.encode()).hexdigest()[:10]
+
+    def scaled(self, scale: float) -> Block:
+        """The block with the first ``max(1, round(n * scale))`` tasks of each track
+        family (``n`` its tasks of that family), in order.
+        """
+        by_family: dict[str, list[tuple[str, int]]] = {}
+        for t, s in self.episodes:
+            by_family.setdefault(t.rsplit("-", 1)[0], []).append((t, s))
+        keep = set()
+        for pairs in by_family.values():
+            keep.update(pairs[: max(1, round(len(pairs) * scale))])
+        return replace(self, episodes=tuple(p for p in self.episodes if p in keep))
+
+
+@dataclass(frozen=True)
+class FeasibilityRule:
+    """How a protocol screens its tasks with the privileged reference
+    (:mod:`amr_gym.bench.feasibility`) and replaces the infeasible ones.
+
+    Rule: a task ``(track, seed)`` the reference does not complete is replaced, at the
+    same place in its block, by ``(track, spare_seed_base + j)`` for the smallest
+    ``j`` in ``0 .. tries - 1`` whose task is not in the block and which the reference
+    completes; if none is, the task is dropped. Both are counted in the report.
+
+    Attributes:
+        spare_seed_base: first reset seed of the reserved replacement range.
+        tries: spare seeds tried per infeasible task.
+        required: the fraction of drawn tasks the reference must complete on ``gated``.
+        gated: tiers on which ``required`` is checked (and reported).
+        ignore_kwargs: env keyword arguments that cannot change the reference's outcome
+            on this env (it never reads the observation, and the env terminates on ground
+            truth), dropped so that it runs batched.
+    """
+
+    spare_seed_base: int = 100_000
+    tries: int = 8
+    required: float = 0.975
+    gated: tuple[str, ...] = ("c", "d")
+    ignore_kwargs: tuple[str, ...] = ("centroid_method", "obs_mode")
+
+
+@dataclass(frozen=True)
+class Shift:
+    """One robustness curve of a shift tier.
+
+    Attributes:
+        what: what is shifted.
+        unit: the unit of the sizes.
+        sizes: the curve's sizes; the first is the nominal robot.
+    """
+
+    what: str
+    unit: str
+    sizes: tuple[Any, ...]
+
+
+@dataclass(frozen=True)
+class TieredProtocol:
+    """A protocol as data: what the runner runs and the report reports.
+
+    Attributes:
+        name: its name on the command line (``"v3"``).
+        version: the protocol version written into rows.
+        env_id: the env every block runs on.
+        result_set: the result set's directory name under ``out_dir``.
+        tiers: tier name -> title.
+        blocks: tier name -> its blocks (full scale).
+        entries: the built-in entries it scores.
+        families: entry name -> ``classical``, ``learned`` or ``diagnostic`` (any other
+            name is ``learned``).
+        shifts: the robustness curves (shift name -> :class:`Shift`) of ``shift_tier``.
+        shift_tier: the tier whose blocks are the curves' points.
+        feasibility: the screening rule, or None (no screening).
+        verdict_tiers: the tiers on which a learned entry must beat the strongest
+            classical one.
+        verdict_poi: the probability of improvement it must pass.
+        poi_half_width: the target half-width of the 95 % interval of P(improvement)
+            between the two leading entries of a tier (sized by power).
+        header: lines of the README under its title (what the protocol is).
+        rules: where its rules and sizes are documented (a module path).
+    """
+
+    name: str
+    version: str
+    env_id: str
+    result_set: str
+    tiers: Mapping[str, str]
+    blocks: Mapping[str, tuple[Block, ...]]
+    entries: tuple[str, ...]
+    families: Mapping[str, str]
+    shifts: Mapping[str, Shift] = field(default_factory=dict)
+    shift_tier: str = "d"
+    feasibility: FeasibilityRule | None = None
+    verdict_tiers: tuple[str, ...] = ("c", "d")
+    verdict_poi: float = 0.75
+    poi_half_width: float = 0.1
+    header: tuple[str, ...] = ()
+    rules: str = ""
+
+    def family_of(self, entry: str) -> str:
+        """The family of an entry name (``learned`` if the protocol does not name it)."""
+        return self.families.get(entry, "learned")
+
+    def check_tiers(self, names: str | Sequence[str] | None) -> tuple[str, ...]:
+        """``names`` (a list, or ``"a,b"``; None: every tier) as a tuple of tier names.
+
+        Raises:
+            ValueError: naming the unknown tier and the ones allowed.
+        """
+        if names is None:
+            return tuple(self.tiers)
+        if isinstance(names, str):
+            names = tuple(names.replace(",", " ").split())
+        names = tuple(names)
+        bad = [n for n in names if n not in self.tiers]
+        if bad or not names:
+            raise ValueError(
+                f"unknown tier {bad[0] if bad else names!r} of protocol {self.name}: "
+                f"expected some of {', '.join(self.tiers)}"
+            )
+        return names
+
+    def tier_blocks(self, tier: str, *, scale: float = 1.0) -> tuple[Block, ...]:
+        """The blocks of ``tier``; ``scale`` < 1 keeps that fraction of each block's tasks
+        per track family (tests).
+
+        Raises:
+            ValueError: an unknown tier or a scale outside (0, 1].
+        """
+        (tier,) = self.check_tiers((tier,))
+        if not 0.0 < scale <= 1.0:
+            raise ValueError(f"scale must be in (0, 1], got {scale!r}")
+        blocks = self.blocks[tier]
+        return blocks if scale == 1.0 else tuple(b.scaled(scale) for b in blocks)
+
+    def tested_tracks(self, tiers: Sequence[str] | None = None) -> tuple[str, ...]:
+        """Every track the given tiers test on."""
+        names: dict[str, None] = {}
+        for tier in self.check_tiers(tiers):
+            for block in self.blocks[tier]:
+                names.update(dict.fromkeys(block.tracks))
+        return tuple(names)
+
+
+#: Protocols by name: a maker each (built once, on first use).
+_MAKERS: dict[str, Callable[[], TieredProtocol]] = {}
+
+
+def register(name: str, maker: Callable[[], TieredProtocol]) -> None:
+    """Make ``protocol_by_name(name)`` build a protocol with ``maker``."""
+    _MAKERS[name] = maker
+
+
+@functools.cache
+def protocol_by_name(name: str) -> TieredProtocol:
+    """The registered protocol ``name`` (``"v3"``).
+
+    Raises:
+        ValueError: naming the protocols there are.
+    """
+    if not _MAKERS:
+        from amr_gym.bench import protocol_v3_data  # noqa: F401  (registers v3)
+    if name not in _MAKERS:
+        raise ValueError(f"unknown protocol {name!r}: expected one of {', '.join(_MAKERS)}")
+    return _MAKERS[name]()
+
+
+def world_digest(world: Mapping[str, Any] | None, robot: Any = None, camera: Any = None) -> str:
+    """A short digest of a drawn world (reset's ``info["conditions"]``), or of the fixed
+    robot and camera of an env that draws none: equal worlds give equal digests.
+    """
+    from dataclasses import asdict, is_dataclass
+
+    def plain(x):
+        return asdict(x) if is_dataclass(x) else x
+
+    data = dict(world) if world else {"robot": plain(robot), "camera": plain(camera)}
+    text = json.dumps(data, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
