@@ -6,9 +6,9 @@ privileged feasibility reference, and tiers sized by power. The generic runner
 
 | tier | what varies                           | tasks (track, reset seed)              | tasks |
 |------|---------------------------------------|----------------------------------------|-------|
-| a    | held-out tracks of training families  | 20 per training family, seed 0         | 100   |
-| b    | held-out families                     | 50 per held-out family, seed 0         | 100   |
-| c    | a world per task (``randomized``)     | tier (a)'s 100 tracks, seed 1, raster  | 100   |
+| a    | held-out tracks of training families  | 24 per training family, seed 0         | 120   |
+| b    | held-out families                     | 60 per held-out family, seed 0         | 120   |
+| c    | a world per task (``randomized``)     | tier (a)'s 120 tracks, seed 1, raster  | 120   |
 | d    | one dynamics shift at a time          | 2 per training family x curve points   | 10/pt |
 | e    | the paper's experiment                | ``competition``, 5 seeds + 32 robots   | 37    |
 
@@ -21,7 +21,7 @@ seeds 0-499, and validate on seeds 2000-2009). v3 tests on track seeds from
 (seeds 3000-3014) and below the classroom's hidden seeds (10**6).
 
 Tier (c). Every task is its own world: on ``AMRTrack-v1`` the world is drawn from the
-reset seed and the track together, so 100 (track, seed) tasks give 100 robots, motors,
+reset seed and the track together, so 120 (track, seed) tasks give 120 robots, motors,
 frame effects and floors (the ``world`` column of ``episodes.csv`` is a digest of
 reset's ``info["conditions"]``; the report counts the distinct ones). Raster centroid,
 so that the floor disturbances reach the centroid.
@@ -45,10 +45,13 @@ replacements.
 
 Size (power). A task is a (track, seed) pair (in (d) a (shift, size, track) triple); the
 probability of improvement of X over Y is a mean over tasks of a per-task score in
-[0, 1], whose variance is at most 1/4, so with ``n`` tasks the 95 % half-width is at
-most ``1.96 * 0.5 / sqrt(n)``: 100 tasks give at most +-0.098, whatever the entries
-(:func:`poi_tasks_needed`; from v2's episodes the two leading entries of v2's tier (c)
-need fewer, ``results/leaderboard_v3/README.md`` gives the width achieved per tier).
+[0, 1] (Mann-Whitney), so with ``n`` tasks of per-task variance ``v`` its 95 % half-width
+is about ``1.96 sqrt(v / n)`` (:func:`poi_tasks_needed`). From v2's episodes
+(``results/leaderboard_v2``), the two leading entries of tier (c) (LQG, PPO-DR) have
+``v = 0.259`` (100 tasks for +-0.1), of tier (d) (PID, LQG) ``v = 0.219`` (85 tasks); a
+score in [0, 1] has ``v <= 1/4`` (97 tasks). Tiers (a)-(c) have 120 tasks (at most
++-0.089 for ``v = 1/4``), tier (d) 330. Tier (e) is the paper's experiment and keeps v2's
+size; it is not sized by power. The report gives the width achieved on every tier.
 """
 
 from __future__ import annotations
@@ -74,8 +77,8 @@ RESULT_SET = "leaderboard_v3"
 
 #: First track seed of v3's test tiers (v2 tests on 3000-3014).
 V3_TEST_SEED_BASE = 4000
-TRACKS_PER_TRAIN_FAMILY = 20
-TRACKS_PER_HELDOUT_FAMILY = 50
+TRACKS_PER_TRAIN_FAMILY = 24
+TRACKS_PER_HELDOUT_FAMILY = 60
 CURVE_TRACKS_PER_FAMILY = 2
 #: Reset seed of tiers (a), (b) and (d); tier (c) uses another, so that its worlds are
 #: not tier (a)'s starts.
