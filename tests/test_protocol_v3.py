@@ -230,3 +230,44 @@ def test_poi_tasks_needed_bounds_the_half_width():
     assert 1.96 * 0.5 / np.sqrt(n) <= 0.1 < 1.96 * 0.5 / np.sqrt(n - 1)
     with pytest.raises(ValueError, match="must be > 0"):
         pv3.poi_tasks_needed(0.0)
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--protocol", "v3", "--tiers", "a,z"], "unknown tier 'z' of protocol v3"),
+        (["--protocol", "v3", "--scale", "1.5"], "--scale must be in (0, 1], got 1.5"),
+        (["--protocol", "v2", "--scale", "0.5"], "--scale needs --protocol v3"),
+        (["--scale", "0.5"], "--scale needs --protocol v3"),
+        (["--protocol", "v3", "--ray"], "--ray does not run --protocol v3 yet"),
+        (["--protocol", "v3", "--plant", "identified"], "runs on the kinematic plant"),
+    ],
+)
+def test_leaderboard_v3_rejects_bad_options(argv, message, capsys, tmp_path):
+    from amr_gym.cli import main
+
+    with pytest.raises(SystemExit) as info:
+        main(["leaderboard", "--out", str(tmp_path), "--no-progress", *argv])
+    assert info.value.code == 2
+    assert message in " ".join(capsys.readouterr().err.split())
+    assert not (tmp_path / "leaderboard_v3").exists()
+
+
+def test_run_entry_runs_a_block_on_its_env_batched_and_scalar_alike(v3):
+    from amr_gym.baselines.loader import load_entry
+    from amr_gym.bench.leaderboard import run_entry
+
+    block = replace(v3.blocks["a"][0], episodes=v3.blocks["a"][0].episodes[::30])
+    pid = load_entry("PID")
+    batched = run_entry(pid, block.protocol())
+    scalar = run_entry(pid, block.protocol(), batched=False)
+    assert [(r["track"], r["seed"]) for r in batched] == list(block.episodes)
+    assert {r["env_id"] for r in batched} == {"AMRTrack-v1"}
+    assert batched == scalar
+
+
+def test_an_explicit_task_list_must_use_the_protocols_tracks_and_seeds():
+    from amr_gym.bench.protocol import Protocol
+
+    with pytest.raises(ValueError, match=r"task \('sbend-4001', 3\) is not among"):
+        Protocol(tracks=("sbend-4001",), seeds=(0,), pairs=(("sbend-4001", 3),))
