@@ -69,7 +69,7 @@ from amr_gym.bench.protocol_v2 import (
     V2_TRAIN_FAMILIES,
     V2_VALIDATION_TRACKS,
 )
-from amr_gym.bench.protocols import Block, FeasibilityRule, Shift, TieredProtocol, register
+from amr_gym.bench.protocols import Block, FeasibilityRule, Shift, TieredProtocol
 
 PROTOCOL_VERSION = "3"
 ENV_ID = "AMRTrack-v1"
@@ -240,9 +240,6 @@ def protocol_v3() -> TieredProtocol:
         ),
         rules="amr_gym/bench/protocol_v3_data.py",
     )
-
-
-register("v3", protocol_v3)
 
 
 def poi_tasks_needed(variance: float = 0.25, half_width: float = 0.1, z: float = 1.96) -> int:

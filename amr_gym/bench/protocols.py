@@ -15,7 +15,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -231,27 +231,24 @@ class TieredProtocol:
         return tuple(names)
 
 
-#: Protocols by name: a maker each (built once, on first use).
-_MAKERS: dict[str, Callable[[], TieredProtocol]] = {}
-
-
-def register(name: str, maker: Callable[[], TieredProtocol]) -> None:
-    """Make ``protocol_by_name(name)`` build a protocol with ``maker``."""
-    _MAKERS[name] = maker
+#: Protocols by name: the ``module:function`` that builds each (imported on first use, so
+#: that this module imports no protocol's definition).
+PROTOCOLS: dict[str, str] = {"v3": "amr_gym.bench.protocol_v3_data:protocol_v3"}
 
 
 @functools.cache
 def protocol_by_name(name: str) -> TieredProtocol:
-    """The registered protocol ``name`` (``"v3"``).
+    """The protocol ``name`` of :data:`PROTOCOLS` (built once).
 
     Raises:
         ValueError: naming the protocols there are.
     """
-    if not _MAKERS:
-        from amr_gym.bench import protocol_v3_data  # noqa: F401  (registers v3)
-    if name not in _MAKERS:
-        raise ValueError(f"unknown protocol {name!r}: expected one of {', '.join(_MAKERS)}")
-    return _MAKERS[name]()
+    import importlib
+
+    if name not in PROTOCOLS:
+        raise ValueError(f"unknown protocol {name!r}: expected one of {', '.join(PROTOCOLS)}")
+    module, function = PROTOCOLS[name].split(":")
+    return getattr(importlib.import_module(module), function)()
 
 
 def world_digest(world: Mapping[str, Any] | None, robot: Any = None, camera: Any = None) -> str:
