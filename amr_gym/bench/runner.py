@@ -175,24 +175,17 @@ def run(
             if bar is not None:
                 bar.set_postfix_str(name, refresh=True)
             began, done = time.perf_counter(), bar.n if bar is not None else 0
-            rows, error = [], None
-            for block in blocks:
-                if isolate and split_spec(spec)[1] not in builtins:
-                    got, error = _run_isolated(
-                        spec, [block], timeout_s, unsafe_load, tick, name, result
-                    )
-                else:
-                    try:
-                        got = _run_builtin(spec, [block], unsafe_load, tick, name)
-                    except (EntryError, PolicyError) as exc:
-                        got, error = None, str(exc)
-                if error is not None:
-                    break
-                key = block.key()
-                for r in got:
-                    r["family"] = protocol.family_of(name)
-                    r["world"] = worlds.get((key, r["track"], int(r["seed"])), "")
-                rows += got
+            rows, error = None, None
+            if isolate and split_spec(spec)[1] not in builtins:
+                args = (timeout_s, unsafe_load, tick, name, result)
+                rows, error = _run_isolated(spec, blocks, *args)
+            else:
+                try:
+                    rows = _run_builtin(spec, blocks, unsafe_load, tick, name)
+                except (EntryError, PolicyError) as exc:
+                    error = str(exc)
+            if error is None:
+                _label(rows, blocks, worlds, protocol.family_of(name))
             result.seconds[name] = time.perf_counter() - began
             if error is not None:
                 result.failures.append(Failure(spec, error))
@@ -208,6 +201,19 @@ def run(
     if out_dir is not None:
         result.files = write(result, Path(out_dir), reps=reps)
     return result
+
+
+def _label(rows, blocks, worlds, family: str) -> None:
+    """Give every row (in block order, as the runs return them) its family and world."""
+    start = 0
+    for block in blocks:
+        key = block.key()
+        for r in rows[start : start + len(block.episodes)]:
+            r["family"] = family
+            r["world"] = worlds.get((key, r["track"], int(r["seed"])), "")
+        start += len(block.episodes)
+    if start != len(rows):
+        raise RuntimeError(f"{len(rows)} rows for {start} tasks")
 
 
 def write(result: RunResult, out_dir: Path, *, reps: int = 2000) -> list[Path]:
