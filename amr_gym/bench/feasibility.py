@@ -19,7 +19,11 @@ Its gains (:data:`REFERENCE_GAINS`) were chosen on training tracks only
 (:data:`~amr_gym.bench.protocol_v2.V2_TRAIN_TRACKS`, ``conditions="randomized"``):
 :func:`tune` runs a small grid and keeps the one with the most laps, then the lowest
 lap-equivalent error (``python -m amr_gym.bench.feasibility``). A task it cannot complete
-is *infeasible* (:mod:`amr_gym.bench.tasks` replaces it).
+is *infeasible* (:func:`screen` replaces it by the protocol's rule). On a randomised
+(c)-style sample of 40 tasks on validation tracks (``<family>-2000`` .. ``-2007`` of the
+training families, reset seed 1, ``AMRTrack-v1``, ``randomized``, raster centroid: 40
+distinct worlds) it completes 39 (97.5 %; ``hairpin-2006`` is lost at 82 % of the lap),
+median RMS lateral error 2.9 mm; it completes every nominal task of protocol v3.
 
 :func:`run_reference` runs it batched on the native vector env where the env id has one
 (``gym.spec(env_id).vector_entry_point``) and the settings are batchable, else the scalar

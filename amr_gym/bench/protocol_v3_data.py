@@ -41,7 +41,11 @@ Feasibility. Every task is screened by the privileged reference
 replaced by the next spare reset seed of the reserved range from 100000 (the rule:
 :class:`~amr_gym.bench.protocols.FeasibilityRule`). On tiers (c) and (d) the reference
 must complete at least 97.5 % of the drawn tasks; the report gives the fraction and the
-replacements.
+replacements. Measured on the full protocol (``python -c "from amr_gym.bench import
+runner, protocols; p = protocols.protocol_by_name('v3'); runner.screen_blocks(p, p.tiers,
+1.0)"``, 227 s on a loaded 2-core machine): (a) 120/120, (b) 120/120, (c) 119/120
+(99.2 %; ``sbend-4023`` seed 1 replaced by seed 100000), (d) 330/330, (e) 37/37; tier (c)
+holds 120 distinct worlds.
 
 Size (power). A task is a (track, seed) pair (in (d) a (shift, size, track) triple); the
 probability of improvement of X over Y is a mean over tasks of a per-task score in
