@@ -271,3 +271,15 @@ def test_an_explicit_task_list_must_use_the_protocols_tracks_and_seeds():
 
     with pytest.raises(ValueError, match=r"task \('sbend-4001', 3\) is not among"):
         Protocol(tracks=("sbend-4001",), seeds=(0,), pairs=(("sbend-4001", 3),))
+
+
+@pytest.mark.slow
+def test_reference_completes_975_percent_of_a_randomised_c_style_sample():
+    """40 distinct (track, seed) worlds on validation tracks, randomised conditions: the
+    figure issue 20 asks of the reference (the raster centroid does not change it on v1,
+    see above, so it runs batched)."""
+    tasks = [(f"{f}-{s}", 1) for f in pv2.V2_TRAIN_FAMILIES for s in range(2000, 2008)]
+    kwargs = {**pv3._base(), "conditions": "randomized"}
+    rows = fz.run_reference(tasks, env_id=pv3.ENV_ID, env_kwargs=kwargs)
+    assert len({r["world"] for r in rows}) == 40
+    assert sum(r["completed"] for r in rows) / len(rows) >= 0.975
