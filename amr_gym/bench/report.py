@@ -144,8 +144,9 @@ def _worlds_line(rows, tier: str) -> str:
     if not mine:
         return ""
     worlds = {r["world"] for r in mine}
-    tasks = {(r["track"], str(r["seed"])) for r in mine}
-    return f"Tier ({tier}): {len(worlds)} distinct worlds over {len(tasks)} tasks."
+    first = mine[0]["policy"]
+    tasks = sum(1 for r in mine if r["policy"] == first)
+    return f"Tier ({tier}): {len(worlds)} distinct worlds over {tasks} tasks."
 
 
 def _verdict(result, by_tier, pairs) -> list[str]:
