@@ -155,7 +155,10 @@ def run_entry(
 
         warnings.warn(message, stacklevel=2)
     fields = {"source": entry.source, **protocol.row_fields()}
+    env_id = getattr(protocol, "env_id", ENV_ID)
     reason = scalar_reason(entry.controller, protocol.env_kwargs) if batched else "batched=False"
+    if reason is None and not _has_vector_env(env_id):
+        reason = f"{env_id} has no native vector env"
     where = label or f"protocol {protocol.name}"
     n = len(protocol.episodes)
     if reason is None:
@@ -164,11 +167,13 @@ def run_entry(
         _log.info("%s on %s: scalar loop (%s)", entry.name, where, reason)
     with torch_threads(1):
         if reason is None:
+            kwargs = {} if env_id == ENV_ID else {"env_id": env_id}
             episodes = run_batched(
                 entry.controller,
                 protocol.episodes,
                 name=entry.name,
                 env_kwargs=protocol.env_kwargs,
+                **kwargs,
             )
             rows = [{**episode.row, **fields} for episode in episodes]
             for _ in rows:
@@ -179,11 +184,20 @@ def run_entry(
             entry.controller,
             protocol.episodes,
             name=entry.name,
-            env_id=ENV_ID,
+            env_id=env_id,
             env_kwargs=protocol.env_kwargs,
             row_fields=fields,
             tick=tick,
         )
+
+
+def _has_vector_env(env_id: str) -> bool:
+    """Whether ``env_id`` is registered with a native vector env."""
+    import gymnasium as gym
+
+    import amr_gym  # noqa: F401  (registers the envs)
+
+    return getattr(gym.spec(env_id), "vector_entry_point", None) is not None
 
 
 def summarise(
