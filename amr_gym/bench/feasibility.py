@@ -193,7 +193,7 @@ def _run_scalar(track, seed, env_id, kwargs, gains) -> dict[str, Any]:
 
     env = gym.make(env_id, track=track, **kwargs)
     try:
-        base = env.unwrapped
+        base: Any = env.unwrapped  # AMRTrackEnv: track, laps
         _, info = env.reset(seed=seed)
         worlds = _worlds_from(info, 1)
         robot = _robot_table(_robots(worlds, env))
@@ -228,8 +228,8 @@ def _run_vector(episodes, env_id, kwargs, gains) -> list[dict[str, Any]]:
         **kwargs,
     )
     try:
-        venv = env.unwrapped
-        _, info = env.reset(seed=[s for _, s in episodes])
+        venv: Any = env.unwrapped  # AMRTrackVectorEnv: track_of, laps
+        _, info = env.reset(seed=[s for _, s in episodes])  # type: ignore[arg-type]  # one each
         worlds = _worlds_from(info, n)
         robot = _robot_table(_robots(worlds, env))
         digests = _digests(worlds, env, kwargs)
@@ -339,7 +339,7 @@ def tune(
     """
     import itertools
 
-    grid = grid or TUNING_GRID
+    grid = dict(grid or TUNING_GRID)
     out = []
     for k, look, lag in itertools.product(grid["k"], grid["lookahead_m"], grid["lag_comp"]):
         gains = ReferenceGains(float(k), float(look), float(lag))

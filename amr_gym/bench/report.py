@@ -36,7 +36,7 @@ def leading_pair(ts) -> dict[str, Any] | None:
     err = {e: float(ts.sm.error_px[e].mean()) for e in ts.entries}
     if len(err) < 2:
         return None
-    best, second = sorted(err, key=err.get)[:2]
+    best, second = sorted(err, key=lambda e: err[e])[:2]
     a, b = ts.sm.error_px[best].mean(axis=0), ts.sm.error_px[second].mean(axis=0)
     diff = b - a
     rng = np.random.default_rng(0)

@@ -70,7 +70,9 @@ def screen_blocks(protocol: TieredProtocol, tiers, scale: float, progress: bool 
     """
     from amr_gym.bench import feasibility
 
-    blocks, screenings, rows = [], {}, []
+    blocks: list = []
+    screenings: dict[str, Any] = {}
+    rows: list = []
     todo = [b for t in tiers for b in protocol.tier_blocks(t, scale=scale)]
     bar = None
     if progress:
@@ -193,6 +195,7 @@ def run(
                     bar.update(done + per_entry - bar.n)
                     bar.write(f"leaderboard {protocol.name}: {error}")
                 continue
+            assert rows is not None  # no error: the entry's rows
             result.rows.extend(rows)
     finally:
         if bar is not None:
