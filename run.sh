@@ -26,7 +26,7 @@ case "${1:-}" in
         shift
         setup
         amr-gym leaderboard "$@"
-        amr-gym leaderboard "$@" --protocol v2
+        amr-gym leaderboard "$@" --protocol v3
         ;;
     test)
         shift
