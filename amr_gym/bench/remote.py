@@ -151,7 +151,12 @@ def score_job(job: dict[str, Any], run_entry: Callable[..., list]) -> dict[str, 
                     out["rows"] = run_entry(entry, protocol, batched=job["batched"])
                 except (EntryError, PolicyError) as exc:
                     out["error"] = str(exc)
-            out["warnings"] = [str(w.message) for w in caught]
+            # Carried to the driver as the local loop shows them: a DeprecationWarning
+            # (Python hides it outside __main__; e.g. gymnasium's "AMRTrack-v0 is out of
+            # date" notice on every make of v0) stays on the worker.
+            out["warnings"] = [
+                str(w.message) for w in caught if not issubclass(w.category, DeprecationWarning)
+            ]
     if job["file"] is not None:  # the driver's spec, wherever the worker ran the file from
         for row in out["rows"]:
             row["source"] = source
