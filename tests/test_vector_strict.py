@@ -28,6 +28,7 @@ SCALAR_BAD = [
     np.ma.masked_array([1.0], mask=[False]),
     np.datetime64(5, "s"),
     np.array([5], dtype="timedelta64[s]"),
+    np.timedelta64(5, "s"),
     1 + 2j,
     np.array([1.0 + 0j]),
     range(1),
@@ -79,6 +80,10 @@ def test_a_sub_envs_action_is_refused_with_the_scalar_message(scalar, vector, ac
         (np.zeros((3, 1), dtype=object), TypeError, "dtype object.*for sub-env 0"),
         (np.full((3, 1), np.datetime64(5, "s")), TypeError, "datetime64"),
         (np.full((3, 1), np.timedelta64(5, "s")), TypeError, "timedelta64"),
+        # A (3,) batch is taken row by row: numpy's timedelta64 scalar subclasses
+        # np.signedinteger, and was once taken as a number (found by the fuzz test).
+        (np.array([1, 1, 1], dtype="timedelta64[M]"), TypeError, "timedelta64.*sub-env 0"),
+        ([np.timedelta64(1, "s")] * 3, TypeError, "timedelta64.*sub-env 0"),
         (np.full((3, 1), 1.0 + 0j), TypeError, "complex128.*for sub-env 0"),
         (np.ma.masked_array(np.zeros((3, 1))), TypeError, "actions must not be a masked array"),
         (None, TypeError, r"actions must be an array of shape \(3, 1\).*got NoneType"),

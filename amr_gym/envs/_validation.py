@@ -23,15 +23,23 @@ import numpy as np
 _REAL_KINDS = "iuf"
 
 
+#: Not numbers, though numpy's ``timedelta64`` subclasses ``np.signedinteger``.
+_NOT_NUMBERS = (bool, np.bool_, np.timedelta64, np.datetime64)
+
+
 def is_integer(value: Any) -> bool:
-    """Whether ``value`` is a Python or numpy integer (``bool`` is not)."""
-    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+    """Whether ``value`` is a Python or numpy integer (``bool`` and ``timedelta64`` are
+    not).
+    """
+    return isinstance(value, (int, np.integer)) and not isinstance(value, _NOT_NUMBERS)
 
 
 def is_number(value: Any) -> bool:
-    """Whether ``value`` is a real Python or numpy number (``bool`` is not)."""
+    """Whether ``value`` is a real Python or numpy number (``bool`` and ``timedelta64``
+    are not).
+    """
     return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
-        value, (bool, np.bool_)
+        value, _NOT_NUMBERS
     )
 
 
