@@ -179,18 +179,21 @@ class AMRTrackV1Env(AMRTrackEnv):
         effort = -EFFORT_WEIGHT * (dv / DV_MAX) ** 2
         failure = 0.0 if visible else FAILURE_REWARD
         terms = {"progress": progress, "tracking": tracking, "effort": effort, "failure": failure}
-        obs, info = self._observe(local, dv, terms, bool(sim.line_visible), sim.centroid_px)
+        detected, sensor = bool(sim.line_visible), sim.centroid_px
+        obs, info = self._observe(local, dv, terms, detected, sensor, (centroid, visible))
         terminated = self.lap_counter.done or not visible
         if terminated:
             self._phase = "ended"
         return obs, progress + tracking + effort + failure, terminated, False, info
 
-    def _observe(self, local, dv: float, terms: dict[str, float], detected: bool, sensor: float):
+    def _observe(
+        self, local, dv: float, terms: dict[str, float], detected: bool, sensor: float, truth=None
+    ):
         """The observation and info now: ``detected`` and ``sensor`` are what the camera
         delivered (the plant's ``line_visible`` and ``centroid_px``); the ground truth
         comes from :meth:`_truth`.
         """
-        centroid, visible = self._truth()
+        centroid, visible = self._truth() if truth is None else truth  # step passes its own
         measured = sensor
         if self._noise_px > 0.0:  # drawn every step, detected or not (v0's stream)
             if self.conditions is None:
