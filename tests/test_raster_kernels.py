@@ -67,7 +67,7 @@ def test_touched_columns_bound_every_changed_pixel() -> None:
         canvas = np.full((h, w), FLOOR_GRAY, np.uint8)
         rmin, rmax = np.full(h, w, np.int64), np.full(h, -1, np.int64)
         pts, n = rk.round_points(np.ascontiguousarray(uv), len(uv), h, w)
-        rk.draw_paint(canvas, rmin, rmax, pts, n, PAINT_GRAY, FLOOR_GRAY)
+        rk.draw_paint(canvas, h, w, rmin, rmax, pts, n, PAINT_GRAY, FLOOR_GRAY)
         for r, c in np.argwhere(canvas != FLOOR_GRAY):
             assert rmin[r] <= c <= rmax[r]
 

@@ -20,7 +20,7 @@ OpenCV's ``drawing.cpp``, not copied):
   ceiling to the floor of each pair of edge crossings, sorted by x, on every row.
 - the 2x ``INTER_AREA`` of a uint8 image: ``(a + b + c + d + 2) >> 2`` per 2x2 block.
 
-Every write goes through one helper that records, per canvas row, the columns touched
+Every write records, per canvas row, the columns touched
 (``rmin``, ``rmax``), so that the caller reads and resets only those: the canvas is a
 scratch buffer kept at the floor's gray between calls, and a frame costs the pixels of the
 line, not of the crop.
@@ -65,34 +65,11 @@ def fma(a: float, b: float, c: float) -> float:
     return _fma_intrinsic(a, b, c)
 
 
-@njit
+@njit(inline="always")
 def _tdiv(a: int, b: int) -> int:
     """C's integer division (truncated toward zero)."""
     q = abs(a) // abs(b)
     return q if (a >= 0) == (b >= 0) else -q
-
-
-@njit
-def _put(canvas, rmin, rmax, x: int, y: int, value: int) -> None:
-    """One pixel, if on the canvas, recording the row's touched columns."""
-    h, w = canvas.shape[0], canvas.shape[1]
-    if 0 <= x < w and 0 <= y < h:
-        canvas[y, x] = value
-        if x < rmin[y]:
-            rmin[y] = x
-        if x > rmax[y]:
-            rmax[y] = x
-
-
-@njit
-def _span(canvas, rmin, rmax, y: int, x1: int, x2: int, value: int) -> None:
-    """Pixels ``x1 .. x2`` of row ``y`` (already clipped to the canvas)."""
-    for x in range(x1, x2 + 1):
-        canvas[y, x] = value
-    if x1 < rmin[y]:
-        rmin[y] = x1
-    if x2 > rmax[y]:
-        rmax[y] = x2
 
 
 @njit
@@ -131,11 +108,12 @@ def _clip_line(width: int, height: int, x1: int, y1: int, x2: int, y2: int):
 
 
 @njit
-def _line8(canvas, rmin, rmax, x1: int, y1: int, x2: int, y2: int, value: int) -> None:
+def _line8(
+    canvas, h: int, w: int, rmin, rmax, x1: int, y1: int, x2: int, y2: int, value: int
+) -> None:
     """The 8-connected line of OpenCV's ``LineIterator`` (left to right) between two
-    whole-pixel points, clipped to the canvas.
+    whole-pixel points, clipped to the canvas' first ``h`` rows and ``w`` columns.
     """
-    h, w = canvas.shape[0], canvas.shape[1]
     if not (0 <= x1 < w and 0 <= x2 < w and 0 <= y1 < h and 0 <= y2 < h):
         inside, x1, y1, x2, y2 = _clip_line(w, h, x1, y1, x2, y2)
         if not inside:
@@ -154,7 +132,13 @@ def _line8(canvas, rmin, rmax, x1: int, y1: int, x2: int, y2: int, value: int) -
     plus, minus = dx + dx, -(dy + dy)
     x, y = x1, y1
     for _ in range(dx + 1):
-        _put(canvas, rmin, rmax, x, y, value)
+        # (no helper call per pixel: numba would count references to the arrays at each)
+        if 0 <= x < w and 0 <= y < h:  # always, once clipped
+            canvas[y, x] = value
+            if x < rmin[y]:
+                rmin[y] = x
+            if x > rmax[y]:
+                rmax[y] = x
         more = err < 0
         err += minus + (plus if more else 0)
         if vertical:
@@ -168,11 +152,10 @@ def _line8(canvas, rmin, rmax, x1: int, y1: int, x2: int, y2: int, value: int) -
 
 
 @njit
-def _fill(canvas, rmin, rmax, pts, n: int, value: int) -> None:
+def _fill(canvas, h: int, w: int, rmin, rmax, pts, n: int, value: int) -> None:
     """``cv2.fillPoly(canvas, [pts[:n]], value, LINE_8, shift=8)`` (``pts`` int64 (n, 2)
-    in 1/256 px).
+    in 1/256 px) on the canvas' first ``h`` rows and ``w`` columns.
     """
-    h, w = canvas.shape[0], canvas.shape[1]
     delta = (1 << SHIFT) >> 1
     ey0 = np.empty(n, np.int64)
     ey1 = np.empty(n, np.int64)
@@ -187,7 +170,7 @@ def _fill(canvas, rmin, rmax, pts, n: int, value: int) -> None:
         t0x = (p0x + (XY_ONE >> 1)) >> XY_SHIFT
         t1x = (p1x + (XY_ONE >> 1)) >> XY_SHIFT
         t0y, t1y = p0y, p1y
-        _line8(canvas, rmin, rmax, t0x, t0y, t1x, t1y, value)
+        _line8(canvas, h, w, rmin, rmax, t0x, t0y, t1x, t1y, value)
         c0y, c1y = p0y, p1y
         if not (0 <= t0x < w and 0 <= t1x < w and 0 <= t0y < h and 0 <= t1y < h):
             _, t0x, t0y, t1x, t1y = _clip_line(w, h, t0x, t0y, t1x, t1y)
@@ -214,40 +197,57 @@ def _fill(canvas, rmin, rmax, pts, n: int, value: int) -> None:
         x_max = max(x_max, ex[k], x_end)
     if y_max < 0 or y_min >= h or x_max < 0 or x_min >= (w << XY_SHIFT):
         return
+    order = np.argsort(ey0[:m])
+    active = np.empty(m, np.int64)
     xs = np.empty(m, np.int64)
+    n_active, ptr = 0, 0
     for y in range(max(y_min, 0), min(y_max, h)):
+        while ptr < m and ey0[order[ptr]] <= y:  # the edges that start by row y
+            if ey1[order[ptr]] > y:
+                active[n_active] = order[ptr]
+                n_active += 1
+            ptr += 1
         count = 0
-        for k in range(m):  # the edges crossing row y, sorted by x (insertion)
-            if ey0[k] <= y < ey1[k]:
-                x = ex[k] + (y - ey0[k]) * edx[k]
-                j = count
-                while j > 0 and xs[j - 1] > x:
-                    xs[j] = xs[j - 1]
-                    j -= 1
-                xs[j] = x
-                count += 1
+        for q in range(n_active):  # drop the edges that ended; the rest sorted by x
+            k = active[q]
+            if ey1[k] <= y:
+                continue
+            active[count] = k
+            x = ex[k] + (y - ey0[k]) * edx[k]
+            j = count
+            while j > 0 and xs[j - 1] > x:
+                xs[j] = xs[j - 1]
+                j -= 1
+            xs[j] = x
+            count += 1
+        n_active = count
         for k in range(0, count - 1, 2):
             x1 = (xs[k] + XY_ONE - 1) >> XY_SHIFT
             x2 = xs[k + 1] >> XY_SHIFT
             if x1 < w and x2 >= 0:
-                _span(canvas, rmin, rmax, y, max(x1, 0), min(x2, w - 1), value)
+                x1, x2 = max(x1, 0), min(x2, w - 1)
+                canvas[y, x1 : x2 + 1] = value  # (a slice: numba makes it a memset)
+                rmin[y], rmax[y] = min(rmin[y], x1), max(rmax[y], x2)
 
 
 @njit
-def draw_paint(canvas, rmin, rmax, pts, n: int, value: int, background: int) -> None:
+def draw_paint(
+    canvas, h: int, w: int, rmin, rmax, pts, n: int, value: int, background: int
+) -> None:
     """:func:`amr_gym.world.polygons.fill_polygon` with ``erase_outline`` after its
     rounding: fill ``pts[:n]`` (int64, 1/256 px) with ``value``, then redraw the closed
-    outline in ``background``.
+    outline in ``background``, on the first ``h`` rows and ``w`` columns of ``canvas`` (a
+    C-contiguous buffer: its rows' stores then vectorise).
     """
     if n <= 0:
         return
-    _fill(canvas, rmin, rmax, pts, n, value)
+    _fill(canvas, h, w, rmin, rmax, pts, n, value)
     # polylines (LINE_8, thickness 1): each edge between its vertices rounded to pixels.
     half = (1 << SHIFT) >> 1
     p0x, p0y = (pts[n - 1, 0] + half) >> SHIFT, (pts[n - 1, 1] + half) >> SHIFT
     for i in range(n):
         p1x, p1y = (pts[i, 0] + half) >> SHIFT, (pts[i, 1] + half) >> SHIFT
-        _line8(canvas, rmin, rmax, p0x, p0y, p1x, p1y, background)
+        _line8(canvas, h, w, rmin, rmax, p0x, p0y, p1x, p1y, background)
         p0x, p0y = p1x, p1y
 
 
@@ -301,7 +301,7 @@ def round_points(uv, m: int, h: int, w: int):
     return pts, m
 
 
-@njit
+@njit(inline="always")
 def downscale_pixel(canvas, r: int, c: int) -> int:
     """``cv2.resize(..., INTER_AREA)`` at 2x of a uint8 canvas: output pixel ``(r, c)``."""
     total = (
@@ -322,9 +322,39 @@ def render(uv, h: int, w: int, value: int, background: int):
     rmin = np.full(h, w, np.int64)
     rmax = np.full(h, -1, np.int64)
     pts, n = round_points(uv, uv.shape[0], h, w)
-    draw_paint(canvas, rmin, rmax, pts, n, value, background)
+    draw_paint(canvas, h, w, rmin, rmax, pts, n, value, background)
     small = np.empty((h // 2, w // 2), np.uint8)
     for r in range(h // 2):
         for c in range(w // 2):
             small[r, c] = downscale_pixel(canvas, r, c)
     return canvas, small
+
+
+@njit
+def threshold_moments_2x(canvas, rmin, rmax, r0: int, r1: int, c0: int, c1: int, threshold: int):
+    """``cv2.moments`` of ``cv2.threshold(cv2.resize(canvas, INTER_AREA), threshold)``
+    (the 2x average of ``canvas``) over output rows ``r0 .. r1 - 1`` and columns
+    ``c0 .. c1 - 1``: ``(count, sum of columns - c0, sum of rows - r0)``, reading only the
+    columns ``rmin``/``rmax`` say were touched (the rest must not pass).
+    """
+    count, sum_u, sum_v = 0, 0, 0
+    for r in range(r0, r1):
+        lo = min(rmin[2 * r], rmin[2 * r + 1]) // 2
+        hi = max(rmax[2 * r], rmax[2 * r + 1]) // 2
+        row = 0
+        n = 0
+        top, bottom = canvas[2 * r], canvas[2 * r + 1]
+        for c in range(max(lo, c0), min(hi + 1, c1)):
+            total = (
+                np.int32(top[2 * c])
+                + np.int32(top[2 * c + 1])
+                + np.int32(bottom[2 * c])
+                + np.int32(bottom[2 * c + 1])
+            )
+            passes = np.int64(((total + 2) >> 2) > threshold)  # branch-free: it vectorises
+            n += passes
+            row += passes * (c - c0)
+        count += n
+        sum_u += row
+        sum_v += n * (r - r0)
+    return count, sum_u, sum_v
