@@ -3,11 +3,14 @@
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
+import amr_gym  # noqa: F401  (registers the envs)
 from amr_gym.plants.conditions import resolve_conditions
 from amr_gym.world.camera import TrackCamera
+from amr_gym.world.disturbances import DISTURBANCE_PRESETS
 from amr_gym.world.families import family_track
 from amr_gym.world.geometry import Pose
 from amr_gym.world.raster_batch import CompiledRasterCameras
@@ -84,6 +87,82 @@ def test_nominal_floor_is_the_scalar_cameras() -> None:
     compared, visible = _check(batch, cameras, rng, rounds=12)
     assert batch.compiled.all()
     assert compared > 400 and 0.3 * compared < visible < compared  # seen and lost frames
+
+
+def _floored(rng: np.random.Generator, presets) -> list[TrackCamera]:
+    """Cameras (nominal and drawn) on floors drawn from ``presets``."""
+    cameras = []
+    for cam in _cameras(rng):
+        for preset in presets:
+            other = cam.with_params(cam.params)
+            seed = int(rng.integers(2**62))
+            other.set_floor(DISTURBANCE_PRESETS[preset].from_seed(seed, cam.track))
+            cameras.append(other)
+    return cameras
+
+
+@pytest.mark.parametrize("presets", [("paper",), ("strong", "mild")])
+def test_drawn_floors_are_the_scalar_cameras(presets) -> None:
+    """Shadows, flaws, gaps, light and noise: every frame as the scalar camera's."""
+    rng = np.random.default_rng(len(presets))
+    cameras = _floored(rng, presets)
+    batch = CompiledRasterCameras(N)
+    compared, visible = _check(batch, cameras, rng, rounds=12)
+    assert batch.compiled.all()
+    assert compared > 400 and 0.3 * compared < visible < compared
+
+
+def test_v3_randomized_tier_takes_the_compiled_path() -> None:
+    """AMRTrack-v1 under ``conditions="randomized"`` (v3's tier c: drawn robots, cameras
+    and "paper" floors): every frame of short rollouts, replayed through the batch, is the
+    scalar camera's, and every camera is served compiled.
+    """
+    rng = np.random.default_rng(3)
+    batch = CompiledRasterCameras(16)
+    compared = visible = 0
+    for k, track in enumerate(["generated-3", "sbend-4023", "figure8-4001"]):
+        env = gym.make(
+            "AMRTrack-v1", track=track, conditions="randomized", centroid_method="raster"
+        )
+        env.reset(seed=k)
+        camera = env.unwrapped.sim.camera
+        calls = []
+        measure = camera.measure
+
+        def recording(pose, s, lateral=0.0, method="fast", frame=0, measure=measure, calls=calls):
+            result = measure(pose, s, lateral, method, frame)
+            if method == "raster":
+                calls.append((pose, s, lateral, frame, result))
+            return result
+
+        camera.measure = recording
+        for _ in range(80):  # a rough P controller on the ground truth, with noise
+            truth = env.unwrapped.sim.true_measurement.centroid_px
+            dv = np.clip(-0.02 * (truth - 160.0) + rng.normal(0, 0.3), -2.0, 2.0)
+            _, _, terminated, truncated, _ = env.step(np.array([dv], np.float32))
+            if terminated or truncated:
+                break
+        env.close()
+        assert camera.floor is not None and len(calls) >= 20
+        for i in range(batch.num_envs):
+            batch.set(i, camera)
+        assert batch.compiled.all()
+        for start in range(0, len(calls), batch.num_envs):
+            chunk = calls[start : start + batch.num_envs]
+            pad = batch.num_envs - len(chunk)
+            x, y, theta = (
+                np.array([getattr(c[0], a) for c in chunk] + [0.0] * pad)
+                for a in "x y theta".split()
+            )
+            s, lateral = (np.array([c[j] for c in chunk] + [0.0] * pad) for j in (1, 2))
+            frame = np.array([c[3] for c in chunk] + [0] * pad)
+            active = np.arange(batch.num_envs) < len(chunk)
+            centroid, area, seen = batch.measure(x, y, theta, s, lateral, frame, active)
+            for i, (_, _, _, _, m) in enumerate(chunk):
+                assert (centroid[i], area[i], seen[i]) == (m.centroid_px, m.area_px, m.visible)
+                compared += 1
+                visible += m.visible
+    assert compared >= 100 and visible > 0.8 * compared
 
 
 def test_errors_are_specific() -> None:

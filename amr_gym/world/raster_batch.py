@@ -28,25 +28,44 @@ import numpy as np
 from numba import typed
 
 from amr_gym.world import _raster_camera as rc
+from amr_gym.world import _raster_floor as rf
 from amr_gym.world._kernels import njit
 from amr_gym.world.geometry import Pose
 from amr_gym.world.painted import FLOOR_GRAY
 
 #: How a robot is measured.
 MODE_UNSET, MODE_NOMINAL, MODE_FLOOR, MODE_PYTHON = 0, 1, 2, 3
-#: Line tables kept (by the SampledLine they come from), oldest dropped first.
-_TABLE_CACHE = 64
+#: Line and floor tables kept (by the object they come from), oldest dropped first.
+_CACHE = 64
+#: The floor arrays of a robot without a drawn floor (the types of rf.floor_arrays).
+_NO_FLOOR = (
+    np.zeros((0, 8)), np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(1, np.int64),
+    np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 4)),
+    np.zeros((2, 1, 1), np.float32), np.zeros((1, 2), np.int64), np.zeros((0, 3)),
+    np.zeros((0, 5)),
+)  # fmt: skip
 
 
 @njit
-def _measure_all(params, tables, mode, x, y, theta, s, active, area, cu, cv, scratch, rmin, rmax):
-    """The compiled robots' ``(area, u, v)`` into ``area``, ``cu``, ``cv``."""
+def _measure_all(params, tables, floors, fpar, mode, x, y, theta, s, frame, active, out, scratch):
+    """The compiled robots' ``(area, u, v)`` into the rows of ``out``."""
+    paint, prmin, prmax, flaw, frmin, frmax, shade, srmin, srmax = scratch[:9]
+    gains, grmin, grmax, mask, mrmin, mrmax = scratch[9:]
     for i in range(mode.shape[0]):
-        if not active[i] or mode[i] != MODE_NOMINAL:
+        if not active[i]:
             continue
-        area[i], cu[i], cv[i] = rc.nominal(
-            params[i], tables[i], x[i], y[i], theta[i], s[i], scratch, rmin, rmax
-        )
+        if mode[i] == MODE_NOMINAL:
+            out[0, i], out[1, i], out[2, i] = rc.nominal(
+                params[i], tables[i], x[i], y[i], theta[i], s[i], paint, prmin, prmax
+            )
+        elif mode[i] == MODE_FLOOR:
+            window, gaps, pxy, pstart, pkind, pvalue, boxes, noise, offsets, vtab, stab = floors[i]
+            out[0, i], out[1, i], out[2, i] = rf.floor_raster(
+                params[i], tables[i], fpar[i], window, gaps, pxy, pstart, pkind, pvalue, boxes,
+                noise, offsets, vtab, stab, x[i], y[i], theta[i], s[i], frame[i],
+                paint, prmin, prmax, flaw, frmin, frmax, shade, srmin, srmax,
+                gains, grmin, grmax, mask, mrmin, mrmax,
+            )  # fmt: skip
 
 
 class CompiledRasterCameras:
@@ -66,16 +85,16 @@ class CompiledRasterCameras:
         self._cameras: list = [None] * n
         self._mode = np.zeros(n, np.int64)
         self._params = np.zeros((n, rc.P_SIZE))
+        self._fpar = np.zeros((n, rf.F_SIZE))
         self._tables = typed.List([np.zeros((0, 8)) for _ in range(n)])
-        self._cache: dict[int, tuple[object, np.ndarray]] = {}
-        self._area = np.zeros(n)
-        self._cu = np.zeros(n)
-        self._cv = np.zeros(n)
+        self._floors = typed.List([_NO_FLOOR for _ in range(n)])
+        self._cache: dict[int, tuple[object, object]] = {}
+        self._out = np.zeros((3, n))
         self._centroid = np.zeros(n)
+        self._area = np.zeros(n)
         self._visible = np.zeros(n, bool)
-        self._scratch = np.zeros((0, 0), np.uint8)
-        self._rmin = np.zeros(0, np.int64)
-        self._rmax = np.zeros(0, np.int64)
+        self._scratch: tuple = ()
+        self._scratch_size = (0, 0)
 
     @property
     def fallback(self) -> np.ndarray:
@@ -87,15 +106,16 @@ class CompiledRasterCameras:
         """Which robots are measured by the compiled kernel (bool, N)."""
         return (self._mode == MODE_NOMINAL) | (self._mode == MODE_FLOOR)
 
-    def _table(self, line) -> np.ndarray:
-        hit = self._cache.get(id(line))
-        if hit is not None and hit[0] is line:
+    def _cached(self, key, make):
+        """``make(key)``, kept per object (by identity) for the next set()."""
+        hit = self._cache.get(id(key))
+        if hit is not None and hit[0] is key:
             return hit[1]
-        table = rc.line_table(line)
-        if len(self._cache) >= _TABLE_CACHE:
+        value = make(key)
+        if len(self._cache) >= _CACHE:
             self._cache.pop(next(iter(self._cache)))
-        self._cache[id(line)] = (line, table)
-        return table
+        self._cache[id(key)] = (key, value)
+        return value
 
     def set(self, i: int, camera) -> None:
         """Sub-env ``i``'s camera from now on (after ``camera.set_floor(...)``)."""
@@ -110,23 +130,45 @@ class CompiledRasterCameras:
         self._cameras[i] = camera
         k, pad = camera_module.RASTER_SUPERSAMPLE, camera_module._RASTER_PAD
         self._params[i] = rc.camera_vector(camera, pad, k, camera_module._BOTTOM_EDGE)
+        self._mode[i] = MODE_PYTHON
         if k != 2:
-            self._mode[i] = MODE_PYTHON
-        elif camera.floor is None:
+            return  # the kernels average 2x2 blocks
+        self._tables[i] = self._cached(camera.line, rc.line_table)
+        if camera.floor is None:
             self._mode[i] = MODE_NOMINAL
-            self._tables[i] = self._table(camera.line)
         else:
-            self._mode[i] = MODE_PYTHON
+            try:
+                view = camera._floor_view()
+            except NotImplementedError:  # (a camera with roll: the scalar path says so)
+                return
+            arrays = self._cached(view, rf.floor_arrays)
+            self._fpar[i] = arrays[0]
+            self._floors[i] = arrays[1:]
+            self._mode[i] = MODE_FLOOR
         self._fit_scratch(camera.params.width_px, camera.params.height_px, pad, k)
 
     def _fit_scratch(self, w: int, h: int, pad: int, k: int) -> None:
-        rows, cols = k * (h + 2 * pad), k * (w + 2 * pad)
-        if self._scratch.shape[0] >= rows and self._scratch.shape[1] >= cols:
+        """Scratch canvases for images up to ``w`` by ``h`` (they only grow)."""
+        w, h = max(w, self._scratch_size[0]), max(h, self._scratch_size[1])
+        if (w, h) == self._scratch_size:
             return
-        rows, cols = max(rows, self._scratch.shape[0]), max(cols, self._scratch.shape[1])
-        self._scratch = np.full((rows, cols), FLOOR_GRAY, np.uint8)
-        self._rmin = np.full(rows, rc.UNTOUCHED, np.int64)
-        self._rmax = np.full(rows, -1, np.int64)
+        self._scratch_size = (w, h)
+        rows, cols = k * (h + 2 * pad), k * (w + 2 * pad)
+
+        def canvas(r, c, value, dtype):
+            return (
+                np.full((r, c), value, dtype),
+                np.full(r, rc.UNTOUCHED, np.int64),
+                np.full(r, -1, np.int64),
+            )
+
+        self._scratch = (
+            canvas(rows, cols, FLOOR_GRAY, np.uint8)
+            + canvas(k * h, k * w, 0, np.uint8)
+            + canvas(k * h, k * w, 255, np.uint8)
+            + canvas(h, w, 1.0, np.float64)
+            + canvas(h, w, 0, np.uint8)
+        )
 
     def measure(self, x, y, theta, s, lateral, frame, active):
         """For every ``i`` with ``active[i]``: ``camera_i.measure(Pose(x[i], y[i],
@@ -135,61 +177,44 @@ class CompiledRasterCameras:
         entries keep their previous values (0/False at first).
         """
         n = self.num_envs
-        x, y, theta, s = (
-            _vector("x", x, n),
-            _vector("y", y, n),
-            _vector("theta", theta, n),
-            _vector("s", s, n),
-        )
-        lateral = _vector("lateral", lateral, n)
-        frame = np.asarray(frame)
-        active = np.asarray(active)
+        x, y, theta = _vector("x", x, n), _vector("y", y, n), _vector("theta", theta, n)
+        s, lateral = _vector("s", s, n), _vector("lateral", lateral, n)
+        frame, active = np.asarray(frame), np.asarray(active)
         if frame.shape != (n,) or active.shape != (n,):
             raise ValueError(
                 f"frame and active must have shape ({n},), got {frame.shape} and {active.shape}"
             )
-        active = active.astype(bool)
+        if not np.issubdtype(frame.dtype, np.integer):
+            raise TypeError(f"frame must hold integers, got dtype {frame.dtype}")
+        frame = np.ascontiguousarray(frame, dtype=np.int64)
+        active = np.ascontiguousarray(active, dtype=bool)
         unset = active & (self._mode == MODE_UNSET)
         if unset.any():
             raise RuntimeError(
                 f"sub-envs {np.flatnonzero(unset).tolist()} have no camera: call "
                 "set(i, camera) first"
             )
-        _measure_all(
-            self._params,
-            self._tables,
-            self._mode,
-            x,
-            y,
-            theta,
-            s,
-            active,
-            self._area,
-            self._cu,
-            self._cv,
-            self._scratch,
-            self._rmin,
-            self._rmax,
-        )
+        out = self._out
+        if self._scratch:
+            _measure_all(
+                self._params, self._tables, self._floors, self._fpar, self._mode,
+                x, y, theta, s, frame, active, out, self._scratch,
+            )  # fmt: skip
         for i in np.flatnonzero(active).tolist():
             camera = self._cameras[i]
             if self._mode[i] == MODE_PYTHON:
+                pose = Pose(float(x[i]), float(y[i]), float(theta[i]))
                 m = camera.measure(
-                    Pose(float(x[i]), float(y[i]), float(theta[i])),
-                    float(s[i]),
-                    float(lateral[i]),
-                    method="raster",
-                    frame=int(frame[i]),
+                    pose, float(s[i]), float(lateral[i]), method="raster", frame=int(frame[i])
                 )
                 self._centroid[i], self._area[i], self._visible[i] = (
-                    m.centroid_px,
-                    m.area_px,
-                    m.visible,
-                )
+                    m.centroid_px, m.area_px, m.visible,
+                )  # fmt: skip
                 continue
-            area = self._area[i]
+            area = out[0, i]
+            self._area[i] = area
             if area >= self._params[i, rc.P_MIN_PIXELS]:
-                self._centroid[i], self._visible[i] = self._cu[i], True
+                self._centroid[i], self._visible[i] = out[1, i], True
             else:
                 pose = Pose(float(x[i]), float(y[i]), float(theta[i]))
                 self._centroid[i] = camera._lost_centroid(pose, float(s[i]))
