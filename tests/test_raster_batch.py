@@ -106,7 +106,7 @@ def test_drawn_floors_are_the_scalar_cameras(presets) -> None:
     """Shadows, flaws, gaps, light and noise: every frame as the scalar camera's."""
     rng = np.random.default_rng(len(presets))
     cameras = _floored(rng, presets)
-    batch = CompiledRasterCameras(N)
+    batch = CompiledRasterCameras(N, parallel=len(presets) > 1)  # both kernels
     compared, visible = _check(batch, cameras, rng, rounds=12)
     assert batch.compiled.all()
     assert compared > 400 and 0.3 * compared < visible < compared

@@ -321,6 +321,7 @@ def floor_raster(
     darkest_passing = (_PASS - noise_max) / brightest
     everywhere = FLOOR_GRAY > darkest_passing  # the bare floor may pass: every pixel
     m00 = m10 = m01 = 0.0
+    base_row = np.empty(wc, np.int32)
     for i in range(hc):
         if everywhere:
             lo_c, hi_c = 0, wc - 1
@@ -333,39 +334,46 @@ def floor_raster(
                 hi_c = max(hi_c, max(frmax[2 * i], frmax[2 * i + 1]) // 2)
             lo_c, hi_c = max(lo_c, 0), min(hi_c, wc - 1)
         alpha, beta = _row_light(la, lb, lc, ld, le, lf, i + 0.5)
-        row = 0.0
+        pr, dc = i + cy0 - y0, cx0 - x0  # crop pixel (i, j) is paint-canvas pixel (pr, j + dc)
+        top, bottom = paint[2 * pr], paint[2 * pr + 1]
+        flaw_top, flaw_bottom = flaw[2 * i], flaw[2 * i + 1]
+        mask_row, gain_row = mask[i], gains[i]
+        noise_row = field[i + ny] if has_noise else field[0]
         count = 0
-        pr = i + cy0 - y0
-        for j in range(lo_c, hi_c + 1):
-            pc = j + cx0 - x0
-            base = (
-                np.int64(paint[2 * pr, 2 * pc])
-                + paint[2 * pr, 2 * pc + 1]
-                + paint[2 * pr + 1, 2 * pc]
-                + paint[2 * pr + 1, 2 * pc + 1]
-                + 2
-            ) >> 2
-            if any_flaw:
+        row = 0
+        n = hi_c - lo_c + 1
+        p0 = 2 * (lo_c + dc)
+        for q in range(n):  # the base gray (simple loops: they vectorise)
+            pc = p0 + 2 * q
+            base_row[q] = (
+                np.int32(top[pc]) + np.int32(top[pc + 1])
+                + np.int32(bottom[pc]) + np.int32(bottom[pc + 1]) + 2
+            ) >> 2  # fmt: skip
+        if any_flaw:
+            for q in range(n):
+                f0 = 2 * (lo_c + q)
                 offset = (
-                    np.int64(flaw[2 * i, 2 * j])
-                    + flaw[2 * i, 2 * j + 1]
-                    + flaw[2 * i + 1, 2 * j]
-                    + flaw[2 * i + 1, 2 * j + 1]
-                    + 2
-                ) >> 2
-                base = min(base + offset, 255)  # cv2.add saturates
-            if base <= darkest_passing or (segment and mask[i, j] == 0):
-                continue
+                    np.int32(flaw_top[f0]) + np.int32(flaw_top[f0 + 1])
+                    + np.int32(flaw_bottom[f0]) + np.int32(flaw_bottom[f0 + 1]) + 2
+                ) >> 2  # fmt: skip
+                base_row[q] = min(base_row[q] + offset, 255)  # cv2.add saturates
+        # Branch-free: a pixel floor._threshold_moments skips (too dark to pass, or
+        # outside the mask) is computed here but not counted.
+        for q in range(n):
+            j = lo_c + q
+            base = base_row[q]
             lit = alpha * (j + 0.5) + beta
             if clamp:
                 lit = max(lit, MIN_ILLUMINATION)
             gray = base * lit
-            gray *= gains[i, j]
+            gray *= gain_row[j]
             if has_noise:
-                gray += field[i + ny, j + nx]
-            if gray > _PASS:
-                count += 1
-                row += j
+                gray += noise_row[j + nx]
+            ok = (base > darkest_passing) & (gray > _PASS)
+            if segment:
+                ok = ok & (mask_row[j] != 0)
+            count += np.int64(ok)
+            row += np.int64(ok) * j
         m00 += count
         m10 += row
         m01 += count * i

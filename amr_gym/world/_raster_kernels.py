@@ -62,7 +62,7 @@ def _fma_intrinsic(typingctx, a, b, c):
 @njit
 def fma(a: float, b: float, c: float) -> float:
     """``a * b + c`` rounded once (a fused multiply-add)."""
-    return _fma_intrinsic(a, b, c)
+    return _fma_intrinsic(a, b, c)  # type: ignore[call-arg]
 
 
 @njit(inline="always")

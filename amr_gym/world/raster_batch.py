@@ -24,6 +24,7 @@ This module imports no gymnasium.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from numba import typed
 
@@ -47,25 +48,44 @@ _NO_FLOOR = (
 
 
 @njit
-def _measure_all(params, tables, floors, fpar, mode, x, y, theta, s, frame, active, out, scratch):
-    """The compiled robots' ``(area, u, v)`` into the rows of ``out``."""
+def _measure_one(data, i, t, scratch):
+    """Robot ``i``'s ``(area, u, v)`` into column ``i`` of ``out``, on thread ``t``'s
+    scratch buffers (each scratch array's first axis is the thread); ``data`` is
+    ``(params, tables, floors, fpar, mode, x, y, theta, s, frame, out)``.
+    """
+    params, tables, floors, fpar, mode, x, y, theta, s, frame, out = data
     paint, prmin, prmax, flaw, frmin, frmax, shade, srmin, srmax = scratch[:9]
     gains, grmin, grmax, mask, mrmin, mrmax = scratch[9:]
-    for i in range(mode.shape[0]):
-        if not active[i]:
-            continue
-        if mode[i] == MODE_NOMINAL:
-            out[0, i], out[1, i], out[2, i] = rc.nominal(
-                params[i], tables[i], x[i], y[i], theta[i], s[i], paint, prmin, prmax
-            )
-        elif mode[i] == MODE_FLOOR:
-            window, gaps, pxy, pstart, pkind, pvalue, boxes, noise, offsets, vtab, stab = floors[i]
-            out[0, i], out[1, i], out[2, i] = rf.floor_raster(
-                params[i], tables[i], fpar[i], window, gaps, pxy, pstart, pkind, pvalue, boxes,
-                noise, offsets, vtab, stab, x[i], y[i], theta[i], s[i], frame[i],
-                paint, prmin, prmax, flaw, frmin, frmax, shade, srmin, srmax,
-                gains, grmin, grmax, mask, mrmin, mrmax,
-            )  # fmt: skip
+    if mode[i] == MODE_NOMINAL:
+        out[0, i], out[1, i], out[2, i] = rc.nominal(
+            params[i], tables[i], x[i], y[i], theta[i], s[i], paint[t], prmin[t], prmax[t]
+        )
+    elif mode[i] == MODE_FLOOR:
+        window, gaps, pxy, pstart, pkind, pvalue, boxes, noise, offsets, vtab, stab = floors[i]
+        out[0, i], out[1, i], out[2, i] = rf.floor_raster(
+            params[i], tables[i], fpar[i], window, gaps, pxy, pstart, pkind, pvalue, boxes,
+            noise, offsets, vtab, stab, x[i], y[i], theta[i], s[i], frame[i],
+            paint[t], prmin[t], prmax[t], flaw[t], frmin[t], frmax[t], shade[t], srmin[t],
+            srmax[t], gains[t], grmin[t], grmax[t], mask[t], mrmin[t], mrmax[t],
+        )  # fmt: skip
+
+
+@njit
+def _measure_serial(data, active, scratch):
+    """The compiled robots' ``(area, u, v)`` into the columns of ``out``, one at a time."""
+    for i in range(active.shape[0]):
+        if active[i]:
+            _measure_one(data, i, 0, scratch)
+
+
+@njit(parallel=True)
+def _measure_parallel(data, active, scratch):
+    """:func:`_measure_serial` with the robots spread over numba's threads (each robot's
+    result is the same whichever thread computes it).
+    """
+    for i in numba.prange(active.shape[0]):
+        if active[i]:
+            _measure_one(data, i, np.int64(numba.get_thread_id()), scratch)
 
 
 class CompiledRasterCameras:
@@ -73,15 +93,21 @@ class CompiledRasterCameras:
 
     Args:
         num_envs: the number of sub-envs (robots).
+        parallel: spread the robots over numba's threads (``numba.prange``, each thread
+            with its own scratch canvases); else one thread. The results are the same
+            either way. Off by default: on the shared 2-core machine it was slower
+            (``benchmarks/bench_raster.py`` measures both).
     """
 
-    def __init__(self, num_envs: int) -> None:
+    def __init__(self, num_envs: int, parallel: bool = False) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
             raise TypeError(f"num_envs must be an int, got {type(num_envs).__name__}")
         if num_envs < 1:
             raise ValueError(f"num_envs must be at least 1, got {num_envs}")
         n = int(num_envs)
         self.num_envs = n
+        self.parallel = bool(parallel)
+        self._threads = numba.config.NUMBA_NUM_THREADS if self.parallel else 1  # type: ignore[attr-defined]
         self._cameras: list = [None] * n
         self._mode = np.zeros(n, np.int64)
         self._params = np.zeros((n, rc.P_SIZE))
@@ -155,11 +181,13 @@ class CompiledRasterCameras:
         self._scratch_size = (w, h)
         rows, cols = k * (h + 2 * pad), k * (w + 2 * pad)
 
-        def canvas(r, c, value, dtype):
+        t = self._threads
+
+        def canvas(r, c, value, dtype):  # one per thread
             return (
-                np.full((r, c), value, dtype),
-                np.full(r, rc.UNTOUCHED, np.int64),
-                np.full(r, -1, np.int64),
+                np.full((t, r, c), value, dtype),
+                np.full((t, r), rc.UNTOUCHED, np.int64),
+                np.full((t, r), -1, np.int64),
             )
 
         self._scratch = (
@@ -196,10 +224,9 @@ class CompiledRasterCameras:
             )
         out = self._out
         if self._scratch:
-            _measure_all(
-                self._params, self._tables, self._floors, self._fpar, self._mode,
-                x, y, theta, s, frame, active, out, self._scratch,
-            )  # fmt: skip
+            kernel = _measure_parallel if self.parallel else _measure_serial
+            data = (self._params, self._tables, self._floors, self._fpar, self._mode)
+            kernel(data + (x, y, theta, s, frame, out), active, self._scratch)
         for i in np.flatnonzero(active).tolist():
             camera = self._cameras[i]
             if self._mode[i] == MODE_PYTHON:
