@@ -165,6 +165,33 @@ def test_v3_randomized_tier_takes_the_compiled_path() -> None:
     assert compared >= 100 and visible > 0.8 * compared
 
 
+def test_what_the_kernels_do_not_cover_falls_back_per_robot(monkeypatch) -> None:
+    """A supersampling other than 2 (the kernels average 2x2 blocks): those robots are
+    measured by ``camera.measure`` itself, the others stay compiled.
+    """
+    from amr_gym.world import camera as camera_module
+
+    rng = np.random.default_rng(5)
+    cameras = _cameras(rng)[:6]
+    batch = CompiledRasterCameras(N)
+    monkeypatch.setattr(camera_module, "RASTER_SUPERSAMPLE", 3)
+    for i in range(0, N, 2):
+        batch.set(i, cameras[i % len(cameras)])
+    monkeypatch.setattr(camera_module, "RASTER_SUPERSAMPLE", 2)
+    for i in range(1, N, 2):
+        batch.set(i, cameras[i % len(cameras)])
+    assert batch.fallback.tolist() == [i % 2 == 0 for i in range(N)]
+    monkeypatch.setattr(camera_module, "RASTER_SUPERSAMPLE", 3)  # the fallback's camera
+    chosen = [cameras[i % len(cameras)] for i in range(N)]
+    x, y, theta, s, lateral = _poses(rng, chosen)
+    frame = np.arange(N)
+    centroid, area, seen = batch.measure(x, y, theta, s, lateral, frame, np.ones(N, bool))
+    for i in range(0, N, 2):
+        pose = Pose(x[i], y[i], theta[i])
+        m = chosen[i].measure(pose, s[i], lateral[i], method="raster", frame=i)
+        assert (centroid[i], area[i], seen[i]) == (m.centroid_px, m.area_px, m.visible)
+
+
 def test_errors_are_specific() -> None:
     batch = CompiledRasterCameras(2)
     with pytest.raises(ValueError, match="at least 1"):

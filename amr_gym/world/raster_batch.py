@@ -227,25 +227,20 @@ class CompiledRasterCameras:
             kernel = _measure_parallel if self.parallel else _measure_serial
             data = (self._params, self._tables, self._floors, self._fpar, self._mode)
             kernel(data + (x, y, theta, s, frame, out), active, self._scratch)
-        for i in np.flatnonzero(active).tolist():
-            camera = self._cameras[i]
-            if self._mode[i] == MODE_PYTHON:
-                pose = Pose(float(x[i]), float(y[i]), float(theta[i]))
-                m = camera.measure(
-                    pose, float(s[i]), float(lateral[i]), method="raster", frame=int(frame[i])
-                )
-                self._centroid[i], self._area[i], self._visible[i] = (
-                    m.centroid_px, m.area_px, m.visible,
-                )  # fmt: skip
-                continue
-            area = out[0, i]
-            self._area[i] = area
-            if area >= self._params[i, rc.P_MIN_PIXELS]:
-                self._centroid[i], self._visible[i] = out[1, i], True
-            else:
-                pose = Pose(float(x[i]), float(y[i]), float(theta[i]))
-                self._centroid[i] = camera._lost_centroid(pose, float(s[i]))
-                self._visible[i] = False
+        compiled = active & ((self._mode == MODE_NOMINAL) | (self._mode == MODE_FLOOR))
+        seen = out[0] >= self._params[:, rc.P_MIN_PIXELS]
+        self._area[compiled] = out[0, compiled]
+        self._visible[compiled] = seen[compiled]
+        self._centroid[compiled & seen] = out[1, compiled & seen]
+        for i in np.flatnonzero(compiled & ~seen).tolist():  # lost: where it went
+            pose = Pose(float(x[i]), float(y[i]), float(theta[i]))
+            self._centroid[i] = self._cameras[i]._lost_centroid(pose, float(s[i]))
+        for i in np.flatnonzero(active & (self._mode == MODE_PYTHON)).tolist():
+            pose = Pose(float(x[i]), float(y[i]), float(theta[i]))
+            m = self._cameras[i].measure(
+                pose, float(s[i]), float(lateral[i]), method="raster", frame=int(frame[i])
+            )
+            self._centroid[i], self._area[i], self._visible[i] = m.centroid_px, m.area_px, m.visible
         return self._centroid.copy(), self._area.copy(), self._visible.copy()
 
 
