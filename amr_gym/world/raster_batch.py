@@ -70,19 +70,39 @@ def _measure_one(data, i, t, scratch):
         )  # fmt: skip
 
 
+# The entry points take every array as its own argument: numba types a tuple argument in
+# Python, at about a millisecond a call (arrays and typed lists it types in C).
 @njit
-def _measure_serial(data, active, scratch):
+def _measure_serial(
+    params, tables, floors, fpar, mode, x, y, theta, s, frame, out, active,
+    paint, prmin, prmax, flaw, frmin, frmax, shade, srmin, srmax,
+    gains, grmin, grmax, mask, mrmin, mrmax,
+):  # fmt: skip
     """The compiled robots' ``(area, u, v)`` into the columns of ``out``, one at a time."""
+    data = (params, tables, floors, fpar, mode, x, y, theta, s, frame, out)
+    scratch = (
+        paint, prmin, prmax, flaw, frmin, frmax, shade, srmin, srmax,
+        gains, grmin, grmax, mask, mrmin, mrmax,
+    )  # fmt: skip
     for i in range(active.shape[0]):
         if active[i]:
             _measure_one(data, i, 0, scratch)
 
 
 @njit(parallel=True)
-def _measure_parallel(data, active, scratch):
+def _measure_parallel(
+    params, tables, floors, fpar, mode, x, y, theta, s, frame, out, active,
+    paint, prmin, prmax, flaw, frmin, frmax, shade, srmin, srmax,
+    gains, grmin, grmax, mask, mrmin, mrmax,
+):  # fmt: skip
     """:func:`_measure_serial` with the robots spread over numba's threads (each robot's
     result is the same whichever thread computes it).
     """
+    data = (params, tables, floors, fpar, mode, x, y, theta, s, frame, out)
+    scratch = (
+        paint, prmin, prmax, flaw, frmin, frmax, shade, srmin, srmax,
+        gains, grmin, grmax, mask, mrmin, mrmax,
+    )  # fmt: skip
     for i in numba.prange(active.shape[0]):
         if active[i]:
             _measure_one(data, i, np.int64(numba.get_thread_id()), scratch)
@@ -226,7 +246,7 @@ class CompiledRasterCameras:
         if self._scratch:
             kernel = _measure_parallel if self.parallel else _measure_serial
             data = (self._params, self._tables, self._floors, self._fpar, self._mode)
-            kernel(data + (x, y, theta, s, frame, out), active, self._scratch)
+            kernel(*data, x, y, theta, s, frame, out, active, *self._scratch)
         compiled = active & ((self._mode == MODE_NOMINAL) | (self._mode == MODE_FLOOR))
         seen = out[0] >= self._params[:, rc.P_MIN_PIXELS]
         self._area[compiled] = out[0, compiled]
