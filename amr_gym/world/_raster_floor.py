@@ -180,30 +180,6 @@ def _light_bounds(a, b, c, e, f, h, w):
 
 
 @njit
-def _row_span(rmin, rmax, r):
-    """Columns of output row ``r`` of a 2x canvas that its touched pixels reach."""
-    return min(rmin[2 * r], rmin[2 * r + 1]) // 2, max(rmax[2 * r], rmax[2 * r + 1]) // 2
-
-
-@njit
-def _down(canvas, r, c):
-    """The 2x ``INTER_AREA`` of ``canvas`` at output pixel ``(r, c)``."""
-    total = (
-        np.int64(canvas[2 * r, 2 * c])
-        + canvas[2 * r, 2 * c + 1]
-        + canvas[2 * r + 1, 2 * c]
-        + canvas[2 * r + 1, 2 * c + 1]
-    )
-    return (total + 2) >> 2
-
-
-@njit
-def _coverage_row(canvas, rmin, rmax, r):
-    """Touched columns of output row ``r`` of a 2x coverage canvas."""
-    return min(rmin[2 * r], rmin[2 * r + 1]) // 2, max(rmax[2 * r], rmax[2 * r + 1]) // 2
-
-
-@njit
 def floor_raster(
     par, table, fpar, window, gaps, pxy, pstart, pkind, pvalue, boxes, noise, offsets,
     vtab, stab, x, y, theta, s, frame, paint, prmin, prmax, flaw, frmin, frmax,
