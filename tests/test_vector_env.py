@@ -189,8 +189,7 @@ def test_tracks_from_a_family_and_a_list():
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"obs_mode": "image"}, 'vectorization_mode="sync"'),
-        ({"centroid_method": "raster"}, 'vectorization_mode="sync"'),
+        # Images and the raster centroid are batched now (tests/test_vector_env_raster.py).
         ({"render_mode": "rgb_array"}, 'vectorization_mode="sync"'),
         ({"num_envs": 0}, "num_envs must be an integer >= 1"),
         ({"autoreset_mode": "later"}, "unknown autoreset_mode 'later'"),
@@ -268,9 +267,10 @@ def test_sb3_vec_env_learns_and_answers_attributes():
     "kwargs, match",
     [
         ({"plant": "dynamic"}, "plant='dynamic' is not batched"),
-        ({"disturbances": "paper"}, "disturbances='paper' is not batched"),
-        ({"conditions": "shifted", "centroid_method": "raster"}, "centroid_method='raster'"),
-        ({"conditions": "randomized", "obs_mode": "image"}, "obs_mode='image' is not batched"),
+        # Served now (tests/test_vector_env_raster.py); what the scalar env refuses of them:
+        ({"disturbances": "paper"}, "centroid_method='fast' does not see them"),
+        ({"plant": "identified", "centroid_method": "raster"}, "has no camera"),
+        ({"plant": "identified", "obs_mode": "image"}, "needs a plant with a camera"),
         ({"conditions": "randomized", "plant": "identified"}, "identified plant has no motors"),
         ({"conditions": []}, "conditions list is empty"),
         ({"conditions": "windy"}, "unknown conditions 'windy'"),

@@ -19,7 +19,8 @@ TERMS = ("progress", "tracking", "effort", "failure")
 def batched_info(env, mask: np.ndarray | None = None, reset=None) -> dict[str, Any]:
     """The scalar env's info of every sub-env of ``env`` (an
     :class:`~amr_gym.envs.amr_track_vector.AMRTrackVectorEnv`), or of those of ``mask``;
-    the sub-envs of ``reset`` have just been reset (their ``conditions``, if drawn).
+    the sub-envs of ``reset`` have just been reset (their ``conditions``, if drawn, and
+    ``disturbances``, their floor's, if the env draws floors).
     """
     mask = np.ones(env.num_envs, dtype=np.bool_) if mask is None else mask
     s = env._state
@@ -60,6 +61,10 @@ def batched_info(env, mask: np.ndarray | None = None, reset=None) -> dict[str, A
         drawn = reset & env._drawn
         if drawn.any():
             info["conditions"], info["_conditions"] = masked(env._world_info, drawn), drawn
+    if reset is not None and (env.disturbances is not None or env._frame_cameras is not None):
+        floors = reset & np.array([f is not None for f in env._floor_info], dtype=np.bool_)
+        if floors.any():  # the scalar env's reset info["disturbances"]
+            info["disturbances"], info["_disturbances"] = masked(env._floor_info, floors), floors
     return info
 
 

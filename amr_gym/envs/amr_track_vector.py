@@ -15,12 +15,14 @@ from amr_gym.envs import _vector_conditions as vc
 from amr_gym.envs import _vector_info, _vector_tables
 from amr_gym.envs._task_random import task_generator
 from amr_gym.envs._vector_attrs import SubEnvAttributes
+from amr_gym.envs._vector_camera import FRAME_INDEX, FrameCameras
 from amr_gym.envs._vector_random import SubEnvRandom
 from amr_gym.envs.amr_track import DV_MAX, EFFORT_WEIGHT, FAILURE_REWARD, AMRTrackEnv
 from amr_gym.plants import _batch_kernels as bk
 from amr_gym.plants import plant_spec
 from amr_gym.plants.conditions import Conditions
 from amr_gym.world import geometry
+from amr_gym.world.disturbances import resolve_disturbances
 
 _HALF_WIDTH = paper.IMAGE_WIDTH_PX / 2
 _WIDTH = float(paper.IMAGE_WIDTH_PX)
@@ -50,10 +52,20 @@ class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
     resets included (``tests/test_vector_env.py``, every built-in track, both plants, noise
     and start offsets on). Resets run the scalar plant's own ``reset``.
 
-    Batched: ``plant="identified"`` and ``plant="kinematic"`` with ``obs_mode="centroid"``
-    and ``centroid_method="fast"``. The image observation, the raster and threshold
-    centroids, explicit ``disturbances=`` and rendering draw images one robot at a time:
-    they raise here; use ``vectorization_mode="sync"`` for them.
+    Batched: ``plant="identified"`` and ``plant="kinematic"``. Compiled: the fast
+    centroid with ``obs_mode="centroid"`` (one kernel call a step). **The image paths**
+    (:mod:`amr_gym.envs._vector_camera`): ``centroid_method="raster"`` or
+    ``"threshold"``, explicit ``disturbances=`` (v0's and v1's draw of the episode's
+    floor) and ``obs_mode="image"`` (``(N, 60, 80, 1)`` uint8, the image of the frame the
+    controller gets): the kernel moves the robots and queues their frames, then each
+    frame taken this step is measured by its sub-env's own camera (the scalar plant's of
+    the episode, its floor set as the scalar env sets it) at the pose then with its frame
+    index (:class:`~amr_gym.envs._vector_camera.RasterCameras`), and the image is drawn
+    per robot: the documented per-robot fallback, whose cost is the scalar camera's
+    (``benchmarks/bench_tiers.py``), with everything else batched. Sub-env i is the
+    scalar env bit for bit there too (``tests/test_vector_env_raster.py``).
+    ``render_mode`` and ``plant="dynamic"`` (pymunk, a rigid body per Space; see
+    :data:`BATCHED_PLANTS`) raise here: use ``vectorization_mode="sync"`` for them.
 
     ## Conditions
     ``conditions`` (:mod:`amr_gym.plants.conditions`): a preset, a ``Conditions`` or a
@@ -64,9 +76,10 @@ class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
     battery sag, latency, latency jitter, dropped frames and noise with the scalar
     plant's arithmetic: sub-env i stays the scalar env bit for bit, reset ``info
     ["conditions"]`` included. A condition's image disturbances (``"randomized"``,
-    ``"shifted"``) change nothing the fast centroid sees, so they are exact too; the
-    vector env does not draw their floor (0.1 s a reset), so its reset info has no
-    ``"disturbances"`` (the world's ``disturbance_seed`` recreates it). A ``World`` or
+    ``"shifted"``) change nothing the fast centroid sees, so they are exact too: on the
+    compiled path the vector env does not draw their floor (0.1 s a reset), so its reset
+    info has no ``"disturbances"`` (the world's ``disturbance_seed`` recreates it); the
+    image paths draw it, as the scalar env, and report it. A ``World`` or
     ``Conditions`` field the kernels do not know raises unless it keeps its default.
 
     ## Spaces
@@ -177,26 +190,11 @@ class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
                 f"render_mode={render_mode!r} is not batched: the vector env renders "
                 f"nothing; use {_SYNC} to render sub-envs"
             )
-        if obs_mode != "centroid":
-            raise ValueError(
-                f"obs_mode={obs_mode!r} is not batched (images are drawn one robot at a "
-                f"time): use {_SYNC}"
-            )
         plant_spec(plant)  # an unknown plant: the registry's error
         if plant not in BATCHED_PLANTS:
             raise ValueError(
                 f"plant={plant!r} is not batched (only {', '.join(BATCHED_PLANTS)} have "
                 f"compiled batch kernels): use {_SYNC}"
-            )
-        if disturbances is not None:
-            raise ValueError(
-                f"disturbances={disturbances!r} is not batched (a floor is seen only by the "
-                f"raster and threshold centroids and images): use {_SYNC}"
-            )
-        if plant == "kinematic" and centroid_method not in (None, "fast"):
-            raise ValueError(
-                f"centroid_method={centroid_method!r} is not batched (it draws an image per "
-                f"robot): use centroid_method='fast' or {_SYNC}"
             )
         kwargs = dict(
             plant=plant,
@@ -212,6 +210,7 @@ class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
         self.num_envs = int(num_envs)
         self.tracks = _vector_tables.track_list(track, self.num_envs)
         self.conditions = vc.conditions_list(conditions, self.num_envs)
+        kwargs["disturbances"] = disturbances
         self._packed = _vector_tables.pack_tracks(
             self.tracks, lambda t: AMRTrackEnv(track=t, **kwargs)
         )
@@ -219,6 +218,10 @@ class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
         for value in vc.distinct(self.conditions):  # the scalar env's checks of each
             if value is not None:
                 AMRTrackEnv(track=first.track, conditions=value, **kwargs)
+        #: The floor's disturbances (resolved ``disturbances=``; None: the nominal floor).
+        self.disturbances = first.disturbances
+        self.obs_mode = first.obs_mode
+        self.centroid_method = getattr(first.sim, "centroid_method", None)
         self._camera_params = first._camera_params
         self._drawn = np.array([c is not None for c in self.conditions], dtype=np.bool_)
         self.plant_name, self.laps = first.plant_name, first.laps
@@ -235,6 +238,13 @@ class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._kinematic = self._packed.cameras is not None
+        #: The image paths' cameras (raster or threshold centroid, image observations:
+        #: :mod:`amr_gym.envs._vector_camera`), else None (the compiled fast path alone).
+        self._frame_cameras: FrameCameras | None = None
+        if self._kinematic and (self.centroid_method != "fast" or self.obs_mode == "image"):
+            self._frame_cameras = FrameCameras(
+                self.num_envs, str(self.centroid_method), self.obs_mode == "image"
+            )
         self._constants()
         self._allocate()
 
@@ -278,9 +288,10 @@ class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
             )
             depth = self.robot.latency_frames + 1
             # The ground truth of the pose now (v1 scores and ends on it).
+            columns = bk.FRAME_COLUMNS + (self._frame_cameras is not None)  # + FRAME_INDEX
             self._kinematic_state = bk.KinematicState(
                 state=np.zeros((n, 8)),
-                frames=np.zeros((n, depth, bk.FRAME_COLUMNS)),
+                frames=np.zeros((n, depth, columns)),
                 visible=np.zeros((n, depth), dtype=np.bool_),
                 true_centroid=np.zeros(n),
                 true_visible=np.ones(n, dtype=np.bool_),
@@ -296,6 +307,10 @@ class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
         self._normals = vc.EpisodeNormals(n if self._drawn.any() else 0)  # none if nominal
         self._noise_mode = np.zeros(n, dtype=np.int8)  # see bk.finish_step
         self._world_info = np.full(n, None, dtype=object)
+        #: Each sub-env's floor (kept from episode to episode as the scalar env's
+        #: ``_floor``) and its ``describe()`` for reset's info, when floors are drawn.
+        self._floors: list = [None] * n
+        self._floor_info = np.full(n, None, dtype=object)
         self._laps = bk.Laps(
             state=np.zeros((n, 4)),
             n_laps=np.zeros(n, dtype=np.int64),
@@ -368,11 +383,18 @@ class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
         if self.track_sampling == "random":
             self._track_id[i] = int(rng.integers(len(self._packed.envs)))
         env = self._packed.envs[self._track_id[i]]
+        if self.disturbances is not None:  # AMRTrackEnv._draw_floor (v1's: a task's)
+            child = task_generator(rng, env.track) if self._v1 else rng.spawn(1)[0]
+            self._set_floor(i, self.disturbances.draw(child, env.track))
         offset = 0.0
         if self.start_offset_px > 0.0:
             offset = float(rng.uniform(-self.start_offset_px, self.start_offset_px))
         world = self._draw_world(i, rng)
         sim = env.sim
+        if world is not None and self._frame_cameras is not None:
+            self._floor_from_world(i, world, env.track)
+        if self.disturbances is not None or self._frame_cameras is not None:
+            sim.set_floor(self._floors[i], centroid_blind=True)  # the plant serves many
         if world is None:
             sim.reset(offset)
         else:
@@ -418,6 +440,20 @@ class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
         if self._v1 and not self._visible[i]:  # nothing detected yet: hold the reference
             self._measured[i] = paper.REFERENCE_PX
 
+    def _set_floor(self, i: int, floor) -> None:
+        self._floors[i] = floor
+        self._floor_info[i] = None if floor is None else floor.describe()
+
+    def _floor_from_world(self, i: int, world, track) -> None:
+        """``AMRTrackEnv._floor_from_world``: a drawn world's floor, from its seed (the
+        image paths only: the fast centroid does not see it).
+        """
+        if self.disturbances is not None or world.disturbances in (None, "none"):
+            return
+        params = resolve_disturbances(world.disturbances)
+        assert params is not None  # a preset name, not "none"
+        self._set_floor(i, params.from_seed(world.disturbance_seed, track))
+
     def _draw_world(self, i: int, rng: np.random.Generator):
         """Sub-env ``i``'s world of this episode (``AMRTrackEnv._draw_world``), or None."""
         world = self.conditions[i]
@@ -445,11 +481,16 @@ class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
         latency, ideal = frame_state[bk.FS_LATENCY], frame_state[bk.FS_IDEAL]
         self._frame_depth(latency + 1 if ideal else latency + 3)
         ks, m = self._kinematic_state, sim.measurement
-        ks.frames[i, : latency + 1 if ideal else 1] = (
+        ks.frames[i, : latency + 1 if ideal else 1, : bk.FRAME_COLUMNS] = (
             pose.x, pose.y, pose.theta, local.s, m.centroid_px, -1.0,
         )  # fmt: skip
         ks.visible[i] = m.visible
         camera = sim.camera
+        if self._frame_cameras is not None:  # its own camera, the reset's frame index 0
+            ks.frames[i, :, FRAME_INDEX] = 0.0
+            camera = self._frame_cameras.reset(i, sim)
+            if self._frame_cameras.images:
+                self._frame_cameras.draw([i], ks.frames)
         args = camera._kernel_args
         robots.footprints[i], robots.planes[i], robots.homographies[i] = args[5:8]
         self._cameras[i] = camera
@@ -507,8 +548,12 @@ class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
             for i in spent:  # the scalar plant's next block of 256
                 robots.uniforms[i] = self._frame_rngs[i].random(vc.UNIFORM_BLOCK)
             robots.frame_state[spent, bk.FS_UPOS] = 0
+        cameras = self._frame_cameras
+        taken = None if cameras is None else cameras.taken(active, robots)
         step = bk.kinematic_step if parallel else bk.kinematic_step_serial
         step(active, dv, self._track_id, *self._kernel_args)
+        if cameras is not None and taken is not None:  # the raster (threshold) centroid
+            cameras.measure(taken, robots, ks)
         if self._v1:
             truth = ks.true_centroid
             for i in np.flatnonzero(active & np.isnan(truth)):  # lost: the episode ends
@@ -521,6 +566,8 @@ class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
             centroid[i] = self._lost_centroid(int(i))
         self._centroid[active] = centroid[active]
         self._visible[active] = visible[active]
+        if cameras is not None and cameras.images:
+            cameras.draw(np.flatnonzero(active), ks.frames)
 
     def _lost_centroid(self, i: int) -> float:
         """The scalar camera's centroid of a frame without the line (rare: the episode
@@ -602,6 +649,8 @@ class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
 
     # ------------------------------------------------------------------ obs and info
     def _obs(self) -> np.ndarray:
+        if self._frame_cameras is not None and self._frame_cameras.images:
+            return self._frame_cameras.obs.copy()
         return self._measured.astype(np.float32)[:, None]
 
     def _info(self, mask: np.ndarray | None = None, reset=None) -> dict[str, Any]:
