@@ -149,8 +149,8 @@ def test_recurrent_twin_carries_each_episodes_lstm_state():
 
 
 def test_cnn_twin_is_the_scalar_policy_on_stacked_images():
-    """The vector env does not batch images yet (the leaderboards run PPO-CNN scalar):
-    the twin is checked on the scalar env's images, stacked."""
+    """The twin on the scalar env's images, stacked (batched on the vector env's images:
+    tests/test_batched_images.py)."""
     from amr_gym.baselines.learned import shipped_cnn
 
     episodes = [(TRACKS[0], 0), (TRACKS[1], 1)]
@@ -159,9 +159,7 @@ def test_cnn_twin_is_the_scalar_policy_on_stacked_images():
         got = _batched_actions(as_batch(shipped_cnn()), recorded)
     for (_, want), mine in zip(recorded, got, strict=True):
         np.testing.assert_allclose(mine, want, rtol=0, atol=NETWORK_ATOL_V)
-    assert scalar_reason(shipped_cnn(), {"obs_mode": "image"}) == (
-        "image observations are not batched"
-    )
+    assert scalar_reason(shipped_cnn(), {"obs_mode": "image"}) is None
     with pytest.raises(ValueError, match=r"expected uint8 camera images of shape \(1, 60, 80"):
         batch = as_batch(shipped_cnn())
         batch.reset(1)
@@ -203,8 +201,9 @@ def test_rppo_rows_match_the_scalar_rows():
 @pytest.mark.parametrize(
     ("kwargs", "reason"),
     [
-        ({"obs_mode": "image"}, "image observations are not batched"),
-        ({"centroid_method": "raster"}, "the raster centroid is not batched"),
+        # Images, the raster centroid and disturbances are batched now.
+        ({"obs_mode": "image"}, None),
+        ({"centroid_method": "raster", "disturbances": "paper"}, None),
         ({"plant": "dynamic"}, "plant 'dynamic' is not batched"),
         ({"render_mode": "rgb_array"}, "rendering is not batched"),
         ({"wind": 1.0}, "env keyword wind is not batched"),
@@ -250,14 +249,14 @@ def test_run_entry_logs_its_path_and_why(caplog):
     from amr_gym.bench.leaderboard import run_entry
 
     entry = load_entry("LQG")
-    raster = pv.Block("c", ("oval",), (0,), {"centroid_method": "raster", "max_episode_steps": 5})
+    dynamic = pv.Block("c", ("oval",), (0,), {"plant": "dynamic", "max_episode_steps": 5})
     fast = pv.Block("a", ("oval",), (0, 1), {"max_episode_steps": 5})
     with caplog.at_level(logging.INFO, logger="amr_gym.bench"):
-        run_entry(entry, raster.protocol(), label="tier c")
+        run_entry(entry, dynamic.protocol(), label="tier c")
         run_entry(entry, fast.protocol())
         run_entry(entry, fast.protocol(), batched=False)
     assert caplog.messages == [
-        "LQG on tier c: scalar loop (the raster centroid is not batched)",
+        "LQG on tier c: scalar loop (plant 'dynamic' is not batched)",
         "LQG on protocol v2-a: vector env (2 episodes batched)",
         "LQG on protocol v2-a: scalar loop (batched=False)",
     ]

@@ -82,8 +82,9 @@ class UserPolicy:
 
 def test_what_cannot_be_batched_runs_the_scalar_loop():
     assert as_batch(UserPolicy()) is None and not can_batch(UserPolicy())
-    assert not can_batch(LeadCompensator(), {"obs_mode": "image"})
-    assert not can_batch(LeadCompensator(), {"centroid_method": "raster"})
+    assert not can_batch(LeadCompensator(), {"render_mode": "rgb_array"})
+    assert not can_batch(LeadCompensator(), {"plant": "dynamic"})
+    assert can_batch(LeadCompensator(), {"centroid_method": "raster", "disturbances": "paper"})
     assert not can_batch(LeadCompensator(), {"some_new_keyword": 1.0})
     assert can_batch(LeadCompensator(), PROTOCOL.env_kwargs)
     kwargs = {"plant": "identified"}

@@ -21,9 +21,11 @@ step. The network twins call ``predict`` once per step for the batch, so their a
 agree with the scalar's to float32 rounding only, as :class:`BatchPPO`'s do.
 :class:`BatchRecurrent` carries every sub-env's LSTM state and passes ``episode_start``
 per sub-env (True at its first step, which zeroes its state in sb3-contrib).
-:class:`BatchCNN` stacks every sub-env's last frames, ``(n, H, W, frames)`` uint8; the
-native vector env does not batch image observations yet, so the leaderboards still run
-``PPO-CNN`` in the scalar loop (:func:`amr_gym.bench.batched.scalar_reason`).
+:class:`BatchCNN` stacks every sub-env's last frames, ``(n, H, W, frames)`` uint8,
+from the native vector env's ``(n, 60, 80, 1)`` uint8 images (``obs_mode="image"``, each
+the scalar env's image): the leaderboards run ``PPO-CNN`` batched. Through the raster
+centroid or images, the networks' float32 rounding parts the trajectories more than on
+the fast path (scores to about 1e-3, same ends: ``tests/test_batched_images.py``).
 """
 
 from __future__ import annotations

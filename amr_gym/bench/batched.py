@@ -8,9 +8,11 @@ scalar env seeded the same, and the batch twins compute what their scalar contro
 so :func:`run_batched` gives the :class:`~amr_gym.bench.evaluation.Episode` of
 :func:`~amr_gym.bench.evaluation.run_episode` and :func:`evaluate_batched` the rows of
 :func:`~amr_gym.bench.evaluation.evaluate` (``tests/test_batched_eval.py``). Entries that
-cannot act on a batch, and env settings the vector env does not batch (images, the raster
-centroid, disturbances, condition fields it does not know, other keywords), fall back to
-the scalar loop; :func:`scalar_reason` says why, for the leaderboards' log. The
+cannot act on a batch, and env settings the vector env does not batch (the dynamic
+plant, rendering, condition fields it does not know, other keywords), fall back to the
+scalar loop; :func:`scalar_reason` says why, for the leaderboards' log. The raster and
+threshold centroids, disturbances and image observations are batched (the vector env's
+per-robot camera path, :mod:`amr_gym.envs._vector_camera`). The
 feed-forward twin is given each sub-env's track, as the scalar loop gives its
 controller. Conditions are batched: each episode draws its world from its seed as the
 scalar env does.
@@ -39,7 +41,7 @@ _BATCHED_KWARGS: tuple[str, ...] = (
     "robot",
 )
 _BATCHED_KWARGS += ("camera", "physics_substeps", "max_episode_steps", "num_threads")
-_BATCHED_KWARGS += ("conditions",)
+_BATCHED_KWARGS += ("conditions", "obs_mode", "centroid_method", "disturbances")
 
 
 def can_batch(controller, env_kwargs: dict[str, Any] | None = None) -> bool:
@@ -49,7 +51,7 @@ def can_batch(controller, env_kwargs: dict[str, Any] | None = None) -> bool:
 
 def scalar_reason(controller, env_kwargs: dict[str, Any] | None = None) -> str | None:
     """Why ``controller`` under ``env_kwargs`` runs in the scalar loop (a short phrase for
-    the log, e.g. ``"image observations are not batched"``), or None if the vector env
+    the log, e.g. ``"plant 'dynamic' is not batched"``), or None if the vector env
     serves it. The one place that says what the vector env batches.
     """
     from amr_gym.envs.amr_track_vector import BATCHED_PLANTS
@@ -57,13 +59,8 @@ def scalar_reason(controller, env_kwargs: dict[str, Any] | None = None) -> str |
     kwargs = dict(env_kwargs or {})
     if kwargs.get("plant") not in (None, *BATCHED_PLANTS):
         return f"plant {kwargs['plant']!r} is not batched"
-    if kwargs.get("obs_mode", "centroid") != "centroid":
-        return "image observations are not batched"
-    if kwargs.get("centroid_method") not in (None, "fast"):
-        return f"the {kwargs['centroid_method']} centroid is not batched"
     if kwargs.get("render_mode"):
         return "rendering is not batched"
-    kwargs.pop("obs_mode", None), kwargs.pop("centroid_method", None)
     kwargs.pop("render_mode", None)
     unknown = sorted(set(kwargs) - set(_BATCHED_KWARGS))
     if unknown:
