@@ -31,7 +31,14 @@ TERMS = _vector_info.TERMS
 _SYNC = 'gym.make_vec("AMRTrack-v0", num_envs, vectorization_mode="sync", ...)'
 
 
-#: The plants the batch kernels step (:mod:`amr_gym.plants._batch_kernels`).
+#: The plants the batch kernels step (:mod:`amr_gym.plants._batch_kernels`). Not the
+#: dynamic plant (pymunk), by choice: its own step (Chipmunk's solver and the sub-step
+#: loop over it) is about 60% of a dynamic env step (``benchmarks/bench_dynamic.py``: 35
+#: of 59 us), so batching everything else around N scalar plants would gain at most
+#: about 2x, and many bodies in one pymunk Space would solve them together (one
+#: broadphase, one constraint order), which cannot be checked bit for bit against the
+#: scalar plant's own Space. No leaderboard tier runs it; ``vectorization_mode="sync"``
+#: steps it.
 BATCHED_PLANTS: tuple[str, ...] = ("kinematic", "identified")
 #: The keys ``reset(options=...)`` takes.
 RESET_OPTIONS = frozenset({"reset_mask"})

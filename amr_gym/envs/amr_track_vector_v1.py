@@ -14,8 +14,8 @@ class AMRTrackV1VectorEnv(AMRTrackVectorEnv):
 
     ## Description
     :class:`~amr_gym.envs.amr_track_vector.AMRTrackVectorEnv` (its arguments, plants,
-    tracks, seeding, autoreset modes and batching limits) with ``AMRTrack-v1``'s semantics,
-    sub-env ``i`` bit for bit the scalar v1 env seeded ``seed + i``
+    tracks, seeding, autoreset modes, image paths and batching limits) with
+    ``AMRTrack-v1``'s semantics, sub-env ``i`` bit for bit the scalar v1 env seeded ``seed + i``
     (``tests/test_vector_env_v1.py``):
 
     - **ground truth**: the batch kernel computes, for every robot and step, the fast
@@ -26,14 +26,16 @@ class AMRTrackV1VectorEnv(AMRTrackVectorEnv):
     - **blind frames**: a frame the controller gets without the line keeps the last
       detected observation (160 before the first), ``info["line_detected"]`` False
       (:func:`amr_gym.plants._batch_kernels.finish_step`'s ``hold``). With the fast
-      centroid, the only one batched, the frame the controller gets is the ground truth
-      of an earlier pose of the episode, so a blind frame comes only after ground truth
-      has ended the episode: the observations are v0's, step for step, until the end;
+      centroid the frame the controller gets is the ground truth of an earlier pose of
+      the episode, so a blind frame comes only after ground truth has ended the episode;
+      with the raster or threshold centroid on a disturbed floor (a shadow, worn paint)
+      frames go blind while ground truth still sees the line, as in the scalar v1
+      (``tests/test_vector_env_raster.py``);
     - **info**: ``centroid_px``, ``tracking_error_px``, ``line_visible`` the ground truth,
       plus ``sensor_centroid_px`` and ``line_detected``;
     - **a world per task**: a sub-env's drawn world comes from its generator's next child
       mixed with its track's digest (:func:`amr_gym.envs._task_random.task_generator`), as
-      in the scalar v1.
+      in the scalar v1; so is a ``disturbances=`` floor.
 
     >>> env = AMRTrackV1VectorEnv(num_envs=2)
     >>> env.observation_space
