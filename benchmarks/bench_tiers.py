@@ -1,14 +1,20 @@
-"""Protocol v2 tier by tier: every entry's wall time in the scalar loop and batched (the
-native vector env), in one run; writes its section of ``results/benchmarks.md``.
+"""Protocol v2 (or v3) tier by tier: every entry's wall time in the scalar loop and
+batched (the native vector env), in one run; writes its section of
+``results/benchmarks.md`` (``bench_tiers``, or ``bench_tiers_v3`` with ``--protocol v3``).
 
-Run: ``python benchmarks/bench_tiers.py [--scale 0.05] [--max-steps N] [--entries P,LQG]``.
+Run: ``python benchmarks/bench_tiers.py [--protocol v3] [--scale 0.05] [--max-steps N]
+[--entries P,LQG]``.
 
 Per tier and entry, :func:`amr_gym.bench.leaderboard.run_entry` runs the tier's blocks
 with ``batched=False`` and then ``batched=True`` (the leaderboard's path); both are timed
 and their rows compared (equal for the classical entries; for the networks the same
-steps, ends and laps, scores within 1e-5 relative). Where the vector env cannot serve an
-entry (``amr_gym.bench.batched.scalar_reason``: image observations, the raster
-centroid), both paths are the scalar loop: the table gives the reason and times it once.
+steps, ends and laps, scores within 1e-5 relative on the fast centroid, about 1e-3
+through the raster centroid's whole pixels). The raster tier (c) and the image entry
+(PPO-CNN, ``obs_mode="image"``) run batched on the vector env's per-robot camera path.
+Where the vector env cannot serve an entry (``amr_gym.bench.batched.scalar_reason``),
+both paths are the scalar loop: the table gives the reason and times it once. Protocol
+v3's blocks run on AMRTrack-v1 as its leaderboard's do (unscreened tasks: the timing does
+not need the feasibility screen's replacements).
 Each entry's batched run builds its vector envs afresh (the leaderboard shares one per
 block among the entries, so it is a little faster than this). Before timing, a short
 episode of each entry on each path compiles numba's kernels and loads the models.
@@ -36,14 +42,26 @@ from amr_gym.bench import batched as bench_batched  # noqa: E402
 from amr_gym.bench import protocol_v2 as pv  # noqa: E402
 from amr_gym.bench.leaderboard import run_entry  # noqa: E402
 from amr_gym.bench.leaderboard_v2 import V2_ENTRIES, obs_mode_of  # noqa: E402
+from amr_gym.bench.protocols import protocol_by_name  # noqa: E402
 
 NAME = "bench_tiers"
+
+
+#: The protocol the tiers come from (``--protocol``).
+PROTOCOL = ["v2"]
+
+
+def tier_blocks(tier: str, scale: float) -> tuple:
+    """``tier``'s blocks of the protocol of :data:`PROTOCOL`."""
+    if PROTOCOL[0] == "v3":
+        return protocol_by_name("v3").tier_blocks(tier, scale=scale)
+    return pv.tier_blocks(tier, scale=scale)
 
 
 def protocols(tier: str, scale: float, max_steps: int | None, image: bool) -> list:
     """The v1 protocols of ``tier``'s blocks (image observations for an image entry)."""
     out = []
-    for block in pv.tier_blocks(tier, scale=scale):
+    for block in tier_blocks(tier, scale):
         conditions = dict(block.env_kwargs)
         if max_steps is not None:
             conditions["max_episode_steps"] = max_steps
@@ -112,6 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     """Time both paths per tier and entry, print and write the section."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("results/benchmarks.md"))
+    parser.add_argument("--protocol", choices=("v2", "v3"), default="v2")
     parser.add_argument("--scale", type=float, default=0.05, help="tier scale (default 0.05)")
     parser.add_argument("--max-steps", type=int, default=None, help="cap on episode steps")
     parser.add_argument("--tiers", default="a,b,c,d,e")
@@ -123,7 +142,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     skip = {s for s in args.skip.split(",") if s}
-    tiers = pv.check_tiers(args.tiers)
+    PROTOCOL[0] = args.protocol
+    if args.protocol == "v3":
+        tiers = protocol_by_name("v3").check_tiers(args.tiers)
+    else:
+        tiers = pv.check_tiers(args.tiers)
     specs = args.entries.split(",")
     entries = {spec: load_entry(spec) for spec in specs}
     lines = []
@@ -141,12 +164,14 @@ def main(argv: list[str] | None = None) -> int:
                 line = tier_line(tier, spec, entry, args, totals)
                 lines.append(line)
                 print(line, flush=True)
-    begin, end = markers(NAME)
+    name = NAME if args.protocol == "v2" else f"{NAME}_v3"
+    begin, end = markers(name)
     steps = f", episodes capped at {args.max_steps} steps" if args.max_steps else ""
     text = "\n".join(
         [
             begin,
-            "## Protocol v2 tier by tier, scalar and batched (`benchmarks/bench_tiers.py`)",
+            f"## Protocol {args.protocol} tier by tier, scalar and batched "
+            f"(`benchmarks/bench_tiers.py{'' if args.protocol == 'v2' else ' --protocol v3'}`)",
             "",
             f"Same run; tiers at scale {args.scale} (at least one track per family){steps}; "
             f"load average at the end {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores. "
@@ -166,7 +191,7 @@ def main(argv: list[str] | None = None) -> int:
         ]
     )
     print(text)
-    print(f"wrote {write_section(args.out, NAME, text)}")
+    print(f"wrote {write_section(args.out, name, text)}")
     return 0
 
 
