@@ -33,17 +33,6 @@ def _assert_same_rows(scalar, batched):
         assert all(_same(s[k], b[k]) for k in s), (s, b)
 
 
-def _assert_close_rows(scalar, batched):
-    """A network's batch sums in another order than one observation (float32 rounding
-    in the actions, as on the fast path); through the raster centroid's whole pixels the
-    trajectories then part by more than the fast path's 1e-6 (measured: up to 4e-3 in
-    max_error_px over 300 steps): same steps, ends and laps, scores to 1e-2 relative."""
-    for s, b in zip(scalar, batched, strict=True):
-        assert (s["steps"], s["end"], s["completed"]) == (b["steps"], b["end"], b["completed"])
-        for key in ("rms_error_px", "max_error_px", "rms_dv", "return"):
-            assert b[key] == pytest.approx(s[key], rel=1e-2), key
-
-
 @pytest.mark.parametrize("make", [PController, LQGController])
 def test_raster_randomized_rows_are_the_scalar_rows(make):
     assert can_batch(make(), RASTER)
@@ -63,18 +52,20 @@ def test_v1_raster_randomized_rows_are_the_scalar_rows(make):
 
 
 @pytest.mark.slow
-def test_ppo_raster_randomized_rows_match_the_scalar_rows():
+def test_ppo_raster_randomized_rows_are_the_scalar_rows():
+    """A network acts per episode on the camera paths (PerEpisode): bit for bit (a batch's
+    predict would part the trajectories by up to a few percent through whole pixels)."""
     from amr_gym.baselines.ppo import shipped_policy
 
     with torch_threads(1):
         scalar = evaluate(shipped_policy(), tracks=TRACKS, seeds=SEEDS, env_kwargs=RASTER)
         batched = evaluate_batched(shipped_policy(), tracks=TRACKS, seeds=SEEDS, env_kwargs=RASTER)
-    _assert_close_rows(scalar, batched)
+    _assert_same_rows(scalar, batched)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("env_id", ["AMRTrack-v0", "AMRTrack-v1"])
-def test_cnn_image_rows_match_the_scalar_rows(env_id):
+def test_cnn_image_rows_are_the_scalar_rows(env_id):
     """PPO-CNN batched gets the (n, 60, 80, 1) uint8 images its scalar self gets."""
     from amr_gym.baselines.learned import shipped_cnn
 
@@ -85,4 +76,16 @@ def test_cnn_image_rows_match_the_scalar_rows(env_id):
     with torch_threads(1):
         scalar = run_episodes(shipped_cnn(), pairs, **kw)
         batched = [ep.row for ep in run_batched(shipped_cnn(), pairs, **kw)]
-    _assert_close_rows(scalar, batched)
+    _assert_same_rows(scalar, batched)
+
+
+def test_per_episode_copies_share_the_model_not_the_state():
+    from amr_gym.baselines.batched import PerEpisode
+    from amr_gym.baselines.ppo import shipped_policy
+
+    scalar = shipped_policy()
+    batch = PerEpisode(scalar)
+    batch.reset(2)
+    a, b = batch._copies
+    assert a.model is scalar.model and b.model is scalar.model
+    assert a.features is not b.features and a.features is not scalar.features

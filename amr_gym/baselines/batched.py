@@ -23,13 +23,15 @@ agree with the scalar's to float32 rounding only, as :class:`BatchPPO`'s do.
 per sub-env (True at its first step, which zeroes its state in sb3-contrib).
 :class:`BatchCNN` stacks every sub-env's last frames, ``(n, H, W, frames)`` uint8,
 from the native vector env's ``(n, 60, 80, 1)`` uint8 images (``obs_mode="image"``, each
-the scalar env's image): the leaderboards run ``PPO-CNN`` batched. Through the raster
-centroid or images, the networks' float32 rounding parts the trajectories more than on
-the fast path (scores to about 1e-3, same ends: ``tests/test_batched_images.py``).
+the scalar env's image). On those camera paths (images, the raster centroid) the batch's
+float32 rounding would part the trajectories by up to a few percent, so the network
+entries act there through :class:`PerEpisode` (the scalar controller per episode, bit
+for bit: ``tests/test_batched_images.py``).
 """
 
 from __future__ import annotations
 
+import copy
 import functools
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
@@ -183,6 +185,48 @@ def as_batch(controller):
     if getattr(controller, "batched", False):
         return controller
     return None
+
+
+class PerEpisode:
+    """A network entry on a batch, exactly: one copy of the scalar controller per episode
+    (its own histories, frame stack or LSTM state; the model shared), each ``act`` on its
+    own observation, so each episode's actions are the scalar loop's bit for bit.
+
+    :func:`amr_gym.bench.batched.run_batched` uses it for the network entries on the
+    vector env's per-robot camera paths (raster or threshold centroid, image
+    observations): there one ``predict`` for the batch (the twins above), whose float32
+    rounding differs from a single observation's, parts the trajectories by up to a few
+    percent in the scores (whole pixels amplify it: PPO-CNN's tier-(c) scores moved by
+    3e-2 relative), whereas on the fast centroid it stays below 1e-5. Its cost is the
+    scalar loop's controller cost.
+
+    Args:
+        scalar: the scalar controller (its ``model`` is shared, the rest copied).
+    """
+
+    def __init__(self, scalar) -> None:
+        self.scalar, self.name = scalar, getattr(scalar, "name", type(scalar).__name__)
+        self.reset(0)
+
+    def reset(self, n: int) -> None:
+        """``n`` fresh copies of the scalar controller, each reset."""
+        model = getattr(self.scalar, "model", None)
+        memo = {} if model is None else {id(model): model}
+        self._copies = [copy.deepcopy(self.scalar, dict(memo)) for _ in range(n)]
+        for c in self._copies:
+            c.reset()
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """Each copy's action on its own observation, ``(n, 1)``."""
+        out = [
+            np.asarray(c.act(o), dtype=np.float32) for c, o in zip(self._copies, obs, strict=True)
+        ]
+        return np.stack(out).reshape(len(out), 1)
+
+
+#: The twins whose ``predict`` runs once for the batch (float32 rounding differs from the
+#: scalar's): :class:`PerEpisode` replaces them where that matters.
+NETWORK_TWINS: tuple[type, ...] = (BatchPPO,)
 
 
 # --- The twins of LQG, the feed-forward diagnostic and the other SB3 policies ----------
@@ -392,3 +436,6 @@ def _entry_twins() -> dict[type, type]:
         CNNPolicy: BatchCNN,
         RawSB3Policy: BatchRawSB3,
     }
+
+
+NETWORK_TWINS += (BatchRecurrent, BatchCNN, BatchRawSB3)

@@ -12,7 +12,9 @@ cannot act on a batch, and env settings the vector env does not batch (the dynam
 plant, rendering, condition fields it does not know, other keywords), fall back to the
 scalar loop; :func:`scalar_reason` says why, for the leaderboards' log. The raster and
 threshold centroids, disturbances and image observations are batched (the vector env's
-per-robot camera path, :mod:`amr_gym.envs._vector_camera`). The
+per-robot camera path, :mod:`amr_gym.envs._vector_camera`); there the network entries act
+per episode (:class:`~amr_gym.baselines.batched.PerEpisode`: a batch's ``predict``
+rounds otherwise, which the whole pixels amplify), so every row is the scalar loop's. The
 feed-forward twin is given each sub-env's track, as the scalar loop gives its
 controller. Conditions are batched: each episode draws its world from its seed as the
 scalar env does.
@@ -28,7 +30,7 @@ import gymnasium as gym
 import numpy as np
 
 from amr_gym import paper
-from amr_gym.baselines.batched import BatchFeedforward, as_batch
+from amr_gym.baselines.batched import NETWORK_TWINS, BatchFeedforward, PerEpisode, as_batch
 from amr_gym.bench import evaluation, scoring
 from amr_gym.bench.evaluation import Episode, PolicyError
 
@@ -111,6 +113,8 @@ def run_batched(
     limit = limit if limit is not None else amr_gym.MAX_EPISODE_STEPS
     env = _vector_env([t for t, _ in episodes], kwargs, limit, env_id)
     venv = env.unwrapped
+    if isinstance(batch, NETWORK_TWINS) and venv.per_robot_cameras:
+        batch = PerEpisode(controller)  # the scalar loop's actions, bit for bit
     try:
         if type(batch) is BatchFeedforward:  # as run_episode gives FeedforwardController
             batch.set_tracks([venv.track_of(i) for i in range(n)])

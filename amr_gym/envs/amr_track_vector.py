@@ -380,6 +380,13 @@ class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
         cols = [bk.KX, bk.KY, bk.KTHETA] if self._kinematic else [bk.IX, bk.IPY, bk.ITHETA]
         return self._state[:, cols].copy()
 
+    @property
+    def per_robot_cameras(self) -> bool:
+        """Whether the image paths run (raster or threshold centroid, image observations:
+        each frame measured, each image drawn, by its robot's own camera).
+        """
+        return self._frame_cameras is not None
+
     def track_of(self, i: int):
         """Sub-env ``i``'s current track."""
         return self._packed.envs[self._track_id[i]].track
