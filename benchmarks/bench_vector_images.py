@@ -110,7 +110,11 @@ def main(argv: list[str] | None = None) -> int:
             f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores. Robot-steps per second: "
             "N scalar envs stepped in turn (the scalar loop) and one vector env of N robots, "
             "whose raster centroid and images are drawn per robot "
-            "(`amr_gym/envs/_vector_camera.py`, everything else compiled).",
+            "(`amr_gym/envs/_vector_camera.py`, everything else compiled). The camera's "
+            "raster and image calls are the same on both sides and dominate (about 95% of "
+            "a vector raster step, cProfile), so the ratio is about 1, within the noise of a "
+            "shared machine: the compiled raster (`amr_gym/world/raster_batch.py`) and a "
+            "batched renderer are what would raise it.",
             "",
             "| env | mode | scalar steps/s | vector steps/s | ratio |",
             "|---|---|---|---|---|",
