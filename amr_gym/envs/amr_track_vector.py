@@ -69,7 +69,9 @@ class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
     the episode, its floor set as the scalar env sets it) at the pose then with its frame
     index (:class:`~amr_gym.envs._vector_camera.RasterCameras`), and the image is drawn
     per robot: the documented per-robot fallback, whose cost is the scalar camera's
-    (``benchmarks/bench_tiers.py``), with everything else batched. Sub-env i is the
+    (about 95% of a raster step; at N = 64 as many robot-steps per second as the scalar
+    env, within a shared machine's noise: ``benchmarks/bench_vector_images.py``), with
+    everything else batched. Sub-env i is the
     scalar env bit for bit there too (``tests/test_vector_env_raster.py``).
     ``render_mode`` and ``plant="dynamic"`` (pymunk, a rigid body per Space; see
     :data:`BATCHED_PLANTS`) raise here: use ``vectorization_mode="sync"`` for them.
