@@ -188,3 +188,32 @@ def test_raster_cameras_is_the_per_robot_measure():
     c2, *_ = cams.measure(x, y, theta, s, lateral, frame, np.array([False, False, True]))
     m = floored.measure(Pose(x[2], y[2], theta[2]), s[2], lateral[2], "raster", 5)
     assert c2[2] == m.centroid_px and c2[0] == c[0]
+
+
+@pytest.mark.parametrize("mode", ["next_step", "same_step", "disabled"])
+def test_held_sub_envs_stay_as_they_are_and_the_others_run_on(mode):
+    """hold(mask): the held sub-envs are not stepped (nor reset) until their reset; the
+    others step exactly as without it."""
+    kwargs = dict(num_envs=3, vectorization_mode="vector_entry_point", track=TRACKS[:3],
+                  centroid_method="raster", conditions="randomized",
+                  autoreset_mode=mode)  # fmt: skip
+    held, free = gym.make_vec("AMRTrack-v0", **kwargs), gym.make_vec("AMRTrack-v0", **kwargs)
+    held.reset(seed=5), free.reset(seed=5)
+    mask = np.array([False, True, False])
+    action = np.zeros((3, 1), dtype=np.float32)
+    for k in range(30):
+        if k == 10:
+            held.unwrapped.hold(mask)
+            frozen = held.unwrapped.poses[1].copy()
+        o1, r1, t1, u1, i1 = held.step(action)
+        o2, r2, t2, u2, i2 = free.step(action)
+        assert o1[[0, 2]].tobytes() == o2[[0, 2]].tobytes()
+        assert list(r1[[0, 2]]) == list(r2[[0, 2]])
+        if k >= 10:
+            assert r1[1] == 0.0 and not t1[1] and not u1[1]
+            assert held.unwrapped.poses[1].tobytes() == frozen.tobytes()
+    with pytest.raises(TypeError, match="must be a numpy bool array of shape"):
+        held.unwrapped.hold([True, False, False])
+    held.reset(seed=5, options={"reset_mask": mask})  # released by its reset
+    held.step(action)
+    assert held.unwrapped.poses[1].tobytes() != frozen.tobytes()

@@ -139,6 +139,8 @@ def run_batched(
         dvs.append(info["dv"].copy())
         xys.append(venv.poses[:, :2])
         done = running & (terminated | truncated)
+        if done.any():
+            venv.hold(done)  # a finished episode is not simulated further
         for i in np.flatnonzero(done):
             if terminated[i]:
                 ends[i] = "lap" if info["line_visible"][i] else "line_lost"

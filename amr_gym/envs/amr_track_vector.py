@@ -338,6 +338,7 @@ class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
         self._reward = np.zeros(n)
         self._elapsed = np.zeros(n, dtype=np.int64)
         self._needs_reset = np.zeros(n, dtype=np.bool_)
+        self._held = np.zeros(n, dtype=np.bool_)  # see hold()
         self._random = SubEnvRandom(n, self.measurement_noise_px)
         self._two = 2.0
         self._kernel_arguments()
@@ -526,7 +527,28 @@ class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
         for i in np.flatnonzero(mask):
             self._reset_one(int(i), seeds[i])
         self._needs_reset[mask] = False
+        self._held[mask] = False
         return self._obs(), self._info(mask, reset=mask)
+
+    def hold(self, mask) -> None:
+        """Stop stepping the sub-envs of ``mask`` (a bool array of N) until their next
+        ``reset``: ``step`` leaves them as they are (no physics, no camera, no autoreset;
+        reward 0, neither terminated nor truncated; their observation and info stale).
+        For an evaluation whose episodes end at different steps
+        (:func:`amr_gym.bench.batched.run_batched`): a finished episode then costs
+        nothing, where autoreset would start and simulate a new one (on the image paths,
+        a raster centroid or image per robot and step). The other sub-envs are unchanged.
+        """
+        if not (
+            isinstance(mask, np.ndarray)
+            and mask.dtype == np.bool_
+            and mask.shape == (self.num_envs,)
+        ):
+            raise TypeError(
+                f"hold(mask): mask must be a numpy bool array of shape ({self.num_envs},), got "
+                f"{type(mask).__name__} {getattr(mask, 'dtype', '')} {getattr(mask, 'shape', '')}"
+            )
+        self._held |= mask
 
     # ------------------------------------------------------------------ step
     def _actions(self, actions) -> np.ndarray:
@@ -627,6 +649,9 @@ class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
         """Apply ``dV = actions[i, 0]`` to every robot for 0.05 s (see Autoreset)."""
         dv = self._actions(actions)
         mode = self.autoreset_mode
+        held = self._held.any()
+        if held:
+            self._needs_reset &= ~self._held
         if mode == AutoresetMode.DISABLED and self._needs_reset.any():
             raise RuntimeError(
                 "autoreset_mode=DISABLED: reset the finished sub-envs with "
@@ -634,6 +659,8 @@ class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
             )
         restart = self._needs_reset.copy() if mode == AutoresetMode.NEXT_STEP else None
         active = ~restart if restart is not None else np.ones(self.num_envs, dtype=np.bool_)
+        if held:
+            active &= ~self._held
         self._simulate(active, dv)
         terminated, truncated = self._finish(active, dv)
         for i in np.flatnonzero(self._n_laps != self._laps_seen):
