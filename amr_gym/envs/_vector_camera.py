@@ -12,10 +12,12 @@ draws the image of the frame the controller gets (its pose, its frame index): wh
 :class:`~amr_gym.plants.kinematic.KinematicRobot` does in ``_frame`` and ``image``, so
 sub-env ``i`` stays the scalar env bit for bit (``tests/test_vector_env_raster.py``).
 
-:class:`RasterCameras` is the raster centroid of N cameras in one call (the interface of
-``tasks/contract.md``): here the documented per-robot fallback, a loop over
-:meth:`TrackCamera.measure`; a compiled implementation of the same class and methods may
-replace it.
+:class:`RasterCameras` is the raster centroid of N cameras in one call, as a loop over
+:meth:`TrackCamera.measure` (the reference, bit-identical by construction). The vector env
+measures with its compiled twin of the same interface,
+:class:`~amr_gym.world.raster_batch.CompiledRasterCameras` (one compiled call for every
+robot; a camera it does not cover is measured per robot inside it), bit for bit the same
+(``tests/test_raster_batch.py``, ``tests/test_vector_env_raster.py``).
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from amr_gym.envs.amr_track import IMAGE_OBS_SIZE
 from amr_gym.plants import _batch_kernels as bk
 from amr_gym.world.camera import TrackCamera
 from amr_gym.world.geometry import Pose
+from amr_gym.world.raster_batch import CompiledRasterCameras
 
 #: The frame table's extra column: the frame's index in its episode (after the kernel's
 #: :data:`~amr_gym.plants._batch_kernels.FRAME_COLUMNS`; the kernel copies it along).
@@ -38,7 +41,7 @@ FRAME_INDEX = bk.FRAME_COLUMNS
 class RasterCameras:
     """The raster centroid of N sub-envs' cameras, one call per step.
 
-    The per-robot fallback: :meth:`measure` loops over :meth:`TrackCamera.measure`
+    The per-robot reference: :meth:`measure` loops over :meth:`TrackCamera.measure`
     (bit-identical to the scalar plant by construction; about 0.1-0.3 ms a robot, the
     scalar plant's own cost).
 
@@ -105,7 +108,7 @@ class FrameCameras:
         self.cameras: list[Any] = [None] * n
         #: The index the next frame of sub-env i gets (the scalar plant's ``_frame_index``).
         self.next_frame = np.zeros(n, dtype=np.int64)
-        self.raster = RasterCameras(n) if method == "raster" else None
+        self.raster = CompiledRasterCameras(n) if method == "raster" else None
         width, height = IMAGE_OBS_SIZE
         self.obs = np.zeros((n if images else 0, height, width, 1), dtype=np.uint8)
 

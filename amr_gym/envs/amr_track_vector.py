@@ -67,10 +67,13 @@ class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
     controller gets): the kernel moves the robots and queues their frames, then each
     frame taken this step is measured by its sub-env's own camera (the scalar plant's of
     the episode, its floor set as the scalar env sets it) at the pose then with its frame
-    index (:class:`~amr_gym.envs._vector_camera.RasterCameras`), and the image is drawn
-    per robot: the documented per-robot fallback, whose cost is the scalar camera's
-    (about 95% of a raster step; at N = 64 as many robot-steps per second as the scalar
-    env, within a shared machine's noise: ``benchmarks/bench_vector_images.py``), with
+    index: the raster centroid of all robots in one compiled call
+    (:class:`~amr_gym.world.raster_batch.CompiledRasterCameras`, OpenCV's fill, outline
+    and 2x area downscale reproduced bit for bit, the floor's gaps, flaws, shadows, light
+    and noise included; ``results/benchmarks.md``, ``bench_raster``), the threshold
+    centroid and the image per robot (the documented per-robot fallback, whose cost is
+    the scalar camera's: at N = 64 as many image steps per second as the scalar env,
+    within a shared machine's noise, ``benchmarks/bench_vector_images.py``), with
     everything else batched. Sub-env i is the
     scalar env bit for bit there too (``tests/test_vector_env_raster.py``).
     ``render_mode`` and ``plant="dynamic"`` (pymunk, a rigid body per Space; see
