@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
+
+from amr_gym.cli import _options
 
 NAME = "calibrate"
 HELP = (
@@ -21,11 +22,8 @@ HELP = (
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of the calibration report."""
-    parser.add_argument(
-        "--out",
-        type=Path,
-        default=Path("results"),
-        help="directory of calibration.md (default: results)",
+    _options.add_out(
+        parser, "results", "directory of calibration.md (default: results)", checked=False
     )
     parser.add_argument(
         "--no-closed-loop",
@@ -45,9 +43,7 @@ def run(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``python -m amr_gym.cli.calibrate``."""
-    parser = argparse.ArgumentParser(prog="python -m amr_gym.cli.calibrate", description=HELP)
-    add_arguments(parser)
-    return run(parser.parse_args(argv))
+    return _options.standalone(sys.modules[__name__], argv)
 
 
 if __name__ == "__main__":

@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
+
+from amr_gym.cli import _options
 
 NAME = "calibrate-dynamic"
 HELP = (
@@ -18,9 +19,7 @@ HELP = (
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of the dynamic calibration report."""
-    parser.add_argument(
-        "--out", type=Path, default=Path("results"), help="directory of dynamic/ (default: results)"
-    )
+    _options.add_out(parser, "results", "directory of dynamic/ (default: results)", checked=False)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -33,11 +32,7 @@ def run(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``python -m amr_gym.cli.calibrate_dynamic``."""
-    parser = argparse.ArgumentParser(
-        prog="python -m amr_gym.cli.calibrate_dynamic", description=HELP
-    )
-    add_arguments(parser)
-    return run(parser.parse_args(argv))
+    return _options.standalone(sys.modules[__name__], argv)
 
 
 if __name__ == "__main__":

@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
+
+from amr_gym.cli import _options
 
 NAME = "conditions"
 HELP = (
@@ -19,15 +20,13 @@ HELP = (
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of the conditions report."""
-    parser.add_argument(
-        "--out", type=Path, default=Path("results"), help="directory of conditions.md"
-    )
+    _options.add_out(parser, "results", "directory of conditions.md", checked=False)
     parser.add_argument(
         "--ensemble",
         action="store_true",
         help="regenerate amr_gym/plants/data/ensemble.json first",
     )
-    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    _options.add_no_progress(parser, bars=True)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -47,9 +46,7 @@ def run(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``python -m amr_gym.cli.conditions``."""
-    parser = argparse.ArgumentParser(prog="python -m amr_gym.cli.conditions", description=HELP)
-    add_arguments(parser)
-    return run(parser.parse_args(argv))
+    return _options.standalone(sys.modules[__name__], argv)
 
 
 if __name__ == "__main__":

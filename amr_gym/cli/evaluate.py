@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from amr_gym.baselines.ppo import torch_threads
 from amr_gym.bench import scoring
 from amr_gym.bench.batched import evaluate_batched
-from amr_gym.cli import UsageError, _checks
+from amr_gym.cli import UsageError, _checks, _options
 
 NAME = "evaluate"
 HELP = (
@@ -47,9 +46,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=1,
         help="episodes per track, seeds 0..N-1 (default: 1)",
     )
-    parser.add_argument(
-        "--plant", type=_checks.plant_name, default=None, help="plant model (default: the env's)"
-    )
+    _options.add_plant(parser, None, "plant model (default: the env's)")
     parser.add_argument(
         "--laps", type=_checks.positive_int, default=1, help="laps per episode (default: 1)"
     )
@@ -57,20 +54,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--noise-px", type=float, default=0.0, help="std of the centroid measurement noise, px"
     )
-    parser.add_argument(
-        "--out",
-        type=_checks.writable_dir,
-        default=Path("results"),
-        help="parent of the result set evaluate_<policy>/ (default: results)",
+    _options.add_out(
+        parser, "results", "parent of the result set evaluate_<policy>/ (default: results)"
     )
-    parser.add_argument(
-        "--timeout",
-        type=_checks.positive_float,
-        default=None,
-        help="seconds a file or zip policy may run before it is killed (default: 1800)",
-    )
-    parser.add_argument("--unsafe-load", action="store_true", help=_checks.UNSAFE_LOAD_HELP)
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _options.add_timeout(parser, "a file or zip policy may run before it is killed")
+    _options.add_unsafe_load(parser)
+    _options.add_no_progress(parser)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from amr_gym.cli import UsageError, _checks
+from amr_gym.cli import UsageError, _checks, _options
 
 NAME = "leaderboard"
 HELP = (
@@ -17,12 +17,7 @@ HELP = (
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``amr-gym leaderboard``."""
-    parser.add_argument(
-        "entries",
-        nargs="*",
-        metavar="ENTRY",
-        help="extra entries: path/to/file.py:callable, path/to/model.zip, or NAME=SPEC to name one",
-    )
+    _options.add_entries(parser)
     parser.add_argument(
         "--protocol",
         default="default",
@@ -50,37 +45,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="score only the given entries, not P, lead, PID and PPO",
     )
-    parser.add_argument(
-        "--out",
-        type=_checks.writable_dir,
-        default=Path("results"),
-        help="parent of the result set leaderboard/ (default: results)",
+    _options.add_out(parser, "results", "parent of the result set leaderboard/ (default: results)")
+    _options.add_no_progress(parser)
+    _options.add_plant(
+        parser, None, "the plant the protocol runs on (default: the env's default plant)"
     )
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    parser.add_argument(
-        "--plant",
-        type=_checks.plant_name,
-        default=None,
-        help="the plant the protocol runs on (default: the env's default plant)",
+    _options.add_timeout(
+        parser, "one file or zip entry may run before it is killed and reported dead"
     )
-    parser.add_argument(
-        "--timeout",
-        type=_checks.positive_float,
-        default=None,
-        help="seconds one file or zip entry may run before it is killed and reported dead "
-        "(default: 1800)",
-    )
-    parser.add_argument("--unsafe-load", action="store_true", help=_checks.UNSAFE_LOAD_HELP)
-    parser.add_argument(
-        "--ray",
-        nargs="?",
-        const="local",
-        default=None,
-        metavar="ADDRESS",
-        help="score the entries as Ray tasks (needs amr-gym[ray]): on Ray started here, or on "
-        "the cluster at ADDRESS (HOST:PORT of `ray start --head`; put --ray after the entries "
-        "or write --ray=ADDRESS); the same results as without",
-    )
+    _options.add_unsafe_load(parser)
+    _options.add_ray(parser)
 
 
 def _ppo_seed_section() -> list[str]:

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from amr_gym import paper
-from amr_gym.cli import _checks
+from amr_gym.cli import _options
 from amr_gym.utils.atomic import result_set
 from amr_gym.workflow.design import settling_time
 from amr_gym.workflow.experiments import (
@@ -28,18 +28,8 @@ HELP = (
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``amr-gym paper-check``."""
-    parser.add_argument(
-        "--plant",
-        type=_checks.plant_name,
-        default="identified",
-        help="plant model (default: identified)",
-    )
-    parser.add_argument(
-        "--out",
-        type=_checks.writable_dir,
-        default=Path("results"),
-        help="parent of the result set paper_checks/ (default: results)",
-    )
+    _options.add_plant(parser, "identified", "plant model (default: identified)")
+    _options.add_out(parser, "results", "parent of the result set paper_checks/ (default: results)")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -9,6 +9,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from amr_gym.cli import _options
+
 NAME = "record-video"
 HELP = (
     "Record one lap of the lead compensator (or P) on the kinematic plant to an MP4 "
@@ -23,9 +25,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--controller", choices=CONTROLLERS, default="lead")
     parser.add_argument("--track", default="competition", help="track name")
     parser.add_argument("--plant", default="kinematic", help="plant model")
-    parser.add_argument(
-        "--out", type=Path, default=Path("videos"), help="folder of the video (default: videos)"
-    )
+    _options.add_out(parser, "videos", "folder of the video (default: videos)", checked=False)
     parser.add_argument(
         "--name", default=None, help="file name prefix (default: <controller>-<track>)"
     )

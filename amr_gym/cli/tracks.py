@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from amr_gym.cli import _options
+
 NAME = "tracks"
 HELP = (
     "Sample every track family and write results/tracks/README.md: statistics over many "
@@ -38,7 +40,7 @@ _COLUMNS = (
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of the track report."""
-    parser.add_argument("--out", type=Path, default=Path("results/tracks"), help="report directory")
+    _options.add_out(parser, "results/tracks", "report directory", checked=False)
     parser.add_argument(
         "--seeds", type=_positive, default=200, help="seeds per family (default: 200)"
     )
@@ -51,7 +53,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=10,
         help="seeds per family on which P and the lead drive a lap (default: 10; 0 skips)",
     )
-    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    _options.add_no_progress(parser, bars=True)
 
 
 def _positive(text: str) -> int:
@@ -318,9 +320,7 @@ def run(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``python -m amr_gym.cli.tracks``."""
-    parser = argparse.ArgumentParser(prog="python -m amr_gym.cli.tracks", description=HELP)
-    add_arguments(parser)
-    return run(parser.parse_args(argv))
+    return _options.standalone(sys.modules[__name__], argv)
 
 
 if __name__ == "__main__":
