@@ -250,8 +250,8 @@ def test_run_entry_logs_its_path_and_why(caplog):
     from amr_gym.bench.leaderboard import run_entry
 
     entry = load_entry("LQG")
-    raster = pv.Block("c", ("oval",), (0,), {"centroid_method": "raster", "max_episode_steps": 5})
-    fast = pv.Block("a", ("oval",), (0, 1), {"max_episode_steps": 5})
+    raster = pv.block("c", ("oval",), (0,), {"centroid_method": "raster", "max_episode_steps": 5})
+    fast = pv.block("a", ("oval",), (0, 1), {"max_episode_steps": 5})
     with caplog.at_level(logging.INFO, logger="amr_gym.bench"):
         run_entry(entry, raster.protocol(), label="tier c")
         run_entry(entry, fast.protocol())

@@ -1,5 +1,11 @@
-"""The leaderboard: every entry through the evaluation protocol, with confidence
-intervals, as Markdown, CSV and a chart.
+"""The leaderboard of protocol v1: every entry through the evaluation protocol, with
+confidence intervals, as Markdown, CSV and a chart; and the helpers every protocol's
+runner (:mod:`amr_gym.bench.runner`) uses: :func:`run_entry` (one loaded entry on one set
+of episodes), :func:`check_names`, :class:`Failure`.
+
+:func:`run` is the one runner on a v1 protocol
+(:func:`amr_gym.bench.protocols.from_v1`); this module holds v1's tables and chart
+(:func:`files`, the ``v1`` layout of :mod:`amr_gym.bench.report`).
 
 Each entry (a built-in, a user's ``file.py:callable`` or an SB3 zip; see
 :mod:`amr_gym.baselines.loader`) drives one episode per (track, seed) of the protocol
@@ -22,7 +28,6 @@ per episode) and ``leaderboard.png``.
 
 from __future__ import annotations
 
-import functools
 import logging
 import math
 from collections.abc import Callable, Sequence
@@ -33,12 +38,15 @@ from typing import Any
 import numpy as np
 
 from amr_gym.bench import scoring
-from amr_gym.bench.protocol import ENV_ID, Protocol, default_protocol
+from amr_gym.bench.protocol import (  # noqa: F401  (DEFAULT_ENTRIES, RESULT_SET: re-exported)
+    DEFAULT_ENTRIES,
+    ENV_ID,
+    RESULT_SET,
+    Protocol,
+    default_protocol,
+)
 
 _log = logging.getLogger(__name__)
-
-#: Built-in entries, in the order they are listed.
-DEFAULT_ENTRIES: tuple[str, ...] = ("P", "lead", "PID", "PPO")
 
 #: Columns of ``leaderboard_episodes.csv``.
 EPISODE_FILE_COLUMNS: tuple[str, ...] = scoring.EPISODE_COLUMNS + (
@@ -248,168 +256,79 @@ def run(
     specs: Sequence[str] = DEFAULT_ENTRIES,
     protocol: Protocol | None = None,
     out_dir: str | Path | None = "results",
-    *,
-    progress: bool = True,
-    extra_sections: Sequence[str] = (),
-    isolate: bool = True,
-    timeout_s: float | None = None,
-    unsafe_load: bool = False,
-    batched: bool = True,
-    ray_address: str | None = None,
+    **options: Any,
 ) -> Result:
     """Score every entry and write the result set ``out_dir/leaderboard/``
-    (``out_dir=None``: write nothing).
+    (``out_dir=None``: write nothing): :func:`amr_gym.bench.runner.run` on the v1
+    ``protocol`` (default: :func:`default_protocol`).
 
-    Args:
-        specs: the entries (:func:`amr_gym.baselines.loader.load_entry`).
-        protocol: tracks, seeds and conditions (default: :func:`default_protocol`).
-        out_dir: parent directory of the result set.
-        progress: show a progress bar.
-        extra_sections: Markdown appended to ``leaderboard.md``.
-        isolate: run each user entry (a file or a zip; the built-ins stay in this
-            process) in a process of its own with a timeout and its output captured
-            (:mod:`amr_gym.bench.isolation`); the rows are the same either way.
-        timeout_s: time limit of one isolated entry (default
-            :data:`amr_gym.bench.isolation.DEFAULT_TIMEOUT_S`).
-        unsafe_load: load model zips with SB3's full loader, which runs code in the file.
-        batched: run the built-in entries' episodes together (:func:`run_entry`).
-        ray_address: run the entries as Ray tasks (:mod:`amr_gym.bench.remote`) on Ray
-            here (``"local"``) or on the cluster at this address; the same rows and files
-            as the local run. ``None`` (default): in this process, without Ray.
+    ``options`` are the runner's: ``progress``, ``isolate`` (each user entry, a file or
+    a zip, in a process of its own with a timeout and its output captured; the rows are
+    the same either way), ``timeout_s``, ``unsafe_load``, ``batched`` (the built-in
+    entries' episodes together, :func:`run_entry`), ``ray_address`` (the entries as Ray
+    tasks, the same rows and files), ``extra_sections`` (Markdown appended to
+    ``leaderboard.md``).
 
     Raises:
         ValueError: two entries of one name, or a name with ``|`` or a line break, or a
             malformed ``ray_address``.
         amr_gym.utils.engine.EngineError: no Ray installed, or no cluster at the address.
     """
-    from amr_gym.baselines.loader import EntryError, builtin_entries, load_entry, split_spec
-    from amr_gym.bench import isolation
-    from amr_gym.bench.evaluation import PolicyError
+    from amr_gym.bench import runner
+    from amr_gym.bench.protocols import from_v1
 
     protocol = protocol or default_protocol()
-    names = check_names(specs)
-    if ray_address is not None:
-        from amr_gym.utils.engine import check_address
-
-        check_address(ray_address)
-    result = Result(protocol)
-    per_entry: list[tuple[str, list[dict[str, Any]]]] = []
-    builtins = builtin_entries()
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=len(specs) * len(protocol.episodes), unit="episode", desc="leaderboard")
-    try:
-        if ray_address is not None:
-            per_entry += _run_on_ray(
-                specs,
-                names,
-                protocol,
-                result,
-                bar,
-                ray_address,
-                batched,
-                isolate=isolate,
-                timeout_s=timeout_s,
-                unsafe_load=unsafe_load,
-            )
-        here = list(zip(specs, names, strict=True)) if ray_address is None else []
-        for spec, name in here:
-            if bar is not None:
-                bar.set_postfix_str(name, refresh=True)
-            done = [0]
-
-            def tick(done=done) -> None:
-                done[0] += 1
-                if bar is not None:
-                    bar.update(1)
-
-            error = None
-            if isolate and split_spec(spec)[1] not in builtins:
-                _log.info(
-                    "%s on protocol %s: scalar loop (a user entry, in a process of its own)",
-                    name,
-                    protocol.name,
-                )
-                outcome = isolation.run_protocol(
-                    spec, protocol, timeout_s=timeout_s, unsafe_load=unsafe_load, tick=tick
-                )
-                if outcome.stdout or outcome.stderr:
-                    result.outputs[name] = outcome.stdout + outcome.stderr
-                for message in outcome.warnings:
-                    import warnings
-
-                    warnings.warn(message, stacklevel=2)
-                error, rows = outcome.error, outcome.rows
-            else:
-                try:
-                    entry = load_entry(spec, unsafe_load=unsafe_load)
-                    rows = run_entry(entry, protocol, tick=tick, batched=batched)
-                except (EntryError, PolicyError) as exc:
-                    error = str(exc)
-            if error is not None:
-                result.failures.append(Failure(spec, error))
-                if bar is not None:
-                    bar.update(len(protocol.episodes) - done[0])
-                    bar.write(f"leaderboard: {error}")
-                continue
-            per_entry.append((name, rows))
-            result.rows.extend(rows)
-    finally:
-        if bar is not None:
-            bar.close()
-    lead = next((rows for name, rows in per_entry if name == "lead"), None)
-    lead_dv = float(np.mean([r["rms_dv"] for r in lead])) if lead else None
-    result.summaries = [summarise(name, rows, protocol, lead_dv) for name, rows in per_entry]
-    if out_dir is not None:
-        result.files = write(result, Path(out_dir), extra_sections)
+    done = runner.run(from_v1(protocol), specs, None, out_dir, **options)
+    result = v1_result(done, protocol)
+    result.files = done.files
     return result
 
 
-def _run_on_ray(specs, names, protocol, result, bar, address, batched, **options):
-    """The entries as Ray tasks (:mod:`amr_gym.bench.remote`), folded into ``result``."""
-    from amr_gym.bench import remote
-    from amr_gym.utils import engine
+def v1_result(done, protocol: Protocol | None = None) -> Result:
+    """A runner's result (:class:`amr_gym.bench.runner.RunResult`) of a v1 protocol as
+    the leaderboard's :class:`Result`, with one summary per entry that ran.
+    """
+    if protocol is None:
+        (block,) = done.protocol.blocks[done.tiers[0]]
+        protocol = block.protocol()
+    per_entry: dict[str, list[dict[str, Any]]] = {}
+    for r in done.rows:
+        per_entry.setdefault(r["policy"], []).append(r)
+    lead = per_entry.get("lead")
+    lead_dv = float(np.mean([r["rms_dv"] for r in lead])) if lead else None
+    result = Result(protocol, list(done.rows), failures=list(done.failures))
+    result.summaries = [summarise(n, rows, protocol, lead_dv) for n, rows in per_entry.items()]
+    result.outputs = dict(done.outputs)
+    return result
 
-    jobs = remote.jobs(specs, protocol, batched=batched, **options)
 
-    def on_result(i: int, _) -> None:
-        if bar is not None:
-            bar.update(len(jobs[i]["protocol"].episodes))
-
-    score = functools.partial(remote.score_job, run_entry=run_entry)
-    results = engine.ray_map(score, jobs, address=address, on_result=on_result)
-    return remote.gather(specs, names, results, result, Failure)
-
-
-#: Name of the leaderboard's result-set directory under ``out_dir``.
-RESULT_SET = "leaderboard"
+def files(result: Result, extra_sections: Sequence[str] = ()) -> tuple[dict[str, str], dict]:
+    """The v1 result set: its four files (name -> text, name -> figure)."""
+    texts = {
+        "leaderboard_episodes.csv": scoring.to_csv(result.rows, EPISODE_FILE_COLUMNS),
+        "leaderboard.csv": scoring.to_csv(result.summaries, SUMMARY_COLUMNS),
+        "leaderboard.md": markdown(result, extra_sections),
+    }
+    return texts, {"leaderboard.png": chart_figure(result)}
 
 
 def write(result: Result, out_dir: Path, extra_sections: Sequence[str] = ()) -> list[Path]:
     """The four result files, published together as ``out_dir/leaderboard/``
     (:func:`amr_gym.utils.atomic.result_set`, with ``MANIFEST.json``).
     """
+    import matplotlib.pyplot as plt
+
     from amr_gym.utils.atomic import result_set
 
-    episodes = scoring.to_csv(result.rows, EPISODE_FILE_COLUMNS)
-    summary = scoring.to_csv(result.summaries, SUMMARY_COLUMNS)
-    md = markdown(result, extra_sections)
-    fig = chart_figure(result)
+    texts, figures = files(result, extra_sections)
     try:
         with result_set(Path(out_dir) / RESULT_SET) as rs:
-            files = [
-                rs.write_text("leaderboard_episodes.csv", episodes),
-                rs.write_text("leaderboard.csv", summary),
-                rs.write_text("leaderboard.md", md),
-                rs.save_figure("leaderboard.png", fig, dpi=90),
-            ]
+            out = [rs.write_text(n, t) for n, t in texts.items()]
+            out += [rs.save_figure(n, f, dpi=90) for n, f in figures.items()]
     finally:
-        import matplotlib.pyplot as plt
-
-        plt.close(fig)
-    return files
+        for fig in figures.values():
+            plt.close(fig)
+    return out
 
 
 def _ci(row: dict[str, Any], key: str, fmt: str, scale: float = 1.0) -> str:

@@ -53,6 +53,12 @@ TEST_TRACKS: tuple[str, ...] = ("competition",) + tuple(f"generated-{i}" for i i
 #: Seeds of ``env.reset`` for every test episode.
 EVAL_SEEDS: tuple[int, ...] = (0, 1, 2, 3, 4)
 
+#: Built-in entries of the leaderboard, in the order they are listed.
+DEFAULT_ENTRIES: tuple[str, ...] = ("P", "lead", "PID", "PPO")
+
+#: Name of the leaderboard's result-set directory under ``out_dir``.
+RESULT_SET = "leaderboard"
+
 #: Noise of the protocol: keyword arguments of ``AMRTrack-v0``.
 CONDITIONS: dict[str, float] = {"measurement_noise_px": 1.0, "start_offset_px": 10.0}
 

@@ -87,11 +87,13 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import asdict, dataclass, field
+from collections.abc import Sequence
+from dataclasses import asdict
 from typing import Any
 
 from amr_gym.bench.protocol import CONDITIONS as V1_CONDITIONS
-from amr_gym.bench.protocol import ENV_ID, Protocol
+from amr_gym.bench.protocol import ENV_ID
+from amr_gym.bench.protocols import Block, Shift, TieredProtocol, tier_names
 
 #: Version of this protocol; bump it when a tier, a split or a condition changes.
 PROTOCOL_VERSION = "2"
@@ -195,15 +197,7 @@ TIERS: dict[str, str] = {
 
 def check_tiers(names) -> tuple[str, ...]:
     """``names`` as a tuple of tier names; raises ``ValueError`` naming a bad one."""
-    if isinstance(names, str):
-        names = tuple(names.replace(",", " ").split()) if len(names) > 1 else (names,)
-    names = tuple(names)
-    bad = [n for n in names if n not in TIERS]
-    if bad or not names:
-        raise ValueError(
-            f"unknown tier {bad[0] if bad else names!r}: expected some of {', '.join(TIERS)}"
-        )
-    return names
+    return tier_names(names, TIERS)
 
 
 def _test_tracks(families: tuple[str, ...], per_family: int) -> tuple[str, ...]:
@@ -221,52 +215,18 @@ def calibration_id() -> str:
     return "kinematic-" + hashlib.sha256(text.encode()).hexdigest()[:10]
 
 
-@dataclass(frozen=True)
-class Block:
-    """Episodes of one tier under one set of env keyword arguments.
-
-    Attributes:
-        tier: the tier name.
-        tracks: track names.
-        seeds: reset seeds.
-        env_kwargs: keyword arguments of the env (plain data: JSON-able).
-        labels: what the rows record about the block (shift, size, conditions, member).
+def block(
+    tier: str,
+    tracks: Sequence[str],
+    seeds: Sequence[int],
+    env_kwargs: dict[str, Any] | None = None,
+    labels: dict[str, Any] | None = None,
+) -> Block:
+    """A v2 block: every track with every seed, under ``env_kwargs``, on ``AMRTrack-v0``
+    (its rows name the protocol ``v2-<tier>``).
     """
-
-    tier: str
-    tracks: tuple[str, ...]
-    seeds: tuple[int, ...]
-    env_kwargs: dict[str, Any] = field(default_factory=dict)
-    labels: dict[str, Any] = field(default_factory=dict)
-
-    def protocol(self, plant: str = "kinematic") -> Protocol:
-        """A v1 :class:`Protocol` with this block's episodes and keyword arguments (what
-        :func:`amr_gym.bench.leaderboard.run_entry` runs).
-        """
-        return Protocol(
-            tracks=self.tracks,
-            seeds=self.seeds,
-            conditions=dict(self.env_kwargs),
-            plant=plant,
-            name=f"v2-{self.tier}",
-            version=PROTOCOL_VERSION,
-        )
-
-    @property
-    def episodes(self) -> list[tuple[str, int]]:
-        """Every (track, seed) pair, in order."""
-        return [(t, s) for t in self.tracks for s in self.seeds]
-
-    def row_fields(self) -> dict[str, Any]:
-        """What every row of this block records (beyond the v1 fields)."""
-        return {
-            "tier": self.tier,
-            "calibration_id": calibration_id(),
-            "conditions": self.labels.get("conditions", "nominal"),
-            "shift": self.labels.get("shift", ""),
-            "shift_size": self.labels.get("shift_size", ""),
-            "member": self.labels.get("member", ""),
-        }
+    episodes = tuple((t, int(s)) for t in tracks for s in seeds)
+    return Block(tier, episodes, dict(env_kwargs or {}), dict(labels or {}), ENV_ID, "2")
 
 
 def _base() -> dict[str, Any]:
@@ -295,7 +255,7 @@ def _shift_block(name: str, size, tracks: tuple[str, ...], seeds: tuple[int, ...
     if name not in ("noise", "shadows"):
         kwargs["robot"] = robot
     labels = {"shift": name, "shift_size": size, "conditions": f"{name}={size}"}
-    return Block("d", tracks, seeds, kwargs, labels)
+    return block("d", tracks, seeds, kwargs, labels)
 
 
 def tier_blocks(tier: str, *, scale: float = 1.0) -> tuple[Block, ...]:
@@ -313,13 +273,13 @@ def tier_blocks(tier: str, *, scale: float = 1.0) -> tuple[Block, ...]:
 
     train = _test_tracks(V2_TRAIN_FAMILIES, n(TRACKS_PER_TRAIN_FAMILY))
     if tier == "a":
-        return (Block("a", train, EVAL_SEEDS, _base()),)
+        return (block("a", train, EVAL_SEEDS, _base()),)
     if tier == "b":
         held = _test_tracks(V2_HELDOUT_FAMILIES, n(TRACKS_PER_HELDOUT_FAMILY))
-        return (Block("b", held, EVAL_SEEDS, _base()),)
+        return (block("b", held, EVAL_SEEDS, _base()),)
     if tier == "c":
         kwargs = dict(V2_TRAIN_ENV_KWARGS)
-        return (Block("c", train, EVAL_SEEDS, kwargs, {"conditions": "randomized"}),)
+        return (block("c", train, EVAL_SEEDS, kwargs, {"conditions": "randomized"}),)
     if tier == "d":
         curve = _test_tracks(V2_TRAIN_FAMILIES, n(CURVE_TRACKS_PER_FAMILY))
         return tuple(
@@ -329,11 +289,11 @@ def tier_blocks(tier: str, *, scale: float = 1.0) -> tuple[Block, ...]:
         )
     from amr_gym.plants.ensemble import load_ensemble
 
-    blocks = [Block("e", CALIBRATION_TRACKS, PAPER_SEEDS, _base())]
+    blocks = [block("e", CALIBRATION_TRACKS, PAPER_SEEDS, _base())]
     for member in load_ensemble()[: n(PAPER_ENSEMBLE_MEMBERS)]:
         kwargs = {**_base(), "robot": asdict(member.robot), "camera": asdict(member.camera)}
         labels = {"conditions": "ensemble", "member": member.index}
-        blocks.append(Block("e", CALIBRATION_TRACKS, (0,), kwargs, labels))
+        blocks.append(block("e", CALIBRATION_TRACKS, (0,), kwargs, labels))
     return tuple(blocks)
 
 
@@ -344,6 +304,49 @@ def tested_tracks(tiers=tuple(TIERS)) -> tuple[str, ...]:
         for block in tier_blocks(tier):
             names.update(dict.fromkeys(block.tracks))
     return tuple(names)
+
+
+#: The entries of ``amr-gym leaderboard --protocol v2`` (extend with the learned ones).
+V2_ENTRIES: tuple[str, ...] = (
+    "P",
+    "lead",
+    "PID",
+    "LQG",
+    "feedforward",
+    "PPO",
+    "PPO-DR",
+    "RPPO",
+    "PPO-CNN",
+)
+
+#: Name of the result set under ``out_dir``.
+RESULT_SET = "leaderboard_v2"
+
+
+def _scaled(tier: str, scale: float) -> tuple[Block, ...]:
+    return tier_blocks(tier, scale=scale)
+
+
+def protocol_v2() -> TieredProtocol:
+    """Protocol v2 (module docstring) as data: its tiers' blocks, run block by block
+    (every entry on a block before the next), reported in the ``v2`` layout; a reduced
+    run shrinks the track counts per family (:func:`tier_blocks`).
+    """
+    return TieredProtocol(
+        name="v2",
+        version=PROTOCOL_VERSION,
+        env_id=ENV_ID,
+        result_set=RESULT_SET,
+        tiers=TIERS,
+        blocks={t: tier_blocks(t) for t in TIERS},
+        entries=V2_ENTRIES,
+        families=ENTRY_FAMILIES,
+        shifts={n: Shift(*v) for n, v in SHIFTS.items()},
+        rules="amr_gym/bench/protocol_v2.py",
+        report="v2",
+        scaler=_scaled,
+        block_major=True,
+    )
 
 
 def describe() -> dict[str, Any]:

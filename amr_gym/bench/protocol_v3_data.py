@@ -73,6 +73,7 @@ from amr_gym.bench.protocol_v2 import (
     V2_TRAIN_FAMILIES,
     V2_VALIDATION_TRACKS,
 )
+from amr_gym.bench.protocol_v2 import ENTRY_FAMILIES as V2_ENTRY_FAMILIES
 from amr_gym.bench.protocols import Block, FeasibilityRule, Shift, TieredProtocol
 
 PROTOCOL_VERSION = "3"
@@ -102,18 +103,8 @@ V3_ENTRIES: tuple[str, ...] = (
     "PPO-CNN",
 )
 
-ENTRY_FAMILIES: dict[str, str] = {
-    "P": "classical",
-    "lead": "classical",
-    "PID": "classical",
-    "LQG": "classical",
-    "LQG-delay": "classical",
-    "feedforward": "diagnostic",
-    "PPO": "learned",
-    "PPO-DR": "learned",
-    "RPPO": "learned",
-    "PPO-CNN": "learned",
-}
+#: v2's entry families (LQG-delay among the classical ones).
+ENTRY_FAMILIES: dict[str, str] = dict(V2_ENTRY_FAMILIES)
 
 TIERS: dict[str, str] = {
     "a": "held-out tracks of the training families",

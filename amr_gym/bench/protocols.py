@@ -15,10 +15,12 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+from amr_gym.bench.protocol import DEFAULT_ENTRIES as V1_ENTRIES
+from amr_gym.bench.protocol import RESULT_SET as V1_RESULT_SET
 from amr_gym.bench.protocol import Protocol
 
 
@@ -33,6 +35,8 @@ class Block:
         labels: what the rows record about the block (conditions, shift, size, member).
         env_id: the env the block runs on.
         version: the protocol version written into rows.
+        name: the protocol name rows record ("": ``v<version>-<tier>``).
+        plant: the plant it runs on (None: the env's default).
     """
 
     tier: str
@@ -41,6 +45,8 @@ class Block:
     labels: dict[str, Any] = field(default_factory=dict)
     env_id: str = "AMRTrack-v0"
     version: str = "3"
+    name: str = ""
+    plant: str | None = "kinematic"
 
     def __post_init__(self) -> None:
         pairs = tuple((str(t), int(s)) for t, s in self.episodes)
@@ -55,14 +61,21 @@ class Block:
         """The block's tracks, in order of first use."""
         return tuple(dict.fromkeys(t for t, _ in self.episodes))
 
-    def protocol(self, plant: str = "kinematic") -> Protocol:
-        """The v1 :class:`Protocol` that :func:`~amr_gym.bench.leaderboard.run_entry` runs."""
+    @property
+    def seeds(self) -> tuple[int, ...]:
+        """The block's reset seeds, in order of first use."""
+        return tuple(dict.fromkeys(s for _, s in self.episodes))
+
+    def protocol(self, plant: str | None = None) -> Protocol:
+        """The v1 :class:`Protocol` that :func:`~amr_gym.bench.leaderboard.run_entry` runs
+        (on ``plant``, default the block's).
+        """
         return Protocol(
             tracks=self.tracks,
-            seeds=tuple(dict.fromkeys(s for _, s in self.episodes)),
+            seeds=self.seeds,
             conditions=dict(self.env_kwargs),
-            plant=plant,
-            name=f"v{self.version}-{self.tier}",
+            plant=plant or self.plant,
+            name=self.name or f"v{self.version}-{self.tier}",
             version=self.version,
             env_id=self.env_id,
             pairs=self.episodes,
@@ -99,6 +112,24 @@ class Block:
         for pairs in by_family.values():
             keep.update(pairs[: max(1, round(len(pairs) * scale))])
         return replace(self, episodes=tuple(p for p in self.episodes if p in keep))
+
+
+def tier_names(names: str | Sequence[str], tiers: Mapping[str, str], of: str = "") -> tuple:
+    """``names`` (a list, or ``"a,b"``) as a tuple of the names of ``tiers``.
+
+    Raises:
+        ValueError: naming the unknown tier (``of``: the protocol, in the message's
+            words) and the ones allowed.
+    """
+    if isinstance(names, str):
+        names = tuple(names.replace(",", " ").split()) if len(names) > 1 else (names,)
+    names = tuple(names)
+    bad = [n for n in names if n not in tiers]
+    if bad or not names:
+        raise ValueError(
+            f"unknown tier {bad[0] if bad else names!r}{of}: expected some of {', '.join(tiers)}"
+        )
+    return names
 
 
 @dataclass(frozen=True)
@@ -167,6 +198,12 @@ class TieredProtocol:
             between the two leading entries of a tier (sized by power).
         header: lines of the README under its title (what the protocol is).
         rules: where its rules and sizes are documented (a module path).
+        report: the layout of its result set (a key of
+            :data:`amr_gym.bench.report.LAYOUTS`).
+        scaler: ``(tier, scale) -> blocks``, the protocol's own rule for a reduced run
+            (None: :meth:`Block.scaled`).
+        block_major: run every entry on a block before the next block (they share its
+            vector env), rather than every block of an entry before the next entry.
     """
 
     name: str
@@ -185,6 +222,9 @@ class TieredProtocol:
     poi_half_width: float = 0.1
     header: tuple[str, ...] = ()
     rules: str = ""
+    report: str = "tiered"
+    scaler: Callable[[str, float], tuple[Block, ...]] | None = None
+    block_major: bool = False
 
     def family_of(self, entry: str) -> str:
         """The family of an entry name (``learned`` if the protocol does not name it)."""
@@ -198,16 +238,7 @@ class TieredProtocol:
         """
         if names is None:
             return tuple(self.tiers)
-        if isinstance(names, str):
-            names = tuple(names.replace(",", " ").split())
-        names = tuple(names)
-        bad = [n for n in names if n not in self.tiers]
-        if bad or not names:
-            raise ValueError(
-                f"unknown tier {bad[0] if bad else names!r} of protocol {self.name}: "
-                f"expected some of {', '.join(self.tiers)}"
-            )
-        return names
+        return tier_names(names, self.tiers, f" of protocol {self.name}")
 
     def tier_blocks(self, tier: str, *, scale: float = 1.0) -> tuple[Block, ...]:
         """The blocks of ``tier``; ``scale`` < 1 keeps that fraction of each block's tasks
@@ -220,7 +251,11 @@ class TieredProtocol:
         if not 0.0 < scale <= 1.0:
             raise ValueError(f"scale must be in (0, 1], got {scale!r}")
         blocks = self.blocks[tier]
-        return blocks if scale == 1.0 else tuple(b.scaled(scale) for b in blocks)
+        if scale == 1.0:
+            return blocks
+        if self.scaler is not None:
+            return self.scaler(tier, scale)
+        return tuple(b.scaled(scale) for b in blocks)
 
     def tested_tracks(self, tiers: Sequence[str] | None = None) -> tuple[str, ...]:
         """Every track the given tiers test on."""
@@ -232,23 +267,70 @@ class TieredProtocol:
 
 
 #: Protocols by name: the ``module:function`` that builds each (imported on first use, so
-#: that this module imports no protocol's definition).
-PROTOCOLS: dict[str, str] = {"v3": "amr_gym.bench.protocol_v3_data:protocol_v3"}
+#: that this module imports no protocol's definition). v1's (``default``, ``tiny``) take
+#: the plant.
+PROTOCOLS: dict[str, str] = {
+    "default": "amr_gym.bench.protocol:default_protocol",
+    "tiny": "amr_gym.bench.protocol:tiny_protocol",
+    "v2": "amr_gym.bench.protocol_v2:protocol_v2",
+    "v3": "amr_gym.bench.protocol_v3_data:protocol_v3",
+}
 
 
 @functools.cache
-def protocol_by_name(name: str) -> TieredProtocol:
-    """The protocol ``name`` of :data:`PROTOCOLS` (built once).
+def protocol_by_name(name: str, plant: str | None = None) -> TieredProtocol:
+    """The protocol ``name`` of :data:`PROTOCOLS` (built once); ``plant``: the plant of a
+    v1 protocol (None: the env's default).
 
     Raises:
-        ValueError: naming the protocols there are.
+        ValueError: naming the protocols there are, or a plant for a protocol of its own.
     """
     import importlib
 
     if name not in PROTOCOLS:
         raise ValueError(f"unknown protocol {name!r}: expected one of {', '.join(PROTOCOLS)}")
     module, function = PROTOCOLS[name].split(":")
-    return getattr(importlib.import_module(module), function)()
+    made = getattr(importlib.import_module(module), function)
+    if name in V1_NAMES:
+        return from_v1(made(plant))
+    if plant is not None:
+        raise ValueError(f"protocol {name} runs on its own plant: drop the plant")
+    return made()
+
+
+#: The v1 protocols of :data:`PROTOCOLS` (their builders take the plant).
+V1_NAMES: tuple[str, ...] = ("default", "tiny")
+#: A v1 protocol's one tier (its rows carry no tier column).
+V1_TIER = "all"
+
+
+def from_v1(protocol: Protocol) -> TieredProtocol:
+    """A v1 :class:`~amr_gym.bench.protocol.Protocol` (every episode under one set of
+    conditions) as a protocol of one tier of one block, reported as the v1 leaderboard
+    (``leaderboard.md``, ``leaderboard.csv``, ``leaderboard_episodes.csv``,
+    ``leaderboard.png``).
+    """
+    block = Block(
+        V1_TIER,
+        tuple(protocol.episodes),
+        dict(protocol.conditions),
+        env_id=protocol.env_id,
+        version=protocol.version,
+        name=protocol.name,
+        plant=protocol.plant,
+    )
+    return TieredProtocol(
+        name=protocol.name,
+        version=protocol.version,
+        env_id=protocol.env_id,
+        result_set=V1_RESULT_SET,
+        tiers={V1_TIER: "every episode of the protocol"},
+        blocks={V1_TIER: (block,)},
+        entries=V1_ENTRIES,
+        families={},
+        report="v1",
+        rules="amr_gym/bench/protocol.py",
+    )
 
 
 def world_digest(world: Mapping[str, Any] | None, robot: Any = None, camera: Any = None) -> str:

@@ -1,5 +1,18 @@
-"""One report for every protocol given as data (:func:`build`): the verdict first, then
-feasibility, power, the tier tables, the robustness curves and the figures.
+"""One report for every protocol given as data (:func:`build`), in the protocol's layout
+(:data:`LAYOUTS`, named by :attr:`~amr_gym.bench.protocols.TieredProtocol.report`):
+
+- ``v1``: ``leaderboard.md``, ``leaderboard.csv`` (one row per entry, bootstrap CIs over
+  episodes), ``leaderboard_episodes.csv`` and ``leaderboard.png``
+  (:func:`amr_gym.bench.leaderboard.files`);
+- ``v2``: the README (tier tables, gap, v2's verdict), per-tier tables, curves, figures
+  (:func:`amr_gym.bench.leaderboard_v2_report.build`) and ``episodes.csv``;
+- ``tiered`` (v3): the layout below.
+
+No file of a result set holds a wall-clock time (the runner logs it), so a rerun writes
+the same bytes.
+
+The ``tiered`` layout: the verdict first, then feasibility, power, the tier tables, the
+robustness curves and the figures.
 
 The statistics are v2's (:class:`amr_gym.bench.leaderboard_v2_report.TierStats`: rliable's
 stratified bootstrap over tasks, the ``"bounded"`` tracking score ``1 - e / 160`` of the
@@ -15,13 +28,49 @@ This module imports no gymnasium.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from amr_gym.bench import leaderboard_v2_report as v2r
+from amr_gym.bench import scoring
 from amr_gym.bench.protocol_v2 import size_key
+
+#: Columns of v2's ``episodes.csv``.
+V2_EPISODE_COLUMNS: tuple[str, ...] = scoring.EPISODE_COLUMNS + (
+    "source",
+    "family",
+    "env_id",
+    "package_version",
+    "protocol_version",
+    "calibration_id",
+    "tier",
+    "conditions",
+    "shift",
+    "shift_size",
+    "member",
+    "obs_mode",
+    "measurement_noise_px",
+    "start_offset_px",
+    "train_seed",
+)
+#: Columns of the ``tiered`` layout's ``episodes.csv``: v2's and the world digest.
+EPISODE_COLUMNS: tuple[str, ...] = V2_EPISODE_COLUMNS + ("world",)
+#: Columns of ``feasibility.csv``: every drawn task and what became of it.
+FEASIBILITY_COLUMNS: tuple[str, ...] = (
+    "tier",
+    "block",
+    "conditions",
+    "track",
+    "seed",
+    "world",
+    "completed",
+    "completion",
+    "rms_lateral_m",
+    "replaced_by",
+)
 
 
 def _fmt(point: float, lo: float, hi: float, digits: int, scale: float = 1.0) -> str:
@@ -225,8 +274,8 @@ def figures(result, by_tier, curve_rows) -> dict[str, Any]:
     return out
 
 
-def build(result, *, reps: int = 2000) -> tuple[dict[str, str], dict[str, Any]]:
-    """The text files and figures of a run's result set (name -> text, name -> figure)."""
+def tiered(result, *, reps: int = 2000) -> tuple[dict[str, str], dict[str, Any]]:
+    """The ``tiered`` layout's text files and figures (name -> text, name -> figure)."""
     import amr_gym
 
     p = result.protocol
@@ -293,9 +342,6 @@ def build(result, *, reps: int = 2000) -> tuple[dict[str, str], dict[str, Any]]:
         texts["gap.csv"] = v2r._csv(gap)
         readme += ["", "## Generalisation gap (a) - (b)", "", *v2r._gap_table(gap)]
     texts["leading.csv"] = v2r._csv([pr for pr in pairs.values() if pr])
-    if result.seconds:
-        parts = [f"{k} {v:.0f} s" for k, v in result.seconds.items()]
-        readme += ["", "Wall time of this run: " + ", ".join(parts) + "."]
     figs = figures(result, by_tier, curve_rows)
     readme += [
         "",
@@ -309,7 +355,47 @@ def build(result, *, reps: int = 2000) -> tuple[dict[str, str], dict[str, Any]]:
         "",
     ]
     texts["README.md"] = "\n".join(readme)
+    texts["episodes.csv"] = scoring.to_csv(result.rows, EPISODE_COLUMNS)
+    if result.feasibility_rows:
+        texts["feasibility.csv"] = scoring.to_csv(result.feasibility_rows, FEASIBILITY_COLUMNS)
     return texts, figs
 
 
-__all__ = ["build", "curves", "figures", "leading_pair"]
+def v2(result, *, reps: int = 2000) -> tuple[dict[str, str], dict[str, Any]]:
+    """The ``v2`` layout's text files and figures."""
+    texts, figs = v2r.build(result, reps=reps)
+    texts["episodes.csv"] = scoring.to_csv(result.rows, V2_EPISODE_COLUMNS)
+    return texts, figs
+
+
+def v1(result, *, reps: int = 2000) -> tuple[dict[str, str], dict[str, Any]]:
+    """The ``v1`` layout's files (``reps`` is v1's fixed 2000)."""
+    from amr_gym.bench import leaderboard
+
+    return leaderboard.files(leaderboard.v1_result(result), result.extra_sections)
+
+
+@dataclass(frozen=True)
+class Layout:
+    """How a result set is written: ``build(result, reps=...) -> (texts, figures)`` and
+    the keyword arguments of every figure's ``savefig``.
+    """
+
+    build: Callable[..., tuple[dict[str, str], dict[str, Any]]]
+    figure_options: Mapping[str, Any]
+
+
+#: The report layouts by name (:attr:`~amr_gym.bench.protocols.TieredProtocol.report`).
+LAYOUTS: dict[str, Layout] = {
+    "v1": Layout(v1, {"dpi": 90}),
+    "v2": Layout(v2, {"dpi": 90, "bbox_inches": "tight"}),
+    "tiered": Layout(tiered, {"dpi": 90, "bbox_inches": "tight"}),
+}
+
+
+def build(result, *, reps: int = 2000) -> tuple[dict[str, str], dict[str, Any]]:
+    """The text files and figures of a run's result set in its protocol's layout."""
+    return LAYOUTS[result.protocol.report].build(result, reps=reps)
+
+
+__all__ = ["LAYOUTS", "build", "curves", "figures", "leading_pair"]

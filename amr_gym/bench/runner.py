@@ -1,50 +1,43 @@
-"""One leaderboard runner for every protocol given as data
-(:class:`~amr_gym.bench.protocols.TieredProtocol`): screen the tasks with the privileged
-reference, run every entry on every block, write the result set.
+"""One leaderboard runner for every protocol version, each given as data
+(:class:`~amr_gym.bench.protocols.TieredProtocol`: v1's ``default`` and ``tiny``, v2, v3;
+:func:`~amr_gym.bench.protocols.protocol_by_name`): screen the tasks with the privileged
+reference where the protocol has a rule, run every entry on every block, write the
+result set.
 
 Each entry runs each block through :func:`amr_gym.bench.leaderboard.run_entry` (batched
 in the native vector env where :func:`amr_gym.bench.batched.can_batch` allows, the scalar
-loop otherwise), as v2 does (the same helpers, :mod:`amr_gym.bench.leaderboard_v2`): a
-user's entry runs in a process of its own, an image entry gets ``obs_mode="image"``, an
-entry that fails is reported with its message and the others are written. Every row
-records the env, package and protocol versions, the tier, task, conditions, shift, the
-entry's family, and ``world``: the digest of the task's world
+loop otherwise, one log line per entry and block saying which and why): a user's entry
+(a file or a zip) runs in a process of its own (:mod:`amr_gym.bench.isolation`), an
+entry whose controller (or entry object) has ``obs_mode == "image"`` gets
+``obs_mode="image"`` (an isolated entry is not loaded here, so it gets the centroid), an
+entry that fails is reported with its message and the others are written. With
+``ray_address`` the entries run as Ray tasks (:mod:`amr_gym.bench.remote`: one job per
+entry and block, a user's entry per track), with the same rows. Every row records the
+env, package and protocol versions, the tier, task, conditions, shift, the entry's
+family, and ``world``: the digest of the task's world where the protocol screens
 (:func:`~amr_gym.bench.protocols.world_digest`).
 
-The result set ``out_dir/<protocol.result_set>/`` (README, tier tables, figures,
-``episodes.csv``, ``feasibility.csv``) is written all or nothing
-(:func:`amr_gym.utils.atomic.result_set`); its text is :mod:`amr_gym.bench.report`'s.
+The result set ``out_dir/<protocol.result_set>/`` is written all or nothing
+(:func:`amr_gym.utils.atomic.result_set`); its files are :mod:`amr_gym.bench.report`'s,
+in the protocol's layout.
 """
 
 from __future__ import annotations
 
+import functools
+import logging
 import math
 import time
+import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from amr_gym.bench import scoring
-from amr_gym.bench.leaderboard import Failure
-from amr_gym.bench.leaderboard_v2 import EPISODE_FILE_COLUMNS as V2_COLUMNS
-from amr_gym.bench.protocols import TieredProtocol
+from amr_gym.bench.leaderboard import Failure, run_entry
+from amr_gym.bench.protocols import Block, TieredProtocol
 
-#: Columns of ``episodes.csv``: v2's and the world digest.
-EPISODE_FILE_COLUMNS: tuple[str, ...] = V2_COLUMNS + ("world",)
-#: Columns of ``feasibility.csv``: every drawn task and what became of it.
-FEASIBILITY_COLUMNS: tuple[str, ...] = (
-    "tier",
-    "block",
-    "conditions",
-    "track",
-    "seed",
-    "world",
-    "completed",
-    "completion",
-    "rms_lateral_m",
-    "replaced_by",
-)
+_log = logging.getLogger("amr_gym.bench.leaderboard")
 
 
 @dataclass
@@ -58,10 +51,137 @@ class RunResult:
     failures: list[Failure] = field(default_factory=list)
     files: list[Path] = field(default_factory=list)
     outputs: dict[str, str] = field(default_factory=dict)
+    #: Wall-clock seconds by phase and entry (logged, never written to the result set).
     seconds: dict[str, float] = field(default_factory=dict)
     #: tier -> the screening of each of its blocks (empty without a feasibility rule).
     screenings: dict[str, list[Any]] = field(default_factory=dict)
     feasibility_rows: list[dict[str, Any]] = field(default_factory=list)
+    #: Markdown the report appends (v1: the shipped PPO's training seeds).
+    extra_sections: tuple[str, ...] = ()
+
+
+def obs_mode_of(entry) -> str:
+    """``"image"`` if the entry or its controller says so, else ``"centroid"``."""
+    for obj in (entry, getattr(entry, "controller", None)):
+        if getattr(obj, "obs_mode", None) == "image":
+            return "image"
+    return "centroid"
+
+
+def block_label(block: Block) -> str:
+    """How the log names a block: ``protocol default`` (a v1 protocol), ``tier d, shift
+    latency 2``, ``tier e, member 3``.
+    """
+    if block.name:
+        return f"protocol {block.name}"
+    parts = [f"tier {block.tier}"]
+    if block.labels.get("shift"):
+        parts.append(f"shift {block.labels['shift']} {block.labels.get('shift_size', '')}".strip())
+    if block.labels.get("member", "") != "":
+        parts.append(f"member {block.labels['member']}")
+    return ", ".join(parts)
+
+
+def _block_rows(rows, block: Block, name: str, obs_mode: str) -> list[dict[str, Any]]:
+    from amr_gym.bench.protocol_v2 import family_of
+
+    extra = {**block.row_fields(), "obs_mode": obs_mode, "family": family_of(name)}
+    return [{**r, **extra, "policy": name} for r in rows]
+
+
+def _block_protocol(block: Block, mode: str):
+    protocol = block.protocol()
+    if mode == "image":
+        protocol = replace(protocol, conditions={**protocol.conditions, "obs_mode": "image"})
+    return protocol
+
+
+def _run_builtin(spec, blocks, unsafe_load, tick, name, entry=None, *, batched=True):
+    """A loaded (built-in or in-process) entry on ``blocks``: the labelled rows."""
+    from amr_gym.baselines.loader import load_entry
+
+    entry = entry if entry is not None else load_entry(spec, unsafe_load=unsafe_load)
+    mode = obs_mode_of(entry)
+    rows = []
+    for block in blocks:
+        protocol, label = _block_protocol(block, mode), block_label(block)
+        got = run_entry(entry, protocol, tick=tick, label=label, batched=batched)
+        rows += _block_rows(got, block, name, mode)
+    return rows
+
+
+def _run_isolated(spec, blocks, timeout_s, unsafe_load, tick, name, result, warned=None):
+    """A user's entry on ``blocks``, each in a process of its own: ``(rows, error)``."""
+    from amr_gym.bench import isolation
+
+    rows, warned = [], set() if warned is None else warned
+    for block in blocks:
+        where = block_label(block)
+        _log.info("%s on %s: scalar loop (a user entry, in a process of its own)", name, where)
+        outcome = isolation.run_protocol(
+            spec,
+            block.protocol(),
+            block.episodes,
+            timeout_s=timeout_s,
+            unsafe_load=unsafe_load,
+            tick=tick,
+        )
+        if outcome.stdout or outcome.stderr:
+            result.outputs[name] = result.outputs.get(name, "") + outcome.stdout + outcome.stderr
+        for message in outcome.warnings:  # the entry's warnings, once
+            if message not in warned:
+                warned.add(message)
+                warnings.warn(message, stacklevel=3)
+        if outcome.error is not None:
+            return None, outcome.error
+        rows += _block_rows(outcome.rows, block, name, "centroid")
+    return rows, None
+
+
+def _remote_run_entry(entry, protocol, *, batched=True):
+    """:func:`run_entry` on a Ray worker, with the image observation an image entry needs;
+    its rows carry the observation mode back.
+    """
+    mode = obs_mode_of(entry)
+    if mode == "image":
+        protocol = replace(protocol, conditions={**protocol.conditions, "obs_mode": "image"})
+    return [{**r, "obs_mode": mode} for r in run_entry(entry, protocol, batched=batched)]
+
+
+def _on_ray(specs, names, blocks, result, bar, address, batched, **options) -> dict[str, tuple]:
+    """Every entry's blocks as Ray tasks; ``{name: (rows, error)}``, outputs into
+    ``result`` and the entries' warnings shown here once.
+    """
+    from amr_gym.bench import remote
+    from amr_gym.utils import engine
+
+    jobs, where = [], []
+    for block in blocks:
+        mine = remote.jobs(specs, block.protocol(), batched=batched, **options)
+        jobs += mine
+        where += [block] * len(mine)
+
+    def arrived(i: int, _) -> None:
+        if bar is not None:
+            bar.update(len(jobs[i]["protocol"].episodes))
+
+    score = functools.partial(remote.score_job, run_entry=_remote_run_entry)
+    results = engine.ray_map(score, jobs, address=address, on_result=arrived)
+    out: dict[str, tuple] = {}
+    for spec, name in zip(specs, names, strict=True):
+        parts = [(r, b) for r, b in zip(results, where, strict=True) if r["spec"] == spec]
+        output = "".join(r["output"] for r, _ in parts)
+        if output:
+            result.outputs[name] = output
+        for message in dict.fromkeys(m for r, _ in parts for m in r["warnings"]):
+            warnings.warn(message, stacklevel=3)
+        error = next((r["error"] for r, _ in parts if r["error"] is not None), None)
+        rows = []
+        for r, block in parts if error is None else ():
+            modes = {x.pop("obs_mode", "centroid") for x in r["rows"]} or {"centroid"}
+            rows += _block_rows(r["rows"], block, name, modes.pop())
+        out[name] = (None, error) if error is not None else (rows, None)
+    return out
 
 
 def screen_blocks(protocol: TieredProtocol, tiers, scale: float, progress: bool = False):
@@ -122,6 +242,9 @@ def run(
     timeout_s: float | None = None,
     unsafe_load: bool = False,
     reps: int = 2000,
+    batched: bool = True,
+    ray_address: str | None = None,
+    extra_sections: Sequence[str] = (),
 ) -> RunResult:
     """Score every entry on every tier of ``protocol`` and write
     ``out_dir/<protocol.result_set>/`` (``out_dir=None``: write nothing).
@@ -131,30 +254,42 @@ def run(
         specs: the entries (None: the protocol's).
         tiers: tier names (None: every tier).
         out_dir: parent directory of the result set.
-        scale: keep this fraction of each block's tasks (tests; 1 = the protocol).
-        progress: show progress bars.
+        scale: a reduced run (tests; 1 = the protocol): the protocol's ``scaler``, else
+            this fraction of each block's tasks per track family.
+        progress: show a progress bar.
         isolate: run user entries in a process of their own.
         timeout_s: time limit of one isolated block.
         unsafe_load: load model zips with SB3's full loader, which runs code in the file.
         reps: bootstrap resamples of every interval.
+        batched: run the loaded entries' episodes together where they can
+            (:func:`~amr_gym.bench.leaderboard.run_entry`).
+        ray_address: run the entries as Ray tasks on Ray here (``"local"``) or on the
+            cluster at this address; the same rows and files as the local run.
+        extra_sections: Markdown the report appends.
 
     Raises:
-        ValueError: an unknown tier, a bad scale, two entries of one name.
+        ValueError: an unknown tier, a bad scale, two entries of one name, a malformed
+            ``ray_address``.
+        amr_gym.utils.engine.EngineError: no Ray installed, or no cluster at the address.
     """
-    from amr_gym.baselines.loader import EntryError, builtin_entries, split_spec
+    from amr_gym.baselines.loader import EntryError, builtin_entries, load_entry, split_spec
     from amr_gym.bench.evaluation import PolicyError
     from amr_gym.bench.leaderboard import check_names
-    from amr_gym.bench.leaderboard_v2 import _run_builtin, _run_isolated
 
     specs = list(protocol.entries if specs is None else specs)
     tiers = protocol.check_tiers(tiers)
     names = check_names(specs)
-    result = RunResult(protocol, tiers, scale)
+    if ray_address is not None:
+        from amr_gym.utils.engine import check_address
+
+        check_address(ray_address)
+    result = RunResult(protocol, tiers, scale, extra_sections=tuple(extra_sections))
     start = time.perf_counter()
     blocks, result.screenings, result.feasibility_rows = screen_blocks(
         protocol, tiers, scale, progress
     )
-    result.seconds["feasibility"] = time.perf_counter() - start
+    if protocol.feasibility is not None:
+        result.seconds["feasibility"] = time.perf_counter() - start
     worlds = {}
     for sc in (s for tier in result.screenings.values() for s in tier if s.block is not None):
         worlds.update({(sc.block.key(), *k): w for k, w in sc.worlds.items()})
@@ -163,47 +298,85 @@ def run(
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(
-            total=len(specs) * per_entry, unit="episode", desc=f"leaderboard {protocol.name}"
-        )
+        desc = "leaderboard" if protocol.report == "v1" else f"leaderboard {protocol.name}"
+        bar = tqdm(total=len(specs) * per_entry, unit="episode", desc=desc)
 
     def tick() -> None:
         if bar is not None:
             bar.update(1)
 
     builtins = builtin_entries()
+    pairs = list(zip(specs, names, strict=True))
+    done: dict[str, tuple] = {}
     try:
-        for spec, name in zip(specs, names, strict=True):
+        if ray_address is not None:
+            options = dict(isolate=isolate, timeout_s=timeout_s, unsafe_load=unsafe_load)
+            done = _on_ray(specs, names, blocks, result, bar, ray_address, batched, **options)
+        here = [(s, n) for s, n in pairs if n not in done]
+        rows_of: dict[str, list[dict[str, Any]]] = {n: [] for _, n in here}
+        errors: dict[str, str] = {}
+        entries: dict[str, Any] = {}
+        warned: dict[str, set[str]] = {n: set() for _, n in here}
+        seconds = dict.fromkeys(rows_of, 0.0)
+        if protocol.block_major:  # the entries share each block's vector env
+            order = [(b, s, n) for b in blocks for s, n in here]
+        else:
+            order = [(b, s, n) for s, n in here for b in blocks]
+        for block, spec, name in order:
+            if name in errors:
+                if bar is not None:
+                    bar.update(len(block.episodes))
+                continue
             if bar is not None:
                 bar.set_postfix_str(name, refresh=True)
-            began, done = time.perf_counter(), bar.n if bar is not None else 0
+            began, before = time.perf_counter(), bar.n if bar is not None else 0
             rows, error = None, None
             if isolate and split_spec(spec)[1] not in builtins:
-                args = (timeout_s, unsafe_load, tick, name, result)
-                rows, error = _run_isolated(spec, blocks, *args)
+                args = (timeout_s, unsafe_load, tick, name, result, warned[name])
+                rows, error = _run_isolated(spec, [block], *args)
             else:
                 try:
-                    rows = _run_builtin(spec, blocks, unsafe_load, tick, name)
+                    if name not in entries:
+                        entries[name] = load_entry(spec, unsafe_load=unsafe_load)
+                    rows = _run_builtin(
+                        spec, [block], unsafe_load, tick, name, entries[name], batched=batched
+                    )
                 except (EntryError, PolicyError) as exc:
                     error = str(exc)
-            if error is None:
-                _label(rows, blocks, worlds, protocol.family_of(name))
-            result.seconds[name] = time.perf_counter() - began
+            seconds[name] += time.perf_counter() - began
             if error is not None:
-                result.failures.append(Failure(spec, error))
+                errors[name] = error
                 if bar is not None:
-                    bar.update(done + per_entry - bar.n)
+                    bar.update(before + len(block.episodes) - bar.n)
                     bar.write(f"leaderboard {protocol.name}: {error}")
                 continue
-            assert rows is not None  # no error: the entry's rows
-            result.rows.extend(rows)
+            rows_of[name] += rows or []
     finally:
         if bar is not None:
             bar.close()
+    for spec, name in pairs:
+        rows, error = done[name] if name in done else (rows_of[name], errors.get(name))
+        if name in seconds:
+            result.seconds[name] = seconds[name]
+        if error is not None:
+            result.failures.append(Failure(spec, error))
+            continue
+        assert rows is not None  # no error: the entry's rows
+        _label(rows, blocks, worlds, protocol.family_of(name))
+        result.rows.extend(rows)
     result.seconds["total"] = time.perf_counter() - start
+    _log_seconds(result)
     if out_dir is not None:
         result.files = write(result, Path(out_dir), reps=reps)
     return result
+
+
+def _log_seconds(result: RunResult) -> None:
+    """The run's wall time, by phase and entry, in the log (not in the result set: a
+    rerun writes the same bytes).
+    """
+    parts = [f"{k} {v:.0f} s" for k, v in result.seconds.items()]
+    _log.info("protocol %s wall time: %s", result.protocol.name, ", ".join(parts))
 
 
 def _label(rows, blocks, worlds, family: str) -> None:
@@ -220,8 +393,8 @@ def _label(rows, blocks, worlds, family: str) -> None:
 
 
 def write(result: RunResult, out_dir: Path, *, reps: int = 2000) -> list[Path]:
-    """Every file of the result set, published together as
-    ``out_dir/<protocol.result_set>/``.
+    """Every file of the result set (:func:`amr_gym.bench.report.build`, in the
+    protocol's layout), published together as ``out_dir/<protocol.result_set>/``.
     """
     import matplotlib.pyplot as plt
 
@@ -229,17 +402,53 @@ def write(result: RunResult, out_dir: Path, *, reps: int = 2000) -> list[Path]:
     from amr_gym.utils.atomic import result_set
 
     texts, figures = report.build(result, reps=reps)
-    texts["episodes.csv"] = scoring.to_csv(result.rows, EPISODE_FILE_COLUMNS)
-    if result.feasibility_rows:
-        texts["feasibility.csv"] = scoring.to_csv(result.feasibility_rows, FEASIBILITY_COLUMNS)
+    options = report.LAYOUTS[result.protocol.report].figure_options
     try:
         with result_set(Path(out_dir) / result.protocol.result_set) as rs:
             files = [rs.write_text(n, t) for n, t in texts.items()]
-            files += [rs.save_figure(n, f, dpi=90, bbox_inches="tight") for n, f in figures.items()]
+            files += [rs.save_figure(n, f, **options) for n, f in figures.items()]
     finally:
         for fig in figures.values():
             plt.close(fig)
     return files
+
+
+def rewrite(
+    protocol: TieredProtocol, path: str | Path | None = None, *, reps: int = 2000
+) -> list[Path]:
+    """Render a result set of ``protocol`` again from its ``episodes.csv`` (and
+    ``feasibility.csv``): no episode is run again; the tables, statistics and figures are
+    recomputed and the set is published anew.
+
+    Args:
+        protocol: the protocol the set is of.
+        path: the result set (default: ``results/<protocol.result_set>``).
+        reps: bootstrap resamples of every interval.
+
+    Raises:
+        ValueError: a set with no episodes.
+    """
+    import csv
+    from types import SimpleNamespace
+
+    path = Path("results") / protocol.result_set if path is None else Path(path)
+    rows = load_rows(path)
+    if not rows:
+        raise ValueError(f"{path / 'episodes.csv'} holds no episodes")
+    tiers = protocol.check_tiers(tuple(dict.fromkeys(r["tier"] for r in rows)))
+    result = RunResult(protocol, tiers, rows=rows)
+    feasibility = path / "feasibility.csv"
+    if feasibility.exists():
+        with feasibility.open(encoding="utf-8", newline="") as f:
+            result.feasibility_rows = list(csv.DictReader(f))
+        for r in result.feasibility_rows:  # what the report counts of each screening
+            drawn = {"completed": r["completed"] == "True"}
+            new = {"": [], "dropped": [((r["track"], r["seed"]), None)]}.get(
+                r["replaced_by"], [((r["track"], r["seed"]), (r["track"], r["replaced_by"]))]
+            )
+            sc = SimpleNamespace(drawn=[drawn], replacements=new)
+            result.screenings.setdefault(r["tier"], []).append(sc)
+    return write(result, path.parent, reps=reps)
 
 
 def load_rows(path: str | Path) -> list[dict[str, Any]]:

@@ -77,8 +77,9 @@ def add_ray(parser: argparse.ArgumentParser) -> None:
 
 
 def standalone(module: ModuleType, argv: list[str] | None = None) -> int:
-    """Run a command module as ``python -m <module>``: its own parser (its
-    ``add_arguments``, its ``HELP`` as description), then its ``run``.
+    """Run a command module as ``python -m <module>`` (the entry point of a command
+    module that has one): its own parser (its ``add_arguments``, its ``HELP`` as
+    description), then its ``run``.
     """
     spec = getattr(module, "__spec__", None)
     prog = f"python -m {spec.name if spec is not None else module.__name__}"

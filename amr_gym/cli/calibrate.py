@@ -1,9 +1,6 @@
 """``python -m amr_gym.cli.calibrate``: regenerate ``results/calibration.md`` and
 ``results/calibration/*.png`` (the fit of the kinematic plant to the paper's ``G_ol``, its
 physical parameters, and P against lead on the kinematic plant).
-
-Also usable as an ``amr-gym`` subcommand module (``NAME``, ``HELP``, ``add_arguments``,
-``run``).
 """
 
 from __future__ import annotations
@@ -41,10 +38,5 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``python -m amr_gym.cli.calibrate``."""
-    return _options.standalone(sys.modules[__name__], argv)
-
-
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(_options.standalone(sys.modules[__name__]))

@@ -30,10 +30,5 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``python -m amr_gym.cli.calibrate_dynamic``."""
-    return _options.standalone(sys.modules[__name__], argv)
-
-
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(_options.standalone(sys.modules[__name__]))

@@ -85,31 +85,19 @@ def _builtins(entries: tuple[str, ...]) -> list[str]:
     return [e for e in entries if e not in LEARNED_ENTRIES]
 
 
-def run(args: argparse.Namespace) -> int:
-    """Run the leaderboard; exit status 1 if an entry failed (the others are written)."""
-    from amr_gym.baselines.loader import EntryError
-    from amr_gym.bench.leaderboard import DEFAULT_ENTRIES, check_names, markdown
-    from amr_gym.bench.leaderboard import run as run_leaderboard
-    from amr_gym.bench.protocol import protocol_by_name
-    from amr_gym.cli.evaluate import _print_output
-
-    if args.protocol == "v2":
-        if args.scale != 1.0:
-            raise UsageError("--scale needs --protocol v3")
-        return _run_v2(args)
-    if args.protocol == "v3":
-        return _run_tiered(args)
-    if args.tiers is not None:
+def _check(args: argparse.Namespace, protocol) -> None:
+    """The options that do not go with ``protocol`` (a usage error naming them)."""
+    v1 = protocol.report == "v1"
+    if args.tiers is not None and v1:
         raise UsageError("--tiers needs --protocol v2 or v3")
-    if args.scale != 1.0:
+    if args.scale != 1.0 and protocol.name != "v3":
         raise UsageError("--scale needs --protocol v3")
-    specs = ([] if args.no_builtins else _builtins(DEFAULT_ENTRIES)) + list(args.entries)
-    if not specs:
-        raise UsageError("no entries: give some, or drop --no-builtins")
-    try:
-        check_names(specs)
-    except (EntryError, ValueError) as exc:
-        raise UsageError(str(exc)) from exc
+    if not v1 and args.plant not in (None, "kinematic"):
+        raise UsageError(
+            f"--protocol {protocol.name} runs on the kinematic plant, got --plant {args.plant}"
+        )
+    if args.ray is not None and protocol.name == "v3":
+        raise UsageError(f"--ray does not run --protocol {protocol.name} yet: drop --ray")
     if args.ray is not None:
         from amr_gym.utils.engine import check_address
 
@@ -117,122 +105,58 @@ def run(args: argparse.Namespace) -> int:
             check_address(args.ray)
         except ValueError as exc:
             raise UsageError(str(exc)) from exc
-    protocol = protocol_by_name(args.protocol, args.plant)
-    extra = _ppo_seed_section() if args.protocol == "default" else []
-    from amr_gym.utils.engine import EngineError
-
-    try:
-        result = run_leaderboard(
-            specs,
-            protocol,
-            args.out,
-            progress=not args.no_progress,
-            extra_sections=extra,
-            timeout_s=args.timeout,
-            unsafe_load=args.unsafe_load,
-            ray_address=args.ray,
-        )
-    except EngineError as exc:
-        raise UsageError(str(exc)) from exc
-    print(markdown(result))
-    print("wrote " + ", ".join(str(p) for p in result.files))
-    for name, text in result.outputs.items():
-        _print_output(name, text)
-    for failure in result.failures:
-        print(f"error: {failure.message}", file=sys.stderr)
-    return 1 if result.failures else 0
+    if not 0.0 < args.scale <= 1.0:
+        raise UsageError(f"--scale must be in (0, 1], got {args.scale:g}")
 
 
-def _run_v2(args: argparse.Namespace) -> int:
-    """``--protocol v2``: every entry on every tier (:mod:`amr_gym.bench.leaderboard_v2`)."""
+def run(args: argparse.Namespace) -> int:
+    """Run the leaderboard of ``--protocol`` (:func:`amr_gym.bench.runner.run`); exit
+    status 1 if an entry failed (the others are written).
+    """
     from amr_gym.baselines.loader import EntryError
-    from amr_gym.bench.leaderboard import check_names
-    from amr_gym.bench.leaderboard_v2 import V2_ENTRIES
-    from amr_gym.bench.leaderboard_v2 import run as run_v2
-    from amr_gym.bench.protocol_v2 import TIERS, check_tiers
-    from amr_gym.cli.evaluate import _print_output
-
-    if args.plant not in (None, "kinematic"):
-        raise UsageError(f"--protocol v2 runs on the kinematic plant, got --plant {args.plant}")
-    if args.ray is not None:
-        from amr_gym.utils.engine import check_address
-
-        try:
-            check_address(args.ray)
-        except ValueError as exc:
-            raise UsageError(str(exc)) from exc
-    specs = ([] if args.no_builtins else _builtins(V2_ENTRIES)) + list(args.entries)
-    if not specs:
-        raise UsageError("no entries: give some, or drop --no-builtins")
-    try:
-        check_names(specs)
-        tiers = check_tiers(args.tiers) if args.tiers is not None else tuple(TIERS)
-    except (EntryError, ValueError) as exc:
-        raise UsageError(str(exc)) from exc
-    from amr_gym.utils.engine import EngineError
-
-    try:
-        result = run_v2(
-            specs,
-            tiers,
-            args.out,
-            progress=not args.no_progress,
-            timeout_s=args.timeout,
-            unsafe_load=args.unsafe_load,
-            ray_address=args.ray,
-        )
-    except EngineError as exc:
-        raise UsageError(str(exc)) from exc
-    readme = next((p for p in result.files if p.name == "README.md"), None)
-    if readme is not None:
-        print(readme.read_text(encoding="utf-8"))
-    print(f"wrote {len(result.files)} files to {Path(args.out) / 'leaderboard_v2'}")
-    for name, text in result.outputs.items():
-        _print_output(name, text)
-    for failure in result.failures:
-        print(f"error: {failure.message}", file=sys.stderr)
-    return 1 if result.failures else 0
-
-
-def _run_tiered(args: argparse.Namespace) -> int:
-    """A protocol given as data (``--protocol v3``): :mod:`amr_gym.bench.runner`."""
-    from amr_gym.baselines.loader import EntryError
-    from amr_gym.bench.leaderboard import check_names
+    from amr_gym.bench.leaderboard import check_names, markdown, v1_result
+    from amr_gym.bench.protocol_v2 import check_tiers as v2_tiers
     from amr_gym.bench.protocols import protocol_by_name
     from amr_gym.bench.runner import run as run_protocol
     from amr_gym.cli.evaluate import _print_output
+    from amr_gym.utils.engine import EngineError
 
-    protocol = protocol_by_name(args.protocol)
-    if args.plant not in (None, "kinematic"):
-        raise UsageError(
-            f"--protocol {args.protocol} runs on the kinematic plant, got --plant {args.plant}"
-        )
-    if args.ray is not None:
-        raise UsageError(f"--ray does not run --protocol {args.protocol} yet: drop --ray")
-    if not 0.0 < args.scale <= 1.0:
-        raise UsageError(f"--scale must be in (0, 1], got {args.scale:g}")
+    v1 = args.protocol in ("default", "tiny")
+    protocol = protocol_by_name(args.protocol, args.plant if v1 else None)
+    _check(args, protocol)
     specs = ([] if args.no_builtins else _builtins(tuple(protocol.entries))) + list(args.entries)
     if not specs:
         raise UsageError("no entries: give some, or drop --no-builtins")
     try:
         check_names(specs)
+        if args.protocol == "v2" and args.tiers is not None:
+            v2_tiers(args.tiers)
         tiers = protocol.check_tiers(args.tiers)
     except (EntryError, ValueError) as exc:
         raise UsageError(str(exc)) from exc
-    result = run_protocol(
-        protocol,
-        specs,
-        tiers,
-        args.out,
-        scale=args.scale,
-        progress=not args.no_progress,
-        timeout_s=args.timeout,
-        unsafe_load=args.unsafe_load,
-    )
-    readme = next((p for p in result.files if p.name == "README.md"), None)
-    if readme is not None:
-        print(readme.read_text(encoding="utf-8"))
-    print(f"wrote {len(result.files)} files to {Path(args.out) / protocol.result_set}")
+    try:
+        result = run_protocol(
+            protocol,
+            specs,
+            tiers,
+            args.out,
+            scale=args.scale,
+            progress=not args.no_progress,
+            timeout_s=args.timeout,
+            unsafe_load=args.unsafe_load,
+            ray_address=args.ray,
+            extra_sections=_ppo_seed_section() if args.protocol == "default" else (),
+        )
+    except EngineError as exc:
+        raise UsageError(str(exc)) from exc
+    if v1:
+        print(markdown(v1_result(result), result.extra_sections))
+        print("wrote " + ", ".join(str(p) for p in result.files))
+    else:
+        readme = next((p for p in result.files if p.name == "README.md"), None)
+        if readme is not None:
+            print(readme.read_text(encoding="utf-8"))
+        print(f"wrote {len(result.files)} files to {Path(args.out) / protocol.result_set}")
     for name, text in result.outputs.items():
         _print_output(name, text)
     for failure in result.failures:

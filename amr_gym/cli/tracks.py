@@ -2,9 +2,6 @@
 (``samples.png``, ``curvature.png``): each track family's distribution (length, max
 |curvature|, direction changes, total turning) over ``--seeds`` seeds, its generation time,
 and the P and lead controllers' completion of one lap on a few seeds per family.
-
-Also usable as an ``amr-gym`` subcommand module (``NAME``, ``HELP``, ``add_arguments``,
-``run``).
 """
 
 from __future__ import annotations
@@ -318,10 +315,5 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``python -m amr_gym.cli.tracks``."""
-    return _options.standalone(sys.modules[__name__], argv)
-
-
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(_options.standalone(sys.modules[__name__]))
