@@ -145,7 +145,7 @@ def test_the_cycle_check_can_fail():
     fake = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}
     assert _cycles(fake) == [["a", "b", "c", "a"]]
     # and the import parser follows imports inside functions
-    deps = _imports(PACKAGE / "bench" / "leaderboard.py")
+    deps = _imports(PACKAGE / "bench" / "entries.py")
     assert any(d.startswith("amr_gym.baselines") for d in deps)
 
 

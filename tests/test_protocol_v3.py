@@ -219,7 +219,9 @@ def test_bad_tier_and_scale_fail_clearly(v3):
         v3.check_tiers("a,z")
     with pytest.raises(ValueError, match=r"scale must be in \(0, 1\], got 2"):
         v3.tier_blocks("a", scale=2)
-    with pytest.raises(ValueError, match="unknown protocol 'v9': expected one of v3"):
+    with pytest.raises(
+        ValueError, match="unknown protocol 'v9': expected one of default, tiny, v2, v3"
+    ):
         protocol_by_name("v9")
     with pytest.raises(ValueError, match="repeats a"):
         Block("a", (("sbend-4000", 0), ("sbend-4000", 0)))

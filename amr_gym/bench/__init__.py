@@ -4,8 +4,12 @@ and the leaderboard.
 - :mod:`~amr_gym.bench.scoring`: tracking error, lap completion, effort, bootstrap CIs;
 - :mod:`~amr_gym.bench.evaluation`: one loop for every entry;
 - :mod:`~amr_gym.bench.protocol`: the train / validation / test split;
+- :mod:`~amr_gym.bench.protocols`: every protocol version as data (v1, v2, v3:
+  :data:`~amr_gym.bench.protocols.PROTOCOLS`);
+- :mod:`~amr_gym.bench.runner` and :mod:`~amr_gym.bench.report`: the one runner and the
+  one report (a layout per version) of every protocol;
 - :mod:`~amr_gym.bench.isolation`: a user's entry in a process of its own, with a timeout;
-- :mod:`~amr_gym.bench.leaderboard`: every entry through the protocol, and its reports.
+- :mod:`~amr_gym.bench.leaderboard`: one entry on a set of episodes, and v1's tables.
 - :mod:`~amr_gym.bench.stats`: rliable's statistics over tracks and runs (score matrices,
   normalisation, stratified bootstrap, probability of improvement, power);
 - :mod:`~amr_gym.bench.stats_report`: their Markdown report and figures (``summarise``).

@@ -85,15 +85,19 @@ This module imports no gymnasium at import time.
 
 from __future__ import annotations
 
-import hashlib
-import json
 from collections.abc import Sequence
 from dataclasses import asdict
 from typing import Any
 
 from amr_gym.bench.protocol import CONDITIONS as V1_CONDITIONS
 from amr_gym.bench.protocol import ENV_ID
-from amr_gym.bench.protocols import Block, Shift, TieredProtocol, tier_names
+from amr_gym.bench.protocols import (  # noqa: F401  (calibration_id: re-exported)
+    Block,
+    Shift,
+    TieredProtocol,
+    calibration_id,
+    tier_names,
+)
 
 #: Version of this protocol; bump it when a tier, a split or a condition changes.
 PROTOCOL_VERSION = "2"
@@ -203,16 +207,6 @@ def check_tiers(names) -> tuple[str, ...]:
 def _test_tracks(families: tuple[str, ...], per_family: int) -> tuple[str, ...]:
     seeds = range(V2_TEST_SEED_BASE, V2_TEST_SEED_BASE + per_family)
     return tuple(f"{f}-{s}" for f in families for s in seeds)
-
-
-def calibration_id() -> str:
-    """A short hash of the default robot and camera (the frozen calibration)."""
-    from amr_gym.plants.base import RobotParameters
-    from amr_gym.world.camera import CameraParameters
-
-    data = {"robot": asdict(RobotParameters()), "camera": asdict(CameraParameters())}
-    text = json.dumps(data, sort_keys=True)
-    return "kinematic-" + hashlib.sha256(text.encode()).hexdigest()[:10]
 
 
 def block(

@@ -16,12 +16,22 @@ import functools
 import hashlib
 import json
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 from amr_gym.bench.protocol import DEFAULT_ENTRIES as V1_ENTRIES
 from amr_gym.bench.protocol import RESULT_SET as V1_RESULT_SET
 from amr_gym.bench.protocol import Protocol
+
+
+def calibration_id() -> str:
+    """A short hash of the default robot and camera (the frozen calibration)."""
+    from amr_gym.plants.base import RobotParameters
+    from amr_gym.world.camera import CameraParameters
+
+    data = {"robot": asdict(RobotParameters()), "camera": asdict(CameraParameters())}
+    text = json.dumps(data, sort_keys=True)
+    return "kinematic-" + hashlib.sha256(text.encode()).hexdigest()[:10]
 
 
 @dataclass(frozen=True)
@@ -83,8 +93,6 @@ class Block:
 
     def row_fields(self) -> dict[str, Any]:
         """What every row of this block records (beyond the v1 fields)."""
-        from amr_gym.bench.protocol_v2 import calibration_id
-
         return {
             "tier": self.tier,
             "calibration_id": calibration_id(),

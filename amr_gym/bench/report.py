@@ -3,7 +3,7 @@
 
 - ``v1``: ``leaderboard.md``, ``leaderboard.csv`` (one row per entry, bootstrap CIs over
   episodes), ``leaderboard_episodes.csv`` and ``leaderboard.png``
-  (:func:`amr_gym.bench.leaderboard.files`);
+  (:func:`amr_gym.bench.tables.files`);
 - ``v2``: the README (tier tables, gap, v2's verdict), per-tier tables, curves, figures
   (:func:`amr_gym.bench.leaderboard_v2_report.build`) and ``episodes.csv``;
 - ``tiered`` (v3): the layout below.
@@ -370,9 +370,9 @@ def v2(result, *, reps: int = 2000) -> tuple[dict[str, str], dict[str, Any]]:
 
 def v1(result, *, reps: int = 2000) -> tuple[dict[str, str], dict[str, Any]]:
     """The ``v1`` layout's files (``reps`` is v1's fixed 2000)."""
-    from amr_gym.bench import leaderboard
+    from amr_gym.bench import tables
 
-    return leaderboard.files(leaderboard.v1_result(result), result.extra_sections)
+    return tables.files(tables.v1_result(result), result.extra_sections)
 
 
 @dataclass(frozen=True)

@@ -4,7 +4,7 @@
 reference where the protocol has a rule, run every entry on every block, write the
 result set.
 
-Each entry runs each block through :func:`amr_gym.bench.leaderboard.run_entry` (batched
+Each entry runs each block through :func:`amr_gym.bench.entries.run_entry` (batched
 in the native vector env where :func:`amr_gym.bench.batched.can_batch` allows, the scalar
 loop otherwise, one log line per entry and block saying which and why): a user's entry
 (a file or a zip) runs in a process of its own (:mod:`amr_gym.bench.isolation`), an
@@ -34,7 +34,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from amr_gym.bench.leaderboard import Failure, run_entry
+from amr_gym.bench.entries import Failure, check_names, run_entry
 from amr_gym.bench.protocols import Block, TieredProtocol
 
 _log = logging.getLogger("amr_gym.bench.leaderboard")
@@ -89,11 +89,12 @@ def _block_rows(rows, block: Block, name: str, obs_mode: str) -> list[dict[str, 
     return [{**r, **extra, "policy": name} for r in rows]
 
 
-def _block_protocol(block: Block, mode: str):
-    protocol = block.protocol()
-    if mode == "image":
-        protocol = replace(protocol, conditions={**protocol.conditions, "obs_mode": "image"})
-    return protocol
+def _for_mode(protocol, mode: str):
+    """``protocol`` with ``obs_mode="image"`` for an image entry (``mode``), else as is."""
+    if mode != "image":
+        return protocol
+    conditions: dict[str, Any] = {**protocol.conditions, "obs_mode": "image"}
+    return replace(protocol, conditions=conditions)
 
 
 def _run_builtin(spec, blocks, unsafe_load, tick, name, entry=None, *, batched=True):
@@ -104,7 +105,7 @@ def _run_builtin(spec, blocks, unsafe_load, tick, name, entry=None, *, batched=T
     mode = obs_mode_of(entry)
     rows = []
     for block in blocks:
-        protocol, label = _block_protocol(block, mode), block_label(block)
+        protocol, label = _for_mode(block.protocol(), mode), block_label(block)
         got = run_entry(entry, protocol, tick=tick, label=label, batched=batched)
         rows += _block_rows(got, block, name, mode)
     return rows
@@ -143,9 +144,8 @@ def _remote_run_entry(entry, protocol, *, batched=True):
     its rows carry the observation mode back.
     """
     mode = obs_mode_of(entry)
-    if mode == "image":
-        protocol = replace(protocol, conditions={**protocol.conditions, "obs_mode": "image"})
-    return [{**r, "obs_mode": mode} for r in run_entry(entry, protocol, batched=batched)]
+    rows = run_entry(entry, _for_mode(protocol, mode), batched=batched)
+    return [{**r, "obs_mode": mode} for r in rows]
 
 
 def _on_ray(specs, names, blocks, result, bar, address, batched, **options) -> dict[str, tuple]:
@@ -274,7 +274,6 @@ def run(
     """
     from amr_gym.baselines.loader import EntryError, builtin_entries, load_entry, split_spec
     from amr_gym.bench.evaluation import PolicyError
-    from amr_gym.bench.leaderboard import check_names
 
     specs = list(protocol.entries if specs is None else specs)
     tiers = protocol.check_tiers(tiers)
@@ -414,7 +413,11 @@ def write(result: RunResult, out_dir: Path, *, reps: int = 2000) -> list[Path]:
 
 
 def rewrite(
-    protocol: TieredProtocol, path: str | Path | None = None, *, reps: int = 2000
+    protocol: TieredProtocol,
+    path: str | Path | None = None,
+    *,
+    scale: float = 1.0,
+    reps: int = 2000,
 ) -> list[Path]:
     """Render a result set of ``protocol`` again from its ``episodes.csv`` (and
     ``feasibility.csv``): no episode is run again; the tables, statistics and figures are
@@ -423,6 +426,7 @@ def rewrite(
     Args:
         protocol: the protocol the set is of.
         path: the result set (default: ``results/<protocol.result_set>``).
+        scale: the scale of the run that wrote it (the README names it).
         reps: bootstrap resamples of every interval.
 
     Raises:
@@ -436,7 +440,7 @@ def rewrite(
     if not rows:
         raise ValueError(f"{path / 'episodes.csv'} holds no episodes")
     tiers = protocol.check_tiers(tuple(dict.fromkeys(r["tier"] for r in rows)))
-    result = RunResult(protocol, tiers, rows=rows)
+    result = RunResult(protocol, tiers, scale, rows=rows)
     feasibility = path / "feasibility.csv"
     if feasibility.exists():
         with feasibility.open(encoding="utf-8", newline="") as f:
