@@ -46,7 +46,7 @@ def test_v1_tasks_through_the_runner_are_the_committed_rows(caplog):
         RESULTS / "leaderboard" / "leaderboard_episodes.csv", ("policy", "track", "seed")
     )
     protocol = Protocol(tracks=("competition", "generated-1003"), seeds=(0, 4))
-    with caplog.at_level(logging.INFO, logger="amr_gym.bench"):
+    with caplog.at_level(logging.INFO, logger="amr_gym.timing"):
         result = runner.run(from_v1(protocol), ["P", "lead", "PID"], None, None, progress=False)
     assert not result.failures
     fresh = _fresh(result.rows, EPISODE_FILE_COLUMNS)

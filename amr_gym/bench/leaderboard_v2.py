@@ -21,6 +21,7 @@ from amr_gym.bench.protocol_v2 import (  # noqa: F401  (re-exported)
     check_tiers,
     protocol_v2,
 )
+from amr_gym.bench.report import V2_EPISODE_COLUMNS as EPISODE_FILE_COLUMNS  # noqa: F401
 from amr_gym.bench.runner import (  # noqa: F401  (re-exported)
     RunResult,
     _run_builtin,

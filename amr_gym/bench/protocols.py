@@ -212,6 +212,9 @@ class TieredProtocol:
             (None: :meth:`Block.scaled`).
         block_major: run every entry on a block before the next block (they share its
             vector env), rather than every block of an entry before the next entry.
+        row_labels: label every row with its block (tier, conditions, shift, member,
+            observation mode, family, world); a v1 protocol's rows are the entry's as
+            they come (v1's columns).
     """
 
     name: str
@@ -233,6 +236,7 @@ class TieredProtocol:
     report: str = "tiered"
     scaler: Callable[[str, float], tuple[Block, ...]] | None = None
     block_major: bool = False
+    row_labels: bool = True
 
     def family_of(self, entry: str) -> str:
         """The family of an entry name (``learned`` if the protocol does not name it)."""
@@ -338,6 +342,7 @@ def from_v1(protocol: Protocol) -> TieredProtocol:
         families={},
         report="v1",
         rules="amr_gym/bench/protocol.py",
+        row_labels=False,
     )
 
 

@@ -38,6 +38,8 @@ from amr_gym.bench.entries import Failure, check_names, run_entry
 from amr_gym.bench.protocols import Block, TieredProtocol
 
 _log = logging.getLogger("amr_gym.bench.leaderboard")
+#: Where a run's wall time goes (shown by the CLI; never into a result file).
+_timing = logging.getLogger("amr_gym.timing")
 
 
 @dataclass
@@ -82,9 +84,12 @@ def block_label(block: Block) -> str:
     return ", ".join(parts)
 
 
-def _block_rows(rows, block: Block, name: str, obs_mode: str) -> list[dict[str, Any]]:
+def _block_rows(rows, block: Block, name: str, obs_mode: str, labels: bool = True) -> list:
+    """``rows`` of ``block`` labelled with it (``labels=False``: as they are)."""
     from amr_gym.bench.protocol_v2 import family_of
 
+    if not labels:
+        return list(rows)
     extra = {**block.row_fields(), "obs_mode": obs_mode, "family": family_of(name)}
     return [{**r, **extra, "policy": name} for r in rows]
 
@@ -97,7 +102,7 @@ def _for_mode(protocol, mode: str):
     return replace(protocol, conditions=conditions)
 
 
-def _run_builtin(spec, blocks, unsafe_load, tick, name, entry=None, *, batched=True):
+def _run_builtin(spec, blocks, unsafe_load, tick, name, entry=None, *, batched=True, labels=True):
     """A loaded (built-in or in-process) entry on ``blocks``: the labelled rows."""
     from amr_gym.baselines.loader import load_entry
 
@@ -107,11 +112,13 @@ def _run_builtin(spec, blocks, unsafe_load, tick, name, entry=None, *, batched=T
     for block in blocks:
         protocol, label = _for_mode(block.protocol(), mode), block_label(block)
         got = run_entry(entry, protocol, tick=tick, label=label, batched=batched)
-        rows += _block_rows(got, block, name, mode)
+        rows += _block_rows(got, block, name, mode, labels)
     return rows
 
 
-def _run_isolated(spec, blocks, timeout_s, unsafe_load, tick, name, result, warned=None):
+def _run_isolated(
+    spec, blocks, timeout_s, unsafe_load, tick, name, result, warned=None, labels=True
+):
     """A user's entry on ``blocks``, each in a process of its own: ``(rows, error)``."""
     from amr_gym.bench import isolation
 
@@ -135,7 +142,7 @@ def _run_isolated(spec, blocks, timeout_s, unsafe_load, tick, name, result, warn
                 warnings.warn(message, stacklevel=3)
         if outcome.error is not None:
             return None, outcome.error
-        rows += _block_rows(outcome.rows, block, name, "centroid")
+        rows += _block_rows(outcome.rows, block, name, "centroid", labels)
     return rows, None
 
 
@@ -148,7 +155,9 @@ def _remote_run_entry(entry, protocol, *, batched=True):
     return [{**r, "obs_mode": mode} for r in rows]
 
 
-def _on_ray(specs, names, blocks, result, bar, address, batched, **options) -> dict[str, tuple]:
+def _on_ray(
+    specs, names, blocks, result, bar, address, batched, labels, **options
+) -> dict[str, tuple]:
     """Every entry's blocks as Ray tasks; ``{name: (rows, error)}``, outputs into
     ``result`` and the entries' warnings shown here once.
     """
@@ -179,7 +188,7 @@ def _on_ray(specs, names, blocks, result, bar, address, batched, **options) -> d
         rows = []
         for r, block in parts if error is None else ():
             modes = {x.pop("obs_mode", "centroid") for x in r["rows"]} or {"centroid"}
-            rows += _block_rows(r["rows"], block, name, modes.pop())
+            rows += _block_rows(r["rows"], block, name, modes.pop(), labels)
         out[name] = (None, error) if error is not None else (rows, None)
     return out
 
@@ -310,7 +319,8 @@ def run(
     try:
         if ray_address is not None:
             options = dict(isolate=isolate, timeout_s=timeout_s, unsafe_load=unsafe_load)
-            done = _on_ray(specs, names, blocks, result, bar, ray_address, batched, **options)
+            args = (result, bar, ray_address, batched, protocol.row_labels)
+            done = _on_ray(specs, names, blocks, *args, **options)
         here = [(s, n) for s, n in pairs if n not in done]
         rows_of: dict[str, list[dict[str, Any]]] = {n: [] for _, n in here}
         errors: dict[str, str] = {}
@@ -332,14 +342,15 @@ def run(
             rows, error = None, None
             if isolate and split_spec(spec)[1] not in builtins:
                 args = (timeout_s, unsafe_load, tick, name, result, warned[name])
-                rows, error = _run_isolated(spec, [block], *args)
+                rows, error = _run_isolated(spec, [block], *args, protocol.row_labels)
             else:
                 try:
                     if name not in entries:
                         entries[name] = load_entry(spec, unsafe_load=unsafe_load)
                     rows = _run_builtin(
-                        spec, [block], unsafe_load, tick, name, entries[name], batched=batched
-                    )
+                        spec, [block], unsafe_load, tick, name, entries[name],
+                        batched=batched, labels=protocol.row_labels,
+                    )  # fmt: skip
                 except (EntryError, PolicyError) as exc:
                     error = str(exc)
             seconds[name] += time.perf_counter() - began
@@ -361,7 +372,8 @@ def run(
             result.failures.append(Failure(spec, error))
             continue
         assert rows is not None  # no error: the entry's rows
-        _label(rows, blocks, worlds, protocol.family_of(name))
+        if protocol.row_labels:
+            _label(rows, blocks, worlds, protocol.family_of(name))
         result.rows.extend(rows)
     result.seconds["total"] = time.perf_counter() - start
     _log_seconds(result)
@@ -375,7 +387,7 @@ def _log_seconds(result: RunResult) -> None:
     rerun writes the same bytes).
     """
     parts = [f"{k} {v:.0f} s" for k, v in result.seconds.items()]
-    _log.info("protocol %s wall time: %s", result.protocol.name, ", ".join(parts))
+    _timing.info("protocol %s wall time: %s", result.protocol.name, ", ".join(parts))
 
 
 def _label(rows, blocks, worlds, family: str) -> None:
