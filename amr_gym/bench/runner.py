@@ -319,8 +319,8 @@ def run(
     try:
         if ray_address is not None:
             options = dict(isolate=isolate, timeout_s=timeout_s, unsafe_load=unsafe_load)
-            args = (result, bar, ray_address, batched, protocol.row_labels)
-            done = _on_ray(specs, names, blocks, *args, **options)
+            on_ray = (result, bar, ray_address, batched, protocol.row_labels)
+            done = _on_ray(specs, names, blocks, *on_ray, **options)
         here = [(s, n) for s, n in pairs if n not in done]
         rows_of: dict[str, list[dict[str, Any]]] = {n: [] for _, n in here}
         errors: dict[str, str] = {}
