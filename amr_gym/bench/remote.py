@@ -81,7 +81,14 @@ def jobs(
 
 
 def _per_track(protocol: Protocol) -> list[Protocol]:
-    return [dataclasses.replace(protocol, tracks=(track,)) for track in protocol.tracks]
+    """One protocol per track: its episodes on that track (an explicit task list kept)."""
+    out = []
+    for track in protocol.tracks:
+        pairs = protocol.pairs
+        if pairs is not None:
+            pairs = tuple(p for p in pairs if p[0] == track)
+        out.append(dataclasses.replace(protocol, tracks=(track,), pairs=pairs))
+    return out
 
 
 @contextlib.contextmanager
