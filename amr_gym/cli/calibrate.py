@@ -1,16 +1,14 @@
 """``python -m amr_gym.cli.calibrate``: regenerate ``results/calibration.md`` and
 ``results/calibration/*.png`` (the fit of the kinematic plant to the paper's ``G_ol``, its
 physical parameters, and P against lead on the kinematic plant).
-
-Also usable as an ``amr-gym`` subcommand module (``NAME``, ``HELP``, ``add_arguments``,
-``run``).
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
+
+from amr_gym.cli import _options
 
 NAME = "calibrate"
 HELP = (
@@ -21,11 +19,8 @@ HELP = (
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of the calibration report."""
-    parser.add_argument(
-        "--out",
-        type=Path,
-        default=Path("results"),
-        help="directory of calibration.md (default: results)",
+    _options.add_out(
+        parser, "results", "directory of calibration.md (default: results)", checked=False
     )
     parser.add_argument(
         "--no-closed-loop",
@@ -43,12 +38,5 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``python -m amr_gym.cli.calibrate``."""
-    parser = argparse.ArgumentParser(prog="python -m amr_gym.cli.calibrate", description=HELP)
-    add_arguments(parser)
-    return run(parser.parse_args(argv))
-
-
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(_options.standalone(sys.modules[__name__]))

@@ -2,9 +2,6 @@
 (``samples.png``, ``curvature.png``): each track family's distribution (length, max
 |curvature|, direction changes, total turning) over ``--seeds`` seeds, its generation time,
 and the P and lead controllers' completion of one lap on a few seeds per family.
-
-Also usable as an ``amr-gym`` subcommand module (``NAME``, ``HELP``, ``add_arguments``,
-``run``).
 """
 
 from __future__ import annotations
@@ -18,6 +15,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from amr_gym.cli import _options
 
 NAME = "tracks"
 HELP = (
@@ -38,7 +37,7 @@ _COLUMNS = (
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of the track report."""
-    parser.add_argument("--out", type=Path, default=Path("results/tracks"), help="report directory")
+    _options.add_out(parser, "results/tracks", "report directory", checked=False)
     parser.add_argument(
         "--seeds", type=_positive, default=200, help="seeds per family (default: 200)"
     )
@@ -51,7 +50,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=10,
         help="seeds per family on which P and the lead drive a lap (default: 10; 0 skips)",
     )
-    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    _options.add_no_progress(parser, bars=True)
 
 
 def _positive(text: str) -> int:
@@ -316,12 +315,5 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``python -m amr_gym.cli.tracks``."""
-    parser = argparse.ArgumentParser(prog="python -m amr_gym.cli.tracks", description=HELP)
-    add_arguments(parser)
-    return run(parser.parse_args(argv))
-
-
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(_options.standalone(sys.modules[__name__]))
