@@ -382,6 +382,7 @@ def _entry_twins() -> dict[type, type]:
     from amr_gym.baselines.learned import CNNPolicy, RecurrentPolicy
     from amr_gym.baselines.loader import RawSB3Policy
     from amr_gym.baselines.lqg import LQGController
+    from amr_gym.baselines.residual import BatchResidual, ResidualPolicy
 
     return {
         LQGController: BatchLQG,
@@ -389,4 +390,5 @@ def _entry_twins() -> dict[type, type]:
         RecurrentPolicy: BatchRecurrent,
         CNNPolicy: BatchCNN,
         RawSB3Policy: BatchRawSB3,
+        ResidualPolicy: BatchResidual,
     }

@@ -48,6 +48,8 @@ SHIPPED = {
     "PPO-DR": WEIGHTS / "ppo_dr.zip",
     "PPO-CNN": WEIGHTS / "ppo_cnn.zip",
     "RPPO": WEIGHTS / "rppo.zip",
+    "PPO-hist": WEIGHTS / "ppo_hist.zip",
+    "PPO-residual": WEIGHTS / "ppo_residual.zip",
 }
 
 
@@ -243,3 +245,21 @@ def shipped_cnn(name: str = "PPO-CNN") -> CNNPolicy:
 def shipped_rppo(name: str = "RPPO") -> RecurrentPolicy:
     """The shipped recurrent PPO."""
     return RecurrentPolicy(_shipped("RPPO"), name=name)
+
+
+def shipped_hist(name: str = "PPO-hist") -> PPOPolicy:
+    """The shipped history PPO of issue 22: the :class:`~amr_gym.baselines.ppo.PPOPolicy`
+    features (8 centroids, 8 actions, leaky integral) trained on ``AMRTrack-v1`` under the
+    world distribution of ``amr_gym/train/configs/ppo_hist.json``
+    (``results/learned/README.md``).
+    """
+    return PPOPolicy(_shipped("PPO-hist"), name=name)
+
+
+def shipped_residual(name: str = "PPO-residual"):
+    """The shipped residual on LQG-delay (:mod:`amr_gym.baselines.residual`), trained as
+    :func:`shipped_hist` (config ``amr_gym/train/configs/ppo_residual.json``).
+    """
+    from amr_gym.baselines.residual import ResidualPolicy
+
+    return ResidualPolicy(_shipped("PPO-residual"), name=name)

@@ -7,7 +7,10 @@ Specs (optionally ``NAME=SPEC`` to choose the entry's name):
   is the shipped model; ``LQG-delay`` the LQG designed for a longer latency,
   :mod:`amr_gym.baselines.lqg_delay`); ``PPO-DR``, ``PPO-CNN``, ``RPPO``: the shipped
   learned entries of :mod:`amr_gym.baselines.learned` (domain-randomised, pixel and
-  recurrent PPO; ``PPO-CNN`` has ``obs_mode = "image"``); ``feedforward``, the diagnostic floor that
+  recurrent PPO; ``PPO-CNN`` has ``obs_mode = "image"``); ``PPO-hist``, ``PPO-residual``:
+  the delay-covering entries of issue 22 (a history MLP trained under a declared world
+  distribution, and a learned correction on LQG-delay, :mod:`amr_gym.baselines.residual`;
+  ``results/learned/README.md``); ``feedforward``, the diagnostic floor that
   never reads the observation (the evaluation loop gives it each episode's track:
   :mod:`amr_gym.baselines.feedforward`).
 - ``path/to/file.py:obj``: ``obj`` is looked up in the file, then
@@ -133,6 +136,8 @@ def builtin_entries() -> dict[str, Any]:
                 "PPO-DR": learned.shipped_dr,
                 "PPO-CNN": learned.shipped_cnn,
                 "RPPO": learned.shipped_rppo,
+                "PPO-hist": learned.shipped_hist,
+                "PPO-residual": learned.shipped_residual,
             }[name]()
 
         return factory
@@ -148,11 +153,13 @@ def builtin_entries() -> dict[str, Any]:
         "PPO-CNN": learned("PPO-CNN"),
         "RPPO": learned("RPPO"),
         "LQG-delay": LQGDelayController,
+        "PPO-hist": learned("PPO-hist"),
+        "PPO-residual": learned("PPO-residual"),
     }
 
 
 #: The built-in entries that need the ``train`` extra (torch, stable-baselines3).
-LEARNED_ENTRIES: tuple[str, ...] = ("PPO", "PPO-DR", "PPO-CNN", "RPPO")
+LEARNED_ENTRIES: tuple[str, ...] = ("PPO", "PPO-DR", "PPO-CNN", "RPPO", "PPO-hist", "PPO-residual")
 
 
 def train_extra_missing() -> str | None:
@@ -273,8 +280,11 @@ def _load_zip(spec: str, label: str, unsafe: bool = False) -> Entry:
             f"entry {label!r}: {spec} is not a loadable SB3 PPO zip: {type(exc).__name__}: {exc}"
         ) from exc
     from amr_gym.baselines.learned import IMAGE_FEATURES_ATTRIBUTE, CNNPolicy, RecurrentPolicy
+    from amr_gym.baselines.residual import RESIDUAL_ATTRIBUTE, ResidualPolicy
 
     try:
+        if getattr(model, RESIDUAL_ATTRIBUTE, None) is not None:
+            return Entry(label, ResidualPolicy(model, name=label), spec)
         if getattr(model, IMAGE_FEATURES_ATTRIBUTE, None) is not None:
             return Entry(label, CNNPolicy(model, name=label), spec)
         if getattr(model, "kind", None) == "recurrent":

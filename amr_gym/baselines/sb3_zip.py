@@ -10,7 +10,8 @@ from someone else is a program, not data. :func:`load_safe` reads only
   ``low``, ``high``: the attributes SB3 writes as text beside the pickle), the plain-JSON
   ``policy_kwargs`` (``net_arch``, ``log_std_init``, ``ortho_init``, ``activation_fn``
   absent, i.e. the default tanh), and the plain-JSON ``amr_features`` /
-  ``amr_image_features`` / ``amr_training`` written by :mod:`amr_gym.train`;
+  ``amr_image_features`` / ``amr_residual`` / ``amr_training`` written by
+  :mod:`amr_gym.train`;
 - ``policy.pth`` with ``torch.load(..., weights_only=True)``, which refuses anything but
   tensors and plain containers;
 
@@ -253,7 +254,7 @@ class SafeModel:
         self.action_space = policy.action_space
         #: ``"mlp"``, ``"cnn"`` or ``"recurrent"`` (see the module docstring).
         self.kind = kind
-        for key in ("amr_features", "amr_image_features", "amr_training"):
+        for key in ("amr_features", "amr_image_features", "amr_residual", "amr_training"):
             value = data.get(key)
             if isinstance(value, dict) and ":serialized:" not in value:
                 setattr(self, key, value)

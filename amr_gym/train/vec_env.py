@@ -21,12 +21,15 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 from amr_gym import paper
 from amr_gym.baselines.ppo import FeatureConfig
 from amr_gym.envs.amr_track_vector import AMRTrackVectorEnv
+from amr_gym.envs.amr_track_vector_v1 import AMRTrackV1VectorEnv
 
 _HALF_WIDTH = paper.IMAGE_WIDTH_PX / 2
 
 #: Attributes that differ between sub-envs: :meth:`AMRTrackVecEnv.get_attr` gives each
 #: sub-env's own value.
 PER_ENV_ATTRIBUTES = ("track", "np_random", "np_random_seed")
+#: The native vector env of each env id.
+_VECTOR_ENVS = {"AMRTrack-v0": AMRTrackVectorEnv, "AMRTrack-v1": AMRTrackV1VectorEnv}
 
 
 class BatchFeatures:
@@ -91,6 +94,13 @@ class AMRTrackVecEnv(VecEnv):
         shaping: weights of :class:`~amr_gym.train.wrappers.PolicyObservation`
             (``error_weight``, ``effort_weight``, ``smoothness_weight``).
         num_threads: threads of the env's compiled kernel (None: numba's setting).
+        env_id: ``"AMRTrack-v0"`` (default) or ``"AMRTrack-v1"`` (ground-truth
+            termination and scores, :class:`~amr_gym.envs.amr_track_vector_v1.AMRTrackV1VectorEnv`).
+        batch_features: the pre-processing of the N histories, if not
+            :class:`BatchFeatures` of ``features`` (e.g. the residual entry's
+            :class:`~amr_gym.baselines.residual.ResidualFeatures`: the same methods
+            ``reset(mask)``, ``observe(centroid, mask)``, ``record(actions)`` and a
+            ``config`` with ``size`` and ``action_limit_v``).
     """
 
     def __init__(
@@ -102,8 +112,14 @@ class AMRTrackVecEnv(VecEnv):
         max_episode_steps: int = 1000,
         shaping: dict[str, float] | None = None,
         num_threads: int | None = 1,
+        env_id: str = "AMRTrack-v0",
+        batch_features: Any = None,
     ) -> None:
-        self.vector_env = AMRTrackVectorEnv(
+        if env_id not in _VECTOR_ENVS:
+            known = ", ".join(_VECTOR_ENVS)
+            raise ValueError(f"unknown env_id {env_id!r}: expected one of {known}")
+        self.env_id = env_id
+        self.vector_env = _VECTOR_ENVS[env_id](
             num_envs,
             track=list(tracks),
             max_episode_steps=max_episode_steps,
@@ -112,7 +128,9 @@ class AMRTrackVecEnv(VecEnv):
             num_threads=num_threads,
             **(env_kwargs or {}),
         )
-        self.features = BatchFeatures(num_envs, features)
+        self.features = (
+            BatchFeatures(num_envs, features) if batch_features is None else batch_features
+        )
         shaping = dict(shaping or {})
         unknown = set(shaping) - {"error_weight", "effort_weight", "smoothness_weight"}
         if unknown:
