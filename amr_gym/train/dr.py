@@ -39,6 +39,7 @@ import copy
 import json
 import math
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -216,6 +217,17 @@ def save(config: dict[str, Any], model, path: Path) -> Path:
     return path
 
 
+def validation_worlds(config: dict[str, Any]) -> dict[str, Conditions]:
+    """The config's ``eval.worlds`` (names of :data:`VALIDATION_WORLDS`; default all)."""
+    names = config["eval"].get("worlds", list(VALIDATION_WORLDS))
+    unknown = [n for n in names if n not in VALIDATION_WORLDS]
+    if unknown or not names:
+        raise ValueError(
+            f"eval.worlds: unknown or no world(s) {unknown}; known: {', '.join(VALIDATION_WORLDS)}"
+        )
+    return {n: VALIDATION_WORLDS[n] for n in names}
+
+
 def validate(
     policy, tracks: list[str], worlds: dict[str, Conditions] | None = None
 ) -> dict[str, float]:
@@ -271,12 +283,15 @@ def train(config: dict[str, Any], run_dir: str | Path, *, progress_bar: bool = T
     venv = make_vec_env(config, seed, run_dir)
     model = make_model(config, venv, seed)
     tracks = validation_tracks(int(config["eval"]["tracks"]))
+    worlds = validation_worlds(config)
     every = int(config["eval_every"])
     t0 = time.time()
     best: dict[str, Any] = {}
+    last = [-1]  # the steps of the last validation
 
     def evaluate(steps: int) -> dict[str, float]:
-        row = validate(controller(config, model), tracks)
+        last[0] = steps
+        row = validate(controller(config, model), tracks, worlds)
         atomic_row = {"timesteps": steps, "wall_s": time.time() - t0, **row}
         ppo.append_csv(run_dir / "eval.csv", atomic_row)
         if not best or row["lap_equivalent_px"] < best["lap_equivalent_px"]:
@@ -298,7 +313,7 @@ def train(config: dict[str, Any], run_dir: str | Path, *, progress_bar: bool = T
 
     model.learn(int(config["total_timesteps"]), callback=Periodic(), progress_bar=progress_bar)
     wall = time.time() - t0
-    if not best or best["timesteps"] != model.num_timesteps:
+    if last[0] != model.num_timesteps:
         evaluate(model.num_timesteps)
     save(config, model, run_dir / "model.zip")
     summary = {
@@ -312,7 +327,9 @@ def train(config: dict[str, Any], run_dir: str | Path, *, progress_bar: bool = T
         "selection": "lowest mean lap-equivalent error on the validation worlds",
     }
     atomic.write_text(run_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
-    ppo.plot_curve(run_dir)
+    with warnings.catch_warnings():  # a run too short to finish an episode: no returns
+        warnings.filterwarnings("ignore", "genfromtxt: Empty input file", UserWarning)
+        ppo.plot_curve(run_dir)
     venv.close()
     return summary
 

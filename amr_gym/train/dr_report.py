@@ -1,0 +1,172 @@
+r"""Ship the issue-22 runs and measure the issue's shift table.
+
+Usage::
+
+    python -m amr_gym.train.dr_report ship --runs /tmp/runs/hist_s0 /tmp/runs/hist_s1 \\
+        --name ppo_hist
+    python -m amr_gym.train.dr_report shifts --entries PID LQG-delay PPO-hist \\
+        --out results/learned/shifts
+
+``ship``: of the given runs (seeds of one config), the one whose selected checkpoint has
+the lowest validation lap-equivalent error is copied to
+``amr_gym/baselines/weights/<name>.zip`` without its optimiser state (it must load without
+unpickling); every run's ``config.json``, ``eval.csv``, ``curve.png`` and
+``summary.json`` go to ``results/learned/<name>/seed<k>/``, and ``seeds.json`` records
+the choice. Selection uses validation scores only.
+
+``shifts``: the issue's table (total latency 4 and 5, motor lag x3, speed x1.3, lag x2
+with latency 4, and the nominal robot) on the **test** tracks of protocol v3's tier (a)
+(24 per training family, seeds 4000-4023; no entry trained or was selected on them),
+reset seed 0, v1's noise, ``AMRTrack-v1``, batched. Cells: laps completed % / median RMS
+error (px) over the episodes; ``shifts.csv`` holds every episode.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from amr_gym.plants.conditions import Conditions
+from amr_gym.utils import atomic
+
+ROOT = Path(__file__).resolve().parents[2]
+WEIGHTS = ROOT / "amr_gym" / "baselines" / "weights"
+RESULTS = ROOT / "results" / "learned"
+
+#: The issue's shifts of the nominal robot (latency: total frames; the robot has 2).
+SHIFTS: dict[str, Conditions] = {
+    "nominal (latency 2)": Conditions(),
+    "total latency 4": Conditions(extra_latency_frames=(2, 2)),
+    "total latency 5": Conditions(extra_latency_frames=(3, 3)),
+    "motor lag x3": Conditions(motor_lag_scale=(3.0, 3.0)),
+    "speed x1.3": Conditions(speed_scale=(1.3, 1.3)),
+    "lag x2 + latency 4": Conditions(motor_lag_scale=(2.0, 2.0), extra_latency_frames=(2, 2)),
+}
+
+
+def selected_score(run_dir: Path) -> float:
+    """The validation lap-equivalent error of a run's selected checkpoint."""
+    summary = json.loads((run_dir / "summary.json").read_text(encoding="utf-8"))
+    return float(summary["selected"]["lap_equivalent_px"])
+
+
+def ship(runs: list[Path], name: str) -> dict[str, Any]:
+    """Ship the best of ``runs`` (module doc); returns ``seeds.json``'s content."""
+    from amr_gym.train.learned import ship as ship_zip
+
+    scores = {str(r): selected_score(r) for r in runs}
+    best = min(runs, key=lambda r: scores[str(r)])
+    out = RESULTS / name
+    for run in runs:
+        seed = json.loads((run / "config.json").read_text(encoding="utf-8"))["seed"]
+        for item in ("config.json", "eval.csv", "curve.png", "summary.json"):
+            atomic.copy_file(run / item, out / f"seed{seed}" / item)
+    ship_zip(best / "best_model.zip", WEIGHTS / f"{name}.zip")
+    record = {
+        "shipped": json.loads((best / "config.json").read_text(encoding="utf-8"))["seed"],
+        "rule": "lowest validation lap-equivalent error of the selected checkpoint",
+        "validation_lap_equivalent_px": {
+            str(json.loads((Path(r) / "config.json").read_text(encoding="utf-8"))["seed"]): s
+            for r, s in scores.items()
+        },
+    }
+    atomic.write_text(out / "seeds.json", json.dumps(record, indent=2) + "\n")
+    return record
+
+
+def shift_tracks() -> list[str]:
+    """Tier (a)'s test tracks of protocol v3 (24 per training family, seeds from 4000)."""
+    from amr_gym.bench.protocol_v2 import V2_TRAIN_FAMILIES
+    from amr_gym.bench.protocol_v3_data import TRACKS_PER_TRAIN_FAMILY, V3_TEST_SEED_BASE
+
+    seeds = range(V3_TEST_SEED_BASE, V3_TEST_SEED_BASE + TRACKS_PER_TRAIN_FAMILY)
+    return [f"{f}-{s}" for f in V2_TRAIN_FAMILIES for s in seeds]
+
+
+def shift_rows(spec: str, tracks: list[str]) -> list[dict[str, Any]]:
+    """Every episode of entry ``spec`` under every shift (batched, one vector env)."""
+    from amr_gym.baselines.loader import load_entry
+    from amr_gym.bench.batched import run_batched
+
+    entry = load_entry(spec)
+    names = list(SHIFTS)
+    episodes = [(t, 0) for _ in names for t in tracks]
+    conds = [SHIFTS[s] for s in names for _ in tracks]
+    eps = run_batched(
+        entry.controller,
+        episodes,
+        name=entry.name,
+        env_kwargs={"measurement_noise_px": 1.0, "start_offset_px": 10.0, "conditions": conds},
+        env_id="AMRTrack-v1",
+    )
+    rows = []
+    for i, ep in enumerate(eps):
+        row = {k: ep.row[k] for k in ("policy", "track", "seed", "completed", "completion")}
+        row["rms_error_px"] = ep.row["rms_error_px"]
+        row["shift"] = names[i // len(tracks)]
+        rows.append(row)
+    return rows
+
+
+def shift_table(rows: list[dict[str, Any]]) -> str:
+    """Markdown: laps % / median RMS (px) per entry and shift."""
+    entries = list(dict.fromkeys(r["policy"] for r in rows))
+    lines = [
+        "| shift | " + " | ".join(entries) + " |",
+        "|---" * (len(entries) + 1) + "|",
+    ]
+    for shift in SHIFTS:
+        cells = []
+        for e in entries:
+            sel = [r for r in rows if r["policy"] == e and r["shift"] == shift]
+            laps = 100 * np.mean([float(r["completed"]) for r in sel])
+            rms = np.median([r["rms_error_px"] for r in sel])
+            cells.append(f"{laps:.0f} / {rms:.1f}")
+        lines.append(f"| {shift} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def shifts(entries: list[str], out: Path) -> str:
+    """Run the shift table for ``entries``; writes ``shifts.csv`` and ``shifts.md``."""
+    from tqdm.auto import tqdm
+
+    tracks = shift_tracks()
+    rows: list[dict[str, Any]] = []
+    for spec in tqdm(entries, desc="shift table", unit="entry"):
+        rows += shift_rows(spec, tracks)
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic.write_text(out / "shifts.csv", buf.getvalue())
+    table = shift_table(rows)
+    atomic.write_text(out / "shifts.md", table)
+    return table
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line of ``python -m amr_gym.train.dr_report``."""
+    parser = argparse.ArgumentParser(prog="python -m amr_gym.train.dr_report")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p_ship = sub.add_parser("ship", help="ship the best seed of some runs")
+    p_ship.add_argument("--runs", nargs="+", required=True, type=Path)
+    p_ship.add_argument("--name", required=True)
+    p_shift = sub.add_parser("shifts", help="the issue's shift table on test tracks")
+    p_shift.add_argument("--entries", nargs="+", required=True)
+    p_shift.add_argument("--out", type=Path, default=RESULTS)
+    args = parser.parse_args(argv)
+    if args.command == "ship":
+        print(json.dumps(ship(args.runs, args.name), indent=2))
+    else:
+        print(shifts(args.entries, args.out))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
