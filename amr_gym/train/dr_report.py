@@ -15,8 +15,9 @@ unpickling); every run's ``config.json``, ``eval.csv``, ``curve.png`` and
 the choice. Selection uses validation scores only.
 
 ``shifts``: the issue's table (total latency 4 and 5, motor lag x3, speed x1.3, lag x2
-with latency 4, and the nominal robot) on the **test** tracks of protocol v3's tier (a)
-(24 per training family, seeds 4000-4023; no entry trained or was selected on them),
+with latency 4, and the nominal robot) on **test** tracks of protocol v3's tier (a)
+(the first 4 per training family, seeds 4000-4003: 20 tracks; no entry trained or was
+selected on them),
 reset seed 0, v1's noise, ``AMRTrack-v1``, batched. Cells: laps completed % / median RMS
 error (px) over the episodes; ``shifts.csv`` holds every episode.
 """
@@ -80,12 +81,18 @@ def ship(runs: list[Path], name: str) -> dict[str, Any]:
     return record
 
 
-def shift_tracks() -> list[str]:
-    """Tier (a)'s test tracks of protocol v3 (24 per training family, seeds from 4000)."""
-    from amr_gym.bench.protocol_v2 import V2_TRAIN_FAMILIES
-    from amr_gym.bench.protocol_v3_data import TRACKS_PER_TRAIN_FAMILY, V3_TEST_SEED_BASE
+#: Test tracks per training family of the shift table.
+SHIFT_TRACKS_PER_FAMILY = 4
 
-    seeds = range(V3_TEST_SEED_BASE, V3_TEST_SEED_BASE + TRACKS_PER_TRAIN_FAMILY)
+
+def shift_tracks() -> list[str]:
+    """The first :data:`SHIFT_TRACKS_PER_FAMILY` test tracks of each training family of
+    protocol v3's tier (a) (track seeds from 4000).
+    """
+    from amr_gym.bench.protocol_v2 import V2_TRAIN_FAMILIES
+    from amr_gym.bench.protocol_v3_data import V3_TEST_SEED_BASE
+
+    seeds = range(V3_TEST_SEED_BASE, V3_TEST_SEED_BASE + SHIFT_TRACKS_PER_FAMILY)
     return [f"{f}-{s}" for f in V2_TRAIN_FAMILIES for s in seeds]
 
 
@@ -148,6 +155,36 @@ def shifts(entries: list[str], out: Path) -> str:
     table = shift_table(rows)
     atomic.write_text(out / "shifts.md", table)
     return table
+
+
+def curves(groups: dict[str, list[Path]], out: Path, references: dict[str, float]) -> Path:
+    """One PNG: validation lap-equivalent error against env-steps for every run of every
+    group (one colour per group), with the classical entries' validation scores as lines.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for i, (label, runs) in enumerate(groups.items()):
+        for j, run in enumerate(runs):
+            with (run / "eval.csv").open(encoding="utf-8") as fh:
+                rows = list(csv.DictReader(fh))
+            t = [float(r["timesteps"]) for r in rows]
+            e = [float(r["lap_equivalent_px"]) for r in rows]
+            ax.plot(t, e, "o-", ms=3, color=f"C{i}", alpha=0.8, label=label if j == 0 else None)
+    for k, (name, value) in enumerate(references.items()):
+        ax.axhline(value, ls="--", color=f"C{len(groups) + k}", label=f"{name} (validation)")
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("validation lap-equivalent error, px")
+    ax.set_yscale("log")
+    ax.legend(fontsize=8)
+    ax.set_title("Validation worlds of amr_gym.train.dr (v3 validation split)")
+    fig.tight_layout()
+    atomic.save_figure(out, fig, dpi=90)
+    plt.close(fig)
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
