@@ -102,3 +102,29 @@ def test_a_tiny_residual_run_writes_a_loadable_entry(tmp_path):
     assert len(rows) == 3 and "lap_eq[latency 5]" in rows[0]
     with pytest.raises(ValueError, match="eval.worlds: unknown or no world"):
         dr.validation_worlds({"eval": {"worlds": ["latency 9"]}})
+
+
+def test_shift_table_reports_laps_and_median_rms_per_entry():
+    from amr_gym.train import dr_report
+
+    rows = [
+        {"policy": p, "shift": s, "completed": c, "rms_error_px": e}
+        for s in dr_report.SHIFTS
+        for p, c, e in (("A", True, 10.0), ("A", False, 30.0), ("A", True, 20.0), ("B", True, 5.0))
+    ]
+    table = dr_report.shift_table(rows).splitlines()
+    assert table[0] == "| shift | A | B |"
+    assert table[2] == "| nominal (latency 2) | 67 / 20.0 | 100 / 5.0 |"
+    assert len(table) == 2 + len(dr_report.SHIFTS)
+
+
+def test_shifts_are_the_issues_and_run_on_test_tracks_never_trained_on():
+    from amr_gym.train import dr_report
+
+    s = dr_report.SHIFTS
+    assert s["total latency 5"].extra_latency_frames == (3, 3)  # nominal robot: 2 + 3
+    assert s["lag x2 + latency 4"].motor_lag_scale == (2.0, 2.0)
+    tracks = dr_report.shift_tracks()
+    assert len(tracks) == 20 and all(int(t.rsplit("-", 1)[1]) >= 4000 for t in tracks)
+    config = json.loads((dr.CONFIGS / "ppo_hist.json").read_text(encoding="utf-8"))
+    assert not set(tracks) & set(dr.train_tracks(config))

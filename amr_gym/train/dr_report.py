@@ -157,6 +157,50 @@ def shifts(entries: list[str], out: Path) -> str:
     return table
 
 
+def validation_interval(
+    spec: str, tracks: int = 10, reps: int = 2000, seed: int = 0
+) -> dict[str, float]:
+    """Entry ``spec`` on the validation worlds of :mod:`amr_gym.train.dr` (``tracks``
+    validation tracks x every world, batched): the mean lap-equivalent error and its 95 %
+    bootstrap interval over the episodes, and the laps completed.
+    """
+    from amr_gym.baselines.loader import load_entry
+    from amr_gym.bench.batched import run_batched
+    from amr_gym.bench.stats import lap_equivalent_error
+    from amr_gym.train import dr
+
+    names = list(dr.VALIDATION_WORLDS)
+    val = dr.validation_tracks(tracks)
+    episodes = [(t, 0) for _ in names for t in val]
+    conds = [dr.VALIDATION_WORLDS[w] for w in names for _ in val]
+    entry = load_entry(spec)
+    rows = [
+        ep.row
+        for ep in run_batched(
+            entry.controller,
+            episodes,
+            name=entry.name,
+            env_kwargs={**dr.VALIDATION_BASE, "conditions": conds},
+            env_id=dr.ENV_ID,
+        )
+    ]
+    e = lap_equivalent_error(
+        np.array([r["rms_error_px"] for r in rows]),
+        np.array([min(float(r["completion"]), 1.0) for r in rows]),
+    )
+    rng = np.random.default_rng(seed)
+    means = e[rng.integers(len(e), size=(reps, len(e)))].mean(axis=1)
+    low, high = np.percentile(means, [2.5, 97.5])
+    return {
+        "entry": entry.name,
+        "lap_equivalent_px": float(e.mean()),
+        "low": float(low),
+        "high": float(high),
+        "laps_pct": 100 * float(np.mean([float(r["completed"]) for r in rows])),
+        "episodes": len(rows),
+    }
+
+
 def curves(groups: dict[str, list[Path]], out: Path, references: dict[str, float]) -> Path:
     """One PNG: validation lap-equivalent error against env-steps for every run of every
     group (one colour per group), with the classical entries' validation scores as lines.
