@@ -159,7 +159,7 @@ def shifts(entries: list[str], out: Path) -> str:
 
 def validation_interval(
     spec: str, tracks: int = 10, reps: int = 2000, seed: int = 0
-) -> dict[str, float]:
+) -> dict[str, Any]:
     """Entry ``spec`` on the validation worlds of :mod:`amr_gym.train.dr` (``tracks``
     validation tracks x every world, batched): the mean lap-equivalent error and its 95 %
     bootstrap interval over the episodes, and the laps completed.
