@@ -34,19 +34,16 @@ MAX_EPISODE_STEPS = 6000
 
 _compat.install()
 
-if "AMRTrack-v0" not in registry:
-    register(
-        id="AMRTrack-v0",
-        entry_point="amr_gym.envs.amr_track:AMRTrackEnv",
-        vector_entry_point="amr_gym.envs.amr_track_vector:AMRTrackVectorEnv",
-        max_episode_steps=MAX_EPISODE_STEPS,
-    )
-if "AMRTrack-v1" not in registry:
-    register(
-        id="AMRTrack-v1",
-        entry_point="amr_gym.envs.amr_track_v1:AMRTrackV1Env",
-        vector_entry_point="amr_gym.envs.amr_track_vector_v1:AMRTrackV1VectorEnv",
-        max_episode_steps=MAX_EPISODE_STEPS,
-    )
+for _version, _scalar, _vector in (
+    ("v0", "amr_track:AMRTrackEnv", "amr_track_vector:AMRTrackVectorEnv"),
+    ("v1", "amr_track_v1:AMRTrackV1Env", "amr_track_vector_v1:AMRTrackV1VectorEnv"),
+):
+    if f"AMRTrack-{_version}" not in registry:
+        register(
+            id=f"AMRTrack-{_version}",
+            entry_point=f"amr_gym.envs.{_scalar}",
+            vector_entry_point=f"amr_gym.envs.{_vector}",
+            max_episode_steps=MAX_EPISODE_STEPS,
+        )
 
 __all__ = ["MAX_EPISODE_STEPS", "__version__"]

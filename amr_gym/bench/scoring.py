@@ -15,24 +15,6 @@ from pathlib import Path
 
 import numpy as np
 
-#: Columns of a per-episode row, in order.
-EPISODE_COLUMNS: tuple[str, ...] = (
-    "policy",
-    "track",
-    "plant",
-    "seed",
-    "completion",
-    "completed",
-    "lap_time_s",
-    "rms_error_px",
-    "max_error_px",
-    "rms_dv",
-    "smoothness_dv",
-    "steps",
-    "return",
-    "end",
-)
-
 #: Metrics averaged over episodes by :func:`aggregate`.
 METRICS: tuple[str, ...] = (
     "completion",
@@ -42,6 +24,11 @@ METRICS: tuple[str, ...] = (
     "max_error_px",
     "rms_dv",
     "smoothness_dv",
+)
+
+#: Columns of a per-episode row, in order.
+EPISODE_COLUMNS: tuple[str, ...] = (
+    ("policy", "track", "plant", "seed") + METRICS + ("steps", "return", "end")
 )
 
 

@@ -37,12 +37,17 @@ def writable_dir(value: str) -> Path:
     return path
 
 
+def _parse(value: str, cast, expected: str):
+    """``cast(value)``, or an argparse error saying what was ``expected``."""
+    try:
+        return cast(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {value!r}") from None
+
+
 def positive_int(value: str) -> int:
     """An argparse type: an integer >= 1."""
-    try:
-        number = int(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value!r}") from None
+    number = _parse(value, int, "an integer >= 1")
     if number < 1:
         raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {number}")
     return number
@@ -50,10 +55,7 @@ def positive_int(value: str) -> int:
 
 def positive_float(value: str) -> float:
     """An argparse type: a finite number > 0."""
-    try:
-        number = float(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number > 0, got {value!r}") from None
+    number = _parse(value, float, "a number > 0")
     if not (number > 0 and number != float("inf")):
         raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {value!r}")
     return number

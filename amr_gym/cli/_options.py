@@ -62,18 +62,17 @@ def add_entries(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def add_ray(parser: argparse.ArgumentParser) -> None:
-    """``--ray [ADDRESS]``: run the entries as Ray tasks, here or on a cluster."""
-    parser.add_argument(
-        "--ray",
-        nargs="?",
-        const="local",
-        default=None,
-        metavar="ADDRESS",
-        help="score the entries as Ray tasks (needs amr-gym[ray]): on Ray started here, or on "
-        "the cluster at ADDRESS (HOST:PORT of `ray start --head`; put --ray after the entries "
-        "or write --ray=ADDRESS); the same results as without",
-    )
+#: ``--ray``'s help in the leaderboards and ``evaluate``.
+RAY_HELP = (
+    "score the entries as Ray tasks (needs amr-gym[ray]): on Ray started here, or on "
+    "the cluster at ADDRESS (HOST:PORT of `ray start --head`; put --ray after the entries "
+    "or write --ray=ADDRESS); the same results as without"
+)
+
+
+def add_ray(parser: argparse.ArgumentParser, help: str = RAY_HELP) -> None:
+    """``--ray [ADDRESS]``: run the jobs as Ray tasks, here or on a cluster."""
+    parser.add_argument("--ray", nargs="?", const="local", metavar="ADDRESS", help=help)
 
 
 def standalone(module: ModuleType, argv: list[str] | None = None) -> int:

@@ -34,8 +34,8 @@ A run directory holds ``config.json``, ``monitor.csv``, ``eval.csv``, ``best_mod
 
 from __future__ import annotations
 
-import argparse
 import copy
+import dataclasses
 import json
 import math
 import time
@@ -48,7 +48,7 @@ import numpy as np
 from amr_gym.baselines.ppo import FEATURES_ATTRIBUTE, FeatureConfig, PPOPolicy
 from amr_gym.baselines.residual import RESIDUAL_ATTRIBUTE, ResidualConfig, ResidualPolicy
 from amr_gym.bench import protocol_v2
-from amr_gym.plants.conditions import Conditions
+from amr_gym.plants.conditions import PRESETS, Conditions
 from amr_gym.train import ppo
 from amr_gym.utils import atomic
 
@@ -62,15 +62,7 @@ VALIDATION_BASE: dict[str, Any] = {"measurement_noise_px": 1.0, "start_offset_px
 #: disturbances the fast centroid does not see) and the issue's shifts of the nominal robot
 #: (latency in total frames; the nominal robot has 2).
 VALIDATION_WORLDS: dict[str, Conditions] = {
-    "randomized": Conditions(
-        robots="ensemble",
-        asymmetry=0.05,
-        battery_start=(0.9, 1.0),
-        battery_sag_per_min=(0.0, 0.03),
-        latency_jitter=0.1,
-        frame_drop=0.05,
-        measurement_noise_px=(0.5, 3.0),
-    ),
+    "randomized": dataclasses.replace(PRESETS["randomized"], disturbances=None),
     "nominal": Conditions(),
     "latency 4": Conditions(extra_latency_frames=(2, 2)),
     "latency 5": Conditions(extra_latency_frames=(3, 3)),
@@ -336,24 +328,9 @@ def train(config: dict[str, Any], run_dir: str | Path, *, progress_bar: bool = T
 
 def main(argv: list[str] | None = None) -> int:
     """Command line of ``python -m amr_gym.train.dr``."""
-    parser = argparse.ArgumentParser(
-        prog="python -m amr_gym.train.dr", description=__doc__.split("\n")[0]
+    return ppo.training_main(
+        argv, "amr_gym.train.dr", __doc__, train, config_default=str(CONFIGS / "ppo_hist.json")
     )
-    parser.add_argument("--config", default=str(CONFIGS / "ppo_hist.json"), help="JSON config")
-    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    parser.add_argument("--seed", type=int, help="training seed (overrides the config)")
-    parser.add_argument("--total-timesteps", type=int, help="budget (overrides the config)")
-    parser.add_argument("--out", required=True, help="run directory")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    args = parser.parse_args(argv)
-    config = ppo.load_config(args.config, args.set)
-    if args.seed is not None:
-        config["seed"] = args.seed
-    if args.total_timesteps is not None:
-        config["total_timesteps"] = args.total_timesteps
-    summary = train(config, args.out, progress_bar=not args.no_progress)
-    print(json.dumps(summary, indent=2))
-    return 0
 
 
 if __name__ == "__main__":

@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from amr_gym.plants.conditions import Conditions
+from amr_gym.train import dr
 from amr_gym.utils import atomic
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -41,13 +42,17 @@ WEIGHTS = ROOT / "amr_gym" / "baselines" / "weights"
 RESULTS = ROOT / "results" / "learned"
 
 #: The issue's shifts of the nominal robot (latency: total frames; the robot has 2).
+#: (The validation worlds of the same names, :data:`amr_gym.train.dr.VALIDATION_WORLDS`.)
 SHIFTS: dict[str, Conditions] = {
-    "nominal (latency 2)": Conditions(),
-    "total latency 4": Conditions(extra_latency_frames=(2, 2)),
-    "total latency 5": Conditions(extra_latency_frames=(3, 3)),
-    "motor lag x3": Conditions(motor_lag_scale=(3.0, 3.0)),
-    "speed x1.3": Conditions(speed_scale=(1.3, 1.3)),
-    "lag x2 + latency 4": Conditions(motor_lag_scale=(2.0, 2.0), extra_latency_frames=(2, 2)),
+    label: dr.VALIDATION_WORLDS[name]
+    for label, name in (
+        ("nominal (latency 2)", "nominal"),
+        ("total latency 4", "latency 4"),
+        ("total latency 5", "latency 5"),
+        ("motor lag x3", "lag x3"),
+        ("speed x1.3", "speed x1.3"),
+        ("lag x2 + latency 4", "lag x2 + latency 4"),
+    )
 }
 
 
@@ -167,7 +172,6 @@ def validation_interval(
     from amr_gym.baselines.loader import load_entry
     from amr_gym.bench.batched import run_batched
     from amr_gym.bench.stats import lap_equivalent_error
-    from amr_gym.train import dr
 
     names = list(dr.VALIDATION_WORLDS)
     val = dr.validation_tracks(tracks)

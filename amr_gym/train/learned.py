@@ -31,7 +31,6 @@ Files are written all or nothing. No resume: the budgets are minutes.
 
 from __future__ import annotations
 
-import argparse
 import copy
 import json
 import math
@@ -333,24 +332,13 @@ def train(
 
 def main(argv: list[str] | None = None) -> int:
     """Command line of ``python -m amr_gym.train.learned``."""
-    parser = argparse.ArgumentParser(
-        prog="python -m amr_gym.train.learned", description=__doc__.split("\n")[0]
+    return ppo.training_main(
+        argv,
+        "amr_gym.train.learned",
+        __doc__,
+        train,
+        config_help="JSON config file (with 'learner')",
     )
-    parser.add_argument("--config", required=True, help="JSON config file (with 'learner')")
-    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    parser.add_argument("--seed", type=int, help="training seed (overrides the config)")
-    parser.add_argument("--total-timesteps", type=int, help="budget (overrides the config)")
-    parser.add_argument("--out", required=True, help="run directory")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    args = parser.parse_args(argv)
-    config = ppo.load_config(args.config, args.set)
-    if args.seed is not None:
-        config["seed"] = args.seed
-    if args.total_timesteps is not None:
-        config["total_timesteps"] = args.total_timesteps
-    summary = train(config, args.out, progress_bar=not args.no_progress)
-    print(json.dumps(summary, indent=2))
-    return 0
 
 
 if __name__ == "__main__":

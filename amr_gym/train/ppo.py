@@ -522,6 +522,43 @@ def plot_curve(run_dir: Path) -> Path | None:
     return out
 
 
+def training_main(
+    argv: list[str] | None,
+    module: str,
+    doc: str | None,
+    train,
+    *,
+    config_default: str | None = None,
+    config_help: str = "JSON config",
+) -> int:
+    """The command line of a training module without ``--resume``
+    (``python -m amr_gym.train.learned``, ``...train.dr``): ``--config`` (required unless
+    ``config_default``), ``--set``, ``--seed``, ``--total-timesteps``, ``--out``,
+    ``--no-progress``; runs ``train(config, out, progress_bar=...)`` and prints its summary.
+    """
+    parser = argparse.ArgumentParser(
+        prog=f"python -m {module}", description=(doc or "").split("\n")[0]
+    )
+    if config_default is None:
+        parser.add_argument("--config", required=True, help=config_help)
+    else:
+        parser.add_argument("--config", default=config_default, help=config_help)
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    parser.add_argument("--seed", type=int, help="training seed (overrides the config)")
+    parser.add_argument("--total-timesteps", type=int, help="budget (overrides the config)")
+    parser.add_argument("--out", required=True, help="run directory")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+    config = load_config(args.config, args.set)
+    if args.seed is not None:
+        config["seed"] = args.seed
+    if args.total_timesteps is not None:
+        config["total_timesteps"] = args.total_timesteps
+    summary = train(config, args.out, progress_bar=not args.no_progress)
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line of ``python -m amr_gym.train.ppo``."""
     parser = argparse.ArgumentParser(

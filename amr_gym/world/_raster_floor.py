@@ -180,6 +180,12 @@ def _light_bounds(a, b, c, e, f, h, w):
 
 
 @njit
+def _patch(pxy, pstart, k, a, b, c):
+    """Patch ``k`` of the floor's polygon table, clipped to ``a x + b y + c >= 0``."""
+    return rk.clip_plane(pxy[pstart[k] : pstart[k + 1]], pstart[k + 1] - pstart[k], a, b, c)
+
+
+@njit
 def floor_raster(
     par, table, fpar, window, gaps, pxy, pstart, pkind, pvalue, boxes, noise, offsets,
     vtab, stab, x, y, theta, s, frame, paint, prmin, prmax, flaw, frmin, frmax,
@@ -254,9 +260,7 @@ def floor_raster(
         k = near[q]
         if pkind[k] != FLAW:
             continue
-        poly, mp = rk.clip_plane(
-            pxy[pstart[k] : pstart[k + 1]], pstart[k + 1] - pstart[k], fa, fb, fc
-        )
+        poly, mp = _patch(pxy, pstart, k, fa, fb, fc)
         if mp >= 3:
             any_flaw = True
             uv = rc.project(to_crop, poly, mp)
@@ -265,9 +269,7 @@ def floor_raster(
         k = near[q]
         if pkind[k] != SHADOW:
             continue
-        poly, mp = rk.clip_plane(
-            pxy[pstart[k] : pstart[k + 1]], pstart[k + 1] - pstart[k], fa, fb, fc
-        )
+        poly, mp = _patch(pxy, pstart, k, fa, fb, fc)
         if mp < 3:
             continue
         uv = rc.project(to_crop, poly, mp)
