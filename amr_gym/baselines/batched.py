@@ -25,8 +25,11 @@ per sub-env (True at its first step, which zeroes its state in sb3-contrib).
 from the native vector env's ``(n, 60, 80, 1)`` uint8 images (``obs_mode="image"``, each
 the scalar env's image). On those camera paths (images, the raster centroid) the batch's
 float32 rounding would part the trajectories by up to a few percent, so the network
-entries act there through :class:`PerEpisode` (the scalar controller per episode, bit
-for bit: ``tests/test_batched_images.py``).
+entries (the residual's :class:`~amr_gym.baselines.residual.BatchResidual` too) act
+there through :class:`PerEpisode` (the scalar controller per episode, bit for bit:
+``tests/test_batched_images.py``, ``tests/test_exact_forward.py``), each copy's
+``predict`` on one observation running the exact per-row forward of
+:mod:`amr_gym.baselines.forward` (a zip read by the safe loader).
 """
 
 from __future__ import annotations
@@ -43,6 +46,7 @@ from amr_gym.baselines.classical import LeadCompensator, PController
 from amr_gym.baselines.lqg_delay import BatchLQGDelay, LQGDelayController
 from amr_gym.baselines.pid import PIDController
 from amr_gym.baselines.ppo import PPOPolicy
+from amr_gym.baselines.residual import BatchResidual
 
 _HALF_WIDTH = paper.IMAGE_WIDTH_PX / 2
 
@@ -198,7 +202,8 @@ class PerEpisode:
     rounding differs from a single observation's, parts the trajectories by up to a few
     percent in the scores (whole pixels amplify it: PPO-CNN's tier-(c) scores moved by
     3e-2 relative), whereas on the fast centroid it stays below 1e-5. Its cost is the
-    scalar loop's controller cost.
+    scalar loop's controller cost: for a zip of the safe loader, the exact per-row
+    forward (:mod:`amr_gym.baselines.forward`), not SB3's ``predict``.
 
     Args:
         scalar: the scalar controller (its ``model`` is shared, the rest copied).
@@ -440,4 +445,4 @@ def _entry_twins() -> dict[type, type]:
     }
 
 
-NETWORK_TWINS += (BatchRecurrent, BatchCNN, BatchRawSB3)
+NETWORK_TWINS += (BatchRecurrent, BatchCNN, BatchRawSB3, BatchResidual)

@@ -254,13 +254,23 @@ class SafeModel:
         self.action_space = policy.action_space
         #: ``"mlp"``, ``"cnn"`` or ``"recurrent"`` (see the module docstring).
         self.kind = kind
+        from amr_gym.baselines.forward import Forward, supports
+
+        self._forward = Forward(policy) if supports(policy) else None
         for key in ("amr_features", "amr_image_features", "amr_residual", "amr_training"):
             value = data.get(key)
             if isinstance(value, dict) and ":serialized:" not in value:
                 setattr(self, key, value)
 
     def predict(self, observation, state=None, episode_start=None, deterministic=False):
-        """As ``BaseAlgorithm.predict`` (it delegates to the policy)."""
+        """As ``BaseAlgorithm.predict`` (it delegates to the policy); one observation,
+        deterministic, through :class:`~amr_gym.baselines.forward.Forward` (the same
+        action bit for bit, without ``predict``'s overhead).
+        """
+        if self._forward is not None:
+            out = self._forward(observation, state, episode_start, deterministic)
+            if out is not None:
+                return out
         return self.policy.predict(observation, state, episode_start, deterministic)
 
 
