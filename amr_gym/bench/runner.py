@@ -193,11 +193,16 @@ def _on_ray(
     return out
 
 
-def screen_blocks(protocol: TieredProtocol, tiers, scale: float, progress: bool = False):
+def screen_blocks(
+    protocol: TieredProtocol, tiers, scale: float, progress: bool = False, workers: int = 1
+):
     """Every block of ``tiers``, screened by the protocol's rule: ``(blocks, {tier:
-    [Screening]}, feasibility rows)``; without a rule, the blocks as they are.
+    [Screening]}, feasibility rows)``; without a rule, the blocks as they are. With
+    ``workers`` > 1 the blocks are screened on a pool of processes
+    (:mod:`amr_gym.bench.workers`), with the same result.
     """
     from amr_gym.bench import feasibility
+    from amr_gym.bench import workers as pool
 
     blocks: list = []
     screenings: dict[str, Any] = {}
@@ -208,12 +213,26 @@ def screen_blocks(protocol: TieredProtocol, tiers, scale: float, progress: bool 
         from tqdm.auto import tqdm
 
         bar = tqdm(total=len(todo), unit="block", desc=f"feasibility {protocol.name}")
+    done = None
     try:
-        for block in todo:
+        if protocol.feasibility is not None and workers > 1:
+            units = [
+                pool.Unit(
+                    "screen", i, b, cost=len(b.episodes), options={"rule": protocol.feasibility}
+                )
+                for i, b in enumerate(todo)
+            ]
+            done = pool.run_pool(units, workers, lambda *_: bar.update(1) if bar else None)
+            for r in done:
+                pool.replay(r)
+        for i, block in enumerate(todo):
             if protocol.feasibility is None:
                 blocks.append(block)
                 continue
-            sc = feasibility.screen(block, protocol.feasibility)
+            if done is not None:
+                sc = done[i]["screening"]
+            else:
+                sc = feasibility.screen(block, protocol.feasibility)
             if sc.block is not None:
                 blocks.append(sc.block)
             screenings.setdefault(block.tier, []).append(sc)
@@ -231,7 +250,7 @@ def screen_blocks(protocol: TieredProtocol, tiers, scale: float, progress: bool 
                         "replaced_by": "dropped" if new is None else (new[1] if new else ""),
                     }
                 )
-            if bar is not None:
+            if bar is not None and done is None:
                 bar.update(1)
     finally:
         if bar is not None:
@@ -254,6 +273,7 @@ def run(
     batched: bool = True,
     ray_address: str | None = None,
     extra_sections: Sequence[str] = (),
+    workers: int = 1,
 ) -> RunResult:
     """Score every entry on every tier of ``protocol`` and write
     ``out_dir/<protocol.result_set>/`` (``out_dir=None``: write nothing).
@@ -275,9 +295,12 @@ def run(
         ray_address: run the entries as Ray tasks on Ray here (``"local"``) or on the
             cluster at this address; the same rows and files as the local run.
         extra_sections: Markdown the report appends.
+        workers: run the screen and the entries on this many local processes
+            (:mod:`amr_gym.bench.workers`); the same rows and files as 1.
 
     Raises:
         ValueError: an unknown tier, a bad scale, two entries of one name, a malformed
+            ``ray_address``, ``workers`` not an integer >= 1 or given with
             ``ray_address``.
         amr_gym.utils.engine.EngineError: no Ray installed, or no cluster at the address.
     """
@@ -287,6 +310,11 @@ def run(
     specs = list(protocol.entries if specs is None else specs)
     tiers = protocol.check_tiers(tiers)
     names = check_names(specs)
+    from amr_gym.bench.workers import check_workers
+
+    check_workers(workers)
+    if workers > 1 and ray_address is not None:
+        raise ValueError(f"workers={workers} and ray_address: choose one engine")
     if ray_address is not None:
         from amr_gym.utils.engine import check_address
 
@@ -294,7 +322,7 @@ def run(
     result = RunResult(protocol, tiers, scale, extra_sections=tuple(extra_sections))
     start = time.perf_counter()
     blocks, result.screenings, result.feasibility_rows = screen_blocks(
-        protocol, tiers, scale, progress
+        protocol, tiers, scale, progress, workers
     )
     if protocol.feasibility is not None:
         result.seconds["feasibility"] = time.perf_counter() - start
@@ -331,16 +359,24 @@ def run(
             order = [(b, s, n) for b in blocks for s, n in here]
         else:
             order = [(b, s, n) for s, n in here for b in blocks]
-        for block, spec, name in order:
+        isolated = [isolate and split_spec(s)[1] not in builtins for _, s, _ in order]
+        pooled = None
+        if workers > 1 and order:
+            options = dict(timeout_s=timeout_s, unsafe_load=unsafe_load, batched=batched)
+            options["labels"] = protocol.row_labels
+            pooled = _pooled(order, isolated, builtins, options, workers, bar)
+        for slot, (block, spec, name) in enumerate(order):
             if name in errors:
-                if bar is not None:
+                if bar is not None and pooled is None:
                     bar.update(len(block.episodes))
                 continue
-            if bar is not None:
+            if bar is not None and pooled is None:
                 bar.set_postfix_str(name, refresh=True)
             began, before = time.perf_counter(), bar.n if bar is not None else 0
             rows, error = None, None
-            if isolate and split_spec(spec)[1] not in builtins:
+            if pooled is not None:
+                rows, error, began = _merged(pooled[slot], name, result, warned[name], began)
+            elif isolated[slot]:
                 args = (timeout_s, unsafe_load, tick, name, result, warned[name])
                 rows, error = _run_isolated(spec, [block], *args, protocol.row_labels)
             else:
@@ -357,7 +393,8 @@ def run(
             if error is not None:
                 errors[name] = error
                 if bar is not None:
-                    bar.update(before + len(block.episodes) - bar.n)
+                    if pooled is None:
+                        bar.update(before + len(block.episodes) - bar.n)
                     bar.write(f"leaderboard {protocol.name}: {error}")
                 continue
             rows_of[name] += rows or []
@@ -380,6 +417,50 @@ def run(
     if out_dir is not None:
         result.files = write(result, Path(out_dir), reps=reps)
     return result
+
+
+def _pooled(order, isolated, builtins, options, workers: int, bar) -> dict[int, list]:
+    """Every (block, entry) slot of ``order`` run on ``workers`` processes
+    (:mod:`amr_gym.bench.workers`): ``{slot: [(unit, result), ...]}``, chunks in order.
+    """
+    from amr_gym.baselines.loader import EntryError, load_entry, split_spec
+    from amr_gym.bench import workers as pool
+
+    entries: dict[str, Any] = {}  # the built-ins, to see where a block may be cut
+    for (_, spec, name), alone in zip(order, isolated, strict=True):
+        if not alone and split_spec(spec)[1] in builtins and name not in entries:
+            try:
+                entries[name] = load_entry(spec, unsafe_load=options["unsafe_load"])
+            except EntryError:
+                continue  # its units fail in the worker, with this message
+    work = [(b, s, n, alone) for (b, s, n), alone in zip(order, isolated, strict=True)]
+    units = pool.entry_units(work, entries, options)
+
+    def arrived(unit, _) -> None:
+        if bar is not None:
+            bar.set_postfix_str(unit.name, refresh=False)
+            bar.update(len(unit.block.episodes))
+
+    return dict(pool.grouped(units, pool.run_pool(units, workers, arrived)))
+
+
+def _merged(pairs, name: str, result: RunResult, warned: set[str], began: float):
+    """One slot's chunks as the local loop would have them: ``(rows, error, began)``,
+    their logs and warnings replayed here, their outputs into ``result``; ``began``
+    moved back by the seconds the workers spent.
+    """
+    from amr_gym.bench import workers as pool
+
+    rows: list = []
+    for _, r in pairs:
+        pool.replay(r, warned)
+        began -= r["seconds"]
+        if r["output"]:
+            result.outputs[name] = result.outputs.get(name, "") + r["output"]
+        if r["error"] is not None:
+            return None, r["error"], began
+        rows += r["rows"] or []
+    return rows, None, began
 
 
 def _log_seconds(result: RunResult) -> None:

@@ -1,6 +1,7 @@
 """The options several commands share, each defined once: the same flag, type, help and
 errors wherever a command offers it (``--out``, ``--no-progress``, ``--plant``,
-``--timeout``, ``--unsafe-load``, ``--ray``, the leaderboard's entries), and the
+``--timeout``, ``--unsafe-load``, ``--ray``, ``--workers``, the leaderboard's entries),
+and the
 ``python -m amr_gym.cli.<command>`` entry point of a command module.
 """
 
@@ -73,6 +74,30 @@ RAY_HELP = (
 def add_ray(parser: argparse.ArgumentParser, help: str = RAY_HELP) -> None:
     """``--ray [ADDRESS]``: run the jobs as Ray tasks, here or on a cluster."""
     parser.add_argument("--ray", nargs="?", const="local", metavar="ADDRESS", help=help)
+
+
+def workers_count(value: str) -> int:
+    """``--workers``' value: an integer >= 1, or ``auto`` (the machine's CPU count)."""
+    if value.strip().lower() == "auto":
+        import os
+
+        return os.cpu_count() or 1
+    try:
+        return _checks.positive_int(value)
+    except argparse.ArgumentTypeError as exc:
+        raise argparse.ArgumentTypeError(f"{exc} (or 'auto': one per CPU)") from None
+
+
+def add_workers(parser: argparse.ArgumentParser) -> None:
+    """``--workers N``: run the work on N local processes (same results as 1)."""
+    parser.add_argument(
+        "--workers",
+        type=workers_count,
+        default=1,
+        metavar="N",
+        help="run the screen and the entries on N local processes, or 'auto' for one per "
+        "CPU (default: 1); every file written is the same as with 1",
+    )
 
 
 def standalone(module: ModuleType, argv: list[str] | None = None) -> int:

@@ -55,6 +55,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     _options.add_unsafe_load(parser)
     _options.add_ray(parser)
+    _options.add_workers(parser)
 
 
 def _ppo_seed_section() -> list[str]:
@@ -96,6 +97,8 @@ def _check(args: argparse.Namespace, protocol) -> None:
         raise UsageError(
             f"--protocol {protocol.name} runs on the kinematic plant, got --plant {args.plant}"
         )
+    if args.ray is not None and args.workers != 1:
+        raise UsageError(f"--ray and --workers {args.workers}: choose one (drop --workers)")
     if args.ray is not None and protocol.name == "v3":
         raise UsageError(f"--ray does not run --protocol {protocol.name} yet: drop --ray")
     if args.ray is not None:
@@ -145,6 +148,7 @@ def run(args: argparse.Namespace) -> int:
             timeout_s=args.timeout,
             unsafe_load=args.unsafe_load,
             ray_address=args.ray,
+            workers=args.workers,
             extra_sections=_ppo_seed_section() if args.protocol == "default" else (),
         )
     except EngineError as exc:
