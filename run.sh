@@ -25,8 +25,9 @@ case "${1:-}" in
     main)
         shift
         setup
+        # v3 on a pool of one process per CPU (--workers auto): the same files as one.
         amr-gym leaderboard "$@"
-        amr-gym leaderboard "$@" --protocol v3
+        amr-gym leaderboard "$@" --protocol v3 --workers auto
         ;;
     test)
         shift
