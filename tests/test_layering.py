@@ -35,7 +35,7 @@ ALLOWED: dict[str, set[str]] = {
 #: Layers that import no gymnasium (STYLE: the parts without Gymnasium).
 PLAIN = ("paper", "world", "plants", "workflow.identification", "workflow.design")
 PLAIN += ("workflow.calibration", "bench.scoring", "utils")
-PLAIN += ("bench.stats", "bench.stats_report")
+PLAIN += ("bench.stats", "bench.report")
 
 
 def _module_name(path: Path) -> str:

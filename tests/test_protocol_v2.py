@@ -199,7 +199,7 @@ def test_a_failed_write_leaves_the_last_result_set(small_run, monkeypatch):
     from matplotlib.figure import Figure
 
     from amr_gym.bench import leaderboard_v2 as lb
-    from amr_gym.bench import leaderboard_v2_figures as figs
+    from amr_gym.bench.report import figures as figs
 
     class Broken(Figure):
         """A figure whose save fails after the text files of the set are staged."""
@@ -209,7 +209,7 @@ def test_a_failed_write_leaves_the_last_result_set(small_run, monkeypatch):
 
     path, result = small_run
     before = {p.name: p.read_bytes() for p in path.iterdir()}
-    monkeypatch.setattr(figs, "figures", lambda *a, **k: {"x.png": Broken()})
+    monkeypatch.setattr(figs, "build", lambda *a, **k: {"x.png": Broken()})
     with pytest.raises(RuntimeError, match="cannot save"):
         lb.write(result, path.parent, reps=20)
     assert {p.name: p.read_bytes() for p in path.iterdir()} == before
@@ -218,7 +218,7 @@ def test_a_failed_write_leaves_the_last_result_set(small_run, monkeypatch):
 
 @pytest.mark.slow
 def test_the_tier_statistics_resample_tracks_not_episodes(small_run):
-    from amr_gym.bench.leaderboard_v2_report import TierStats
+    from amr_gym.bench.report.tiers import TierStats
 
     _, result = small_run
     rows = [r for r in result.rows if r["tier"] == "a"]
@@ -264,7 +264,7 @@ def test_v1_cli_still_writes_only_the_v1_result_set(tmp_path):
 def test_the_vectorised_improvement_probability_is_rliables():
     from rliable import metrics
 
-    from amr_gym.bench.leaderboard_v2_report import _poi_stacked, mann_whitney_poi
+    from amr_gym.bench.report.tiers import mann_whitney_poi, poi_stacked
 
     rng = np.random.default_rng(3)
     for runs in (1, 3):
@@ -278,7 +278,7 @@ def test_the_vectorised_improvement_probability_is_rliables():
 
     x, y = rng.random((1, 9)), rng.random((1, 9))
     point, ci, _ = stats.improvement_probabilities({"x": x, "y": y}, [("x", "y")], reps=200)
-    p, interval = _poi_stacked(x, y, 200)
+    p, interval = poi_stacked(x, y, 200)
     assert p == pytest.approx(point["x,y"]) and np.allclose(interval, ci["x,y"])
 
 

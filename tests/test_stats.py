@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from amr_gym.bench import stats
-from amr_gym.bench.stats_report import summarise
+from amr_gym.bench.report.statistics import summarise
 
 ROOT = Path(__file__).resolve().parents[1]
 REPS = 200

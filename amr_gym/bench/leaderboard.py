@@ -6,7 +6,7 @@ Each entry (a built-in, a user's ``file.py:callable`` or an SB3 zip; see
 (:mod:`amr_gym.bench.protocol`): :func:`run` is the one runner
 (:func:`amr_gym.bench.runner.run`) on the protocol as data
 (:func:`amr_gym.bench.protocols.from_v1`). The tables and chart are
-:mod:`amr_gym.bench.tables`; one entry on a set of episodes is
+:mod:`amr_gym.bench.report.summary`; one entry on a set of episodes is
 :func:`amr_gym.bench.entries.run_entry`. Both are importable from here too.
 
 A user's entry runs in a process of its own with a timeout and its output captured
@@ -35,7 +35,7 @@ from amr_gym.bench.protocol import (  # noqa: F401  (re-exported)
     Protocol,
     default_protocol,
 )
-from amr_gym.bench.tables import (  # noqa: F401  (re-exported)
+from amr_gym.bench.report.summary import (  # noqa: F401  (re-exported)
     BOOTSTRAP_RESAMPLES,
     BOOTSTRAP_SEED,
     EPISODE_FILE_COLUMNS,

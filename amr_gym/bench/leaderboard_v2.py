@@ -1,7 +1,8 @@
-"""The protocol v2 leaderboard: :func:`amr_gym.bench.runner.run` on
-:func:`amr_gym.bench.protocol_v2.protocol_v2` (every entry on every tier, block by block,
-reported in the ``v2`` layout of :mod:`amr_gym.bench.report`), and :func:`rewrite`, which
-renders a committed result set again from its ``episodes.csv``.
+"""Deprecated (kept for the callers of 0.2's names: benchmarks, tests, notebooks): the
+protocol v2 leaderboard is :func:`amr_gym.bench.runner.run` on
+``protocol_by_name("v2")`` (every entry on every tier, block by block, reported in the
+``v2`` layout of :mod:`amr_gym.bench.report`), and :func:`rewrite` is
+:func:`amr_gym.bench.runner.rewrite` (``python -m amr_gym.bench.report v2``).
 
 The result set ``out_dir/leaderboard_v2/`` is written all or nothing
 (:func:`amr_gym.utils.atomic.result_set`).
@@ -62,7 +63,3 @@ def rewrite(path: str | Path = "results/leaderboard_v2", *, reps: int = 2000) ->
     from amr_gym.bench import runner
 
     return runner.rewrite(protocol_v2(), path, reps=reps)
-
-
-if __name__ == "__main__":
-    print("\n".join(str(p) for p in rewrite()))

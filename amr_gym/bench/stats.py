@@ -47,8 +47,8 @@ resampled tasks for both entries, runs resampled independently); when the entrie
 run counts differ and neither has a single run, rliable's independent bootstrap is
 used, which resamples runs only (the table says so).
 
-The report (Markdown and figures, :func:`~amr_gym.bench.stats_report.summarise`) is
-:mod:`amr_gym.bench.stats_report`. This module imports no gymnasium.
+The report (Markdown and figures, :func:`~amr_gym.bench.report.statistics.summarise`) is
+:mod:`amr_gym.bench.report.statistics`. This module imports no gymnasium.
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
-"""The v1 leaderboard's tables and chart (the ``v1`` layout of
-:mod:`amr_gym.bench.report`): per entry, the mean over episodes of lap completion, RMS
+"""One table over episodes, the ``v1`` layout of :mod:`amr_gym.bench.report` (protocol
+v1's leaderboard): per entry, the mean over episodes of lap completion, RMS
 tracking error (pixels) and control effort (RMS dV, volts) with 95 % bootstrap confidence
 intervals over episodes (percentile method, 2000 resamples, fixed generator seed), and the
 effort relative to the paper's lead compensator; ``leaderboard.md``, ``leaderboard.csv``,

@@ -1,19 +1,21 @@
-"""Figures of the protocol v2 leaderboard: robustness curves (one PNG per entry family),
-rliable interval estimates and performance profiles per tier, and the probability of
-improvement of the learned and diagnostic entries over the classical ones.
+"""Figures of a tiered result set (protocols v2 and v3): the shift tier's robustness
+curves (one PNG per entry family), rliable interval estimates and performance profiles per
+tier, and the probability of improvement of the learned and diagnostic entries over the
+classical ones. :data:`FIGURES` names each group; a layout lists the groups it draws
+(:func:`build`).
 
 This module imports no gymnasium.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
 from amr_gym.bench import stats
-from amr_gym.bench.protocol_v2 import SHIFTS, size_key
+from amr_gym.bench.protocol_v2 import size_key
 
 
 def _plt():
@@ -29,14 +31,14 @@ def robustness_figure(
     family: str,
     curve_rows: Sequence[Mapping[str, Any]],
     reference: str | None,
-    shifts: Mapping[str, tuple[str, str, Sequence[Any]]] | None = None,
+    shifts: Mapping[str, tuple[str, str, Sequence[Any]]],
+    tier: str = "d",
 ):
     """Completion and lap-equivalent error against each shift's size for the entries of
-    ``family`` (``reference``, the strongest classical entry of tier (d), dashed on the
-    non-classical figures); ``shifts``: name -> (what, unit, sizes), v2's by default.
+    ``family`` (``reference``, the strongest classical entry of the shift tier ``tier``,
+    dashed on the non-classical figures); ``shifts``: name -> (what, unit, sizes).
     """
     plt = _plt()
-    shifts = SHIFTS if shifts is None else shifts
     names = list(dict.fromkeys(c["policy"] for c in curve_rows if c["family"] == family))
     if reference and family != "classical" and reference not in names:
         names.append(reference)
@@ -65,7 +67,9 @@ def robustness_figure(
     axes[1, 0].set_ylabel("lap-equivalent error, px")
     axes[0, 0].set_ylim(-5, 105)
     axes[0, -1].legend(fontsize=7, loc="lower left")
-    fig.suptitle(f"Tier (d) robustness curves: {family} entries (mean over tracks)", fontsize=10)
+    fig.suptitle(
+        f"Tier ({tier}) robustness curves: {family} entries (mean over tracks)", fontsize=10
+    )
     fig.tight_layout()
     return fig
 
@@ -122,20 +126,60 @@ def improvement_figure(by_tier: Mapping[str, Any]):
     return fig
 
 
-def figures(by_tier: Mapping[str, Any], curve_rows: Sequence[Mapping[str, Any]]) -> dict:
-    """Every figure of the result set, by file name."""
+def robustness_figures(ctx) -> dict[str, Any]:
+    """``robustness_<family>.png`` for each entry family on the shift tier's curves."""
+    p = ctx.protocol
+    out: dict[str, Any] = {}
+    if not ctx.curve_rows:
+        return out
+    ref = ctx.by_tier[p.shift_tier].strongest if p.shift_tier in ctx.by_tier else None
+    shifts = {n: (s.what, s.unit, s.sizes) for n, s in p.shifts.items()}
+    present = {c["family"] for c in ctx.curve_rows}
+    for family in ("classical", "learned", "diagnostic"):
+        if family in present:
+            out[f"robustness_{family}.png"] = robustness_figure(
+                family, ctx.curve_rows, ref, shifts, p.shift_tier
+            )
+    return out
+
+
+def tier_figures(ctx) -> dict[str, Any]:
+    """Per tier: ``intervals_<t>_<score>.png`` per score and ``profiles_<t>.png``."""
     out = {}
-    if curve_rows:
-        ref = by_tier["d"].strongest if "d" in by_tier else None
-        present = {c["family"] for c in curve_rows}
-        for family in ("classical", "learned", "diagnostic"):
-            if family in present:
-                out[f"robustness_{family}.png"] = robustness_figure(family, curve_rows, ref)
-    for t, ts in by_tier.items():
+    for t, ts in ctx.by_tier.items():
         for score in stats.SCORES:
             out[f"intervals_{t}_{score}.png"] = interval_figure(ts, score)
         out[f"profiles_{t}.png"] = profile_figure(ts)
-    fig = improvement_figure(by_tier)
-    if fig is not None:
-        out["improvement.png"] = fig
     return out
+
+
+def improvement_figures(ctx) -> dict[str, Any]:
+    """``improvement.png``, where there is an improvement probability."""
+    fig = improvement_figure(ctx.by_tier)
+    return {} if fig is None else {"improvement.png": fig}
+
+
+#: The figure groups a layout may list, by name (each gives ``{file name: figure}``).
+FIGURES: dict[str, Callable[[Any], dict[str, Any]]] = {
+    "robustness": robustness_figures,
+    "tiers": tier_figures,
+    "improvement": improvement_figures,
+}
+
+
+def build(names: Sequence[str], ctx) -> dict[str, Any]:
+    """Every figure of the groups ``names`` (:data:`FIGURES`), by file name, in order."""
+    out: dict[str, Any] = {}
+    for name in names:
+        out.update(FIGURES[name](ctx))
+    return out
+
+
+__all__ = [
+    "FIGURES",
+    "build",
+    "improvement_figure",
+    "interval_figure",
+    "profile_figure",
+    "robustness_figure",
+]

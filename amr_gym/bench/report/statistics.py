@@ -1,4 +1,5 @@
-"""The statistics report of a set of episodes: Markdown tables and rliable's figures.
+"""The statistics report of a set of episodes (``results/stats/``): Markdown tables and
+rliable's figures.
 
 :func:`summarise` is the entry point (no CLI): per-episode rows in, ``README.md`` and
 PNGs out. The rules (cells, scores, normalisation, bootstrap) are in
@@ -65,7 +66,7 @@ def resampling_comparison(
             rows, normalisation="bounded"
         ).scores["completion"][entry],
     }
-    from amr_gym.bench.leaderboard import bootstrap_ci  # protocol v1's own bootstrap
+    from amr_gym.bench.report.summary import bootstrap_ci  # protocol v1's own bootstrap
 
     v1 = 100.0 * np.array(bootstrap_ci([float(r["completed"]) for r in rows]))
     lines = [
