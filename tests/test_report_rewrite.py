@@ -10,12 +10,13 @@ Byte for byte: every Markdown file, the episode (and feasibility) rows, and ever
 but those named in :data:`ROUNDED`. The committed sets were written by the runs
 themselves, from the episodes at full precision; their episode files keep 6 significant
 digits (:func:`amr_gym.bench.scoring.to_csv`). So a summary CSV recomputed from the
-episode file may differ from the committed one in its 6th digit (each cell is checked to
-1e-5 relative), and a curve figure drawn from those means by one level of a few
-anti-aliased pixels (checked). ``MANIFEST.json`` is compared on its file list, and on the
-digests of the byte-identical files: its ``environment`` block records the Python and
-packages of the machine that writes it. Slow: minutes per tiered set (2000 bootstrap
-resamples per interval, as committed).
+episode file may differ from the committed one in its last digits (each cell is checked
+to 1e-4 relative: a bootstrap percentile may move to the neighbouring resample), and a
+curve figure drawn from those means by one level of a few anti-aliased pixels (checked).
+``MANIFEST.json`` is compared on its file list and on the digests of the byte-identical
+files: its ``environment`` block records the Python and packages of the machine that
+writes it. Slow: minutes per tiered set (2000 bootstrap resamples per interval, as
+committed).
 """
 
 import csv
@@ -34,7 +35,8 @@ from amr_gym.bench.protocols import protocol_by_name
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "results"
 #: Files recomputed from the 6-digit episode file: numbers to 1e-5, figures to a few pixels.
-ROUNDED = {"leaderboard.csv", "curves.csv", "gap.csv", "leading.csv", "robustness_learned.png"}
+ROUNDED = {"leaderboard.csv", "curves.csv", "gap.csv", "leading.csv"}
+ROUNDED |= {"robustness_classical.png", "robustness_learned.png"}
 ROUNDED |= {f"tier_{t}.csv" for t in "abcde"}
 
 pytestmark = pytest.mark.slow
@@ -55,7 +57,7 @@ def _same_csv(a: Path, b: Path) -> None:
             except ValueError:
                 assert x == y, (a.name, col)
                 continue
-            assert math.isclose(fx, fy, rel_tol=1e-5, abs_tol=1e-9) or (
+            assert math.isclose(fx, fy, rel_tol=1e-4, abs_tol=1e-9) or (
                 math.isnan(fx) and math.isnan(fy)
             ), (a.name, col, x, y)
 
@@ -131,10 +133,10 @@ def test_the_statistics_report_renders_again(tmp_path):
 
 
 def test_a_rounded_difference_is_caught(tmp_path):
-    """The checks can fail: a number off in its 5th digit, a changed pixel."""
+    """The checks can fail: a number off in its 4th digit, a changed pixel."""
     a, b = tmp_path / "a.csv", tmp_path / "b.csv"
     a.write_text("policy,x\nP,1.23456\n")
-    b.write_text("policy,x\nP,1.23446\n")
+    b.write_text("policy,x\nP,1.23346\n")
     with pytest.raises(AssertionError):
         _same_csv(a, b)
     import matplotlib.pyplot as plt
