@@ -101,10 +101,16 @@ V3_ENTRIES: tuple[str, ...] = (
     "PPO-DR",
     "RPPO",
     "PPO-CNN",
+    "PPO-hist",
+    "PPO-residual",
 )
 
-#: v2's entry families (LQG-delay among the classical ones).
-ENTRY_FAMILIES: dict[str, str] = dict(V2_ENTRY_FAMILIES)
+#: v2's entry families (LQG-delay among the classical ones) and issue 22's learned entries.
+ENTRY_FAMILIES: dict[str, str] = {
+    **V2_ENTRY_FAMILIES,
+    "PPO-hist": "learned",
+    "PPO-residual": "learned",
+}
 
 TIERS: dict[str, str] = {
     "a": "held-out tracks of the training families",
