@@ -14,6 +14,9 @@ unpickling); every run's ``config.json``, ``eval.csv``, ``curve.png`` and
 ``summary.json`` go to ``results/learned/<name>/seed<k>/``, and ``seeds.json`` records
 the choice. Selection uses validation scores only.
 
+``curves --group LABEL=DIR[,DIR] ... --reference NAME=PX --out F.png``: validation
+curves of groups of runs (:func:`curves`).
+
 ``shifts``: the issue's table (total latency 4 and 5, motor lag x3, speed x1.3, lag x2
 with latency 4, and the nominal robot) on **test** tracks of protocol v3's tier (a)
 (the first 4 per training family, seeds 4000-4003: 20 tracks; no entry trained or was
@@ -28,6 +31,7 @@ import argparse
 import csv
 import io
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -235,6 +239,18 @@ def curves(groups: dict[str, list[Path]], out: Path, references: dict[str, float
     return out
 
 
+def _reference(text: str) -> tuple[str, float]:
+    """``"NAME=PX"`` as ``(name, px)``; raises ValueError naming the bad text."""
+    name, _, value = text.rpartition("=")
+    try:
+        px = float(value)
+    except ValueError:
+        px = math.nan
+    if not name or not math.isfinite(px):
+        raise ValueError(f"a reference is NAME=PX (a finite number), got {text!r}")
+    return name, px
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line of ``python -m amr_gym.train.dr_report``."""
     parser = argparse.ArgumentParser(prog="python -m amr_gym.train.dr_report")
@@ -245,8 +261,21 @@ def main(argv: list[str] | None = None) -> int:
     p_shift = sub.add_parser("shifts", help="the issue's shift table on test tracks")
     p_shift.add_argument("--entries", nargs="+", required=True)
     p_shift.add_argument("--out", type=Path, default=RESULTS)
+    p_curves = sub.add_parser("curves", help="validation curves of groups of runs, one PNG")
+    p_curves.add_argument("--group", action="append", required=True, metavar="LABEL=DIR,...")
+    p_curves.add_argument("--reference", action="append", default=[], metavar="NAME=PX")
+    p_curves.add_argument("--out", type=Path, required=True)
     args = parser.parse_args(argv)
-    if args.command == "ship":
+    if args.command == "curves":
+        from amr_gym.train.ablations import parse_variant
+
+        try:
+            groups = dict(parse_variant(g) for g in args.group)
+            refs = dict(_reference(r) for r in args.reference)
+        except ValueError as exc:
+            parser.error(str(exc))
+        print(curves(groups, args.out, refs))
+    elif args.command == "ship":
         print(json.dumps(ship(args.runs, args.name), indent=2))
     else:
         print(shifts(args.entries, args.out))
