@@ -181,10 +181,12 @@ def run(
     """Score every reference and variant, write ``ablations.csv`` (every task of every
     run), ``ablations.md`` and ``ablations.json`` (the summary rows) under ``out``.
     """
+    import torch
     from tqdm.auto import tqdm
 
     from amr_gym.baselines.loader import load_entry
 
+    torch.set_num_threads(1)  # the networks are small; more threads only contend
     errors: dict[str, np.ndarray] = {}
     laps: dict[str, np.ndarray] = {}
     per_task: list[dict[str, Any]] = []
