@@ -298,63 +298,12 @@ def floor_raster(
     clamp = dimmest < MIN_ILLUMINATION
     darkest_passing = (_PASS - noise_max) / brightest
     everywhere = FLOOR_GRAY > darkest_passing  # the bare floor may pass: every pixel
-    m00 = m10 = m01 = 0.0
-    base_row = np.empty(wc, np.int32)
-    for i in range(hc):
-        if everywhere:
-            lo_c, hi_c = 0, wc - 1
-        else:
-            pr = i + cy0 - y0  # the crop's row i in the paint canvas (at 1x)
-            lo_c = min(prmin[2 * pr], prmin[2 * pr + 1]) // 2 - (cx0 - x0)
-            hi_c = max(prmax[2 * pr], prmax[2 * pr + 1]) // 2 - (cx0 - x0)
-            if any_flaw:
-                lo_c = min(lo_c, min(frmin[2 * i], frmin[2 * i + 1]) // 2)
-                hi_c = max(hi_c, max(frmax[2 * i], frmax[2 * i + 1]) // 2)
-            lo_c, hi_c = max(lo_c, 0), min(hi_c, wc - 1)
-        alpha, beta = _row_light(la, lb, lc, ld, le, lf, i + 0.5)
-        pr, dc = i + cy0 - y0, cx0 - x0  # crop pixel (i, j) is paint-canvas pixel (pr, j + dc)
-        top, bottom = paint[2 * pr], paint[2 * pr + 1]
-        flaw_top, flaw_bottom = flaw[2 * i], flaw[2 * i + 1]
-        mask_row, gain_row = mask[i], gains[i]
-        noise_row = field[i + ny] if has_noise else field[0]
-        count = 0
-        row = 0
-        n = hi_c - lo_c + 1
-        p0 = 2 * (lo_c + dc)
-        for q in range(n):  # the base gray (simple loops: they vectorise)
-            pc = p0 + 2 * q
-            base_row[q] = (
-                np.int32(top[pc]) + np.int32(top[pc + 1])
-                + np.int32(bottom[pc]) + np.int32(bottom[pc + 1]) + 2
-            ) >> 2  # fmt: skip
-        if any_flaw:
-            for q in range(n):
-                f0 = 2 * (lo_c + q)
-                offset = (
-                    np.int32(flaw_top[f0]) + np.int32(flaw_top[f0 + 1])
-                    + np.int32(flaw_bottom[f0]) + np.int32(flaw_bottom[f0 + 1]) + 2
-                ) >> 2  # fmt: skip
-                base_row[q] = min(base_row[q] + offset, 255)  # cv2.add saturates
-        # Branch-free: a pixel floor._threshold_moments skips (too dark to pass, or
-        # outside the mask) is computed here but not counted.
-        for q in range(n):
-            j = lo_c + q
-            base = base_row[q]
-            lit = alpha * (j + 0.5) + beta
-            if clamp:
-                lit = max(lit, MIN_ILLUMINATION)
-            gray = base * lit
-            gray *= gain_row[j]
-            if has_noise:
-                gray += noise_row[j + nx]
-            ok = (base > darkest_passing) & (gray > _PASS)
-            if segment:
-                ok = ok & (mask_row[j] != 0)
-            count += np.int64(ok)
-            row += np.int64(ok) * j
-        m00 += count
-        m10 += row
-        m01 += count * i
+    skip = int(math.floor(darkest_passing))  # base <= skip: skipped unread (as there)
+    m00, m10, m01 = _compose(
+        paint, prmin, prmax, flaw, frmin, frmax, gains, grmin, grmax, mask, field,
+        la, lb, lc, ld, le, lf, clamp, noise_max, skip, everywhere, any_flaw, segment,
+        has_noise, hc, wc, cy0 - y0, cx0 - x0, ny, nx, CERTAIN,
+    )  # fmt: skip
     rc.reset(paint, prmin, prmax, rows, FLOOR_GRAY)
     rc.reset(flaw, frmin, frmax, 2 * hc, 0)
     _reset_gains(gains, grmin, grmax, hc)
@@ -362,6 +311,130 @@ def floor_raster(
     if m00 <= 0.0:
         return 0.0, math.nan, math.nan
     return m00, m10 / m00 + 0.5 + cx0, m01 / m00 + 0.5 + cy0
+
+
+#: Relative margin of the certain classes of :func:`_compose` (a pixel this far from the
+#: threshold cannot be moved across it by the rounding of its few operations, ~1e-16).
+CERTAIN = 1e-9
+
+
+@njit
+def _compose(
+    paint, prmin, prmax, flaw, frmin, frmax, gains, grmin, grmax, mask, field,
+    la, lb, lc, ld, le, lf, clamp, noise_max, skip, everywhere, any_flaw, segment,
+    has_noise, hc, wc, dr, dc, ny, nx, certain,
+):  # fmt: skip
+    """Moments ``(m00, m10, m01)`` of the crop's pixels (``hc`` by ``wc``; its pixel
+    ``(i, j)`` is paint-canvas pixel ``(i + dr, j + dc)`` at 1x) that pass: the gray of
+    :func:`amr_gym.world.floor._threshold_moments`, pixel for pixel, on the pixels it can
+    count (the paint's and the flaws' touched columns, or every column ``everywhere``).
+
+    Most pixels are decided by their base gray alone: with the row's light between
+    ``lit_min`` and ``lit_max``, the noise within ``noise_max`` and the shadows' gains at
+    most 1, a base at or below ``fail`` cannot pass and one at or above ``sure`` (where no
+    shadow is drawn) cannot fail, both by a relative ``certain`` margin. Only the others
+    (the line's edges, shadows, a light near the threshold) take the exact expression:
+    the same operations as there, so the same result for every pixel.
+    """
+    u = np.uint64
+    m00 = m10 = m01 = 0.0
+    base_row = np.empty(wc, np.int32)
+    where = np.empty(wc, np.int64)
+    for i in range(hc):
+        pr = i + dr  # the crop's row i in the paint canvas (at 1x)
+        if everywhere:
+            lo_c, hi_c = 0, wc - 1
+        else:
+            lo_c = min(prmin[2 * pr], prmin[2 * pr + 1]) // 2 - dc
+            hi_c = max(prmax[2 * pr], prmax[2 * pr + 1]) // 2 - dc
+            if any_flaw:
+                lo_c = min(lo_c, min(frmin[2 * i], frmin[2 * i + 1]) // 2)
+                hi_c = max(hi_c, max(frmax[2 * i], frmax[2 * i + 1]) // 2)
+            lo_c, hi_c = max(lo_c, 0), min(hi_c, wc - 1)
+        if hi_c < lo_c:
+            continue
+        n = u(hi_c - lo_c + 1)
+        top, bottom = u(2 * pr), u(2 * pr + 1)
+        p0 = u(2 * (lo_c + dc))
+        for q in range(n):  # the base gray (unsigned indices: no wraparound, it vectorises)
+            pc = p0 + u(2) * q
+            base_row[q] = (
+                np.int32(paint[top, pc]) + np.int32(paint[top, pc + u(1)])
+                + np.int32(paint[bottom, pc]) + np.int32(paint[bottom, pc + u(1)]) + 2
+            ) >> 2  # fmt: skip
+        if any_flaw:
+            ftop, fbottom, f0 = u(2 * i), u(2 * i + 1), u(2 * lo_c)
+            for q in range(n):
+                fc = f0 + u(2) * q
+                offset = (
+                    np.int32(flaw[ftop, fc]) + np.int32(flaw[ftop, fc + u(1)])
+                    + np.int32(flaw[fbottom, fc]) + np.int32(flaw[fbottom, fc + u(1)]) + 2
+                ) >> 2  # fmt: skip
+                base_row[q] = min(base_row[q] + offset, 255)  # cv2.add saturates
+        alpha, beta = _row_light(la, lb, lc, ld, le, lf, i + 0.5)
+        # The row's light at its span's ends (linear along the row), clamped as there.
+        end0, end1 = alpha * (lo_c + 0.5) + beta, alpha * (hi_c + 0.5) + beta
+        lit_min, lit_max = min(end0, end1), max(end0, end1)
+        if clamp:
+            lit_min, lit_max = max(lit_min, MIN_ILLUMINATION), max(lit_max, MIN_ILLUMINATION)
+        fail, sure = skip, 1 << 30  # (every base is 0 .. 255)
+        if lit_max > 0.0:
+            bound = (_PASS - noise_max) / lit_max * (1.0 - certain) - certain
+            fail = max(fail, int(math.floor(_py_min(bound, 1e9))))
+        if lit_min > 0.0:
+            bound = (_PASS + noise_max) / lit_min * (1.0 + certain) + certain
+            sure = max(int(math.floor(_py_min(bound, 1e9))) + 1, fail + 1)
+        # Three column segments: before, under and after the shadows' columns (their
+        # gains may be < 1: there no base is certain to pass).
+        shade_lo, shade_hi = max(grmin[i], lo_c), min(grmax[i], hi_c)
+        if shade_hi < shade_lo:
+            shade_lo, shade_hi = hi_c + 1, hi_c
+        ui = u(i)
+        count, row, k = 0, 0, 0
+        for a, z, top_sure in ((lo_c, shade_lo, sure), (shade_lo, shade_hi + 1, 1 << 30)):
+            c, r, k = _classify(base_row, lo_c, a, z, fail, top_sure, mask, ui, segment, where, k)
+            count, row = count + c, row + r
+        c, r, k = _classify(
+            base_row, lo_c, shade_hi + 1, hi_c + 1, fail, sure, mask, ui, segment, where, k
+        )
+        count, row = count + c, row + r
+        for q in range(k):  # the undecided: the exact expression
+            j = where[q]
+            lit = alpha * (j + 0.5) + beta
+            if clamp:
+                lit = max(lit, MIN_ILLUMINATION)
+            gray = base_row[u(j - lo_c)] * lit
+            gray *= gains[ui, u(j)]
+            if has_noise:
+                gray += field[u(i + ny), u(j + nx)]
+            if gray > _PASS:
+                count += 1
+                row += j
+        m00 += count
+        m10 += row
+        m01 += count * i
+    return m00, m10, m01
+
+
+@njit(inline="always")
+def _classify(base_row, lo_c, a, z, fail, sure, mask, ui, segment, where, k):
+    """Columns ``a .. z - 1`` of a row (``base_row[j - lo_c]``): the count and column sum
+    of those certain to pass (base at least ``sure``), the undecided (between ``fail``
+    and ``sure``) appended to ``where`` from ``k``; outside ``mask`` nothing counts.
+    """
+    u = np.uint64
+    count, row = 0, 0
+    for j in range(a, z):  # branch-free
+        b = base_row[u(j - lo_c)]
+        keep = b > fail
+        if segment:
+            keep = keep & (mask[ui, u(j)] != 0)
+        passes = np.int64(keep & (b >= sure))
+        count += passes
+        row += passes * j
+        where[u(k)] = j
+        k += np.int64(keep & (b < sure))
+    return count, row, k
 
 
 @njit
