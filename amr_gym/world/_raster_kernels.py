@@ -134,11 +134,12 @@ def _line8(
     for _ in range(dx + 1):
         # (no helper call per pixel: numba would count references to the arrays at each)
         if 0 <= x < w and 0 <= y < h:  # always, once clipped
-            canvas[y, x] = value
-            if x < rmin[y]:
-                rmin[y] = x
-            if x > rmax[y]:
-                rmax[y] = x
+            uy = np.uint64(y)  # (unsigned indices: no wraparound test)
+            canvas[uy, np.uint64(x)] = value
+            if x < rmin[uy]:
+                rmin[uy] = x
+            if x > rmax[uy]:
+                rmax[uy] = x
         more = err < 0
         err += minus + (plus if more else 0)
         if vertical:
@@ -227,7 +228,8 @@ def _fill(canvas, h: int, w: int, rmin, rmax, pts, n: int, value: int) -> None:
             if x1 < w and x2 >= 0:
                 x1, x2 = max(x1, 0), min(x2, w - 1)
                 canvas[y, x1 : x2 + 1] = value  # (a slice: numba makes it a memset)
-                rmin[y], rmax[y] = min(rmin[y], x1), max(rmax[y], x2)
+                uy = np.uint64(y)
+                rmin[uy], rmax[uy] = min(rmin[uy], x1), max(rmax[uy], x2)
 
 
 @njit
@@ -337,19 +339,21 @@ def threshold_moments_2x(canvas, rmin, rmax, r0: int, r1: int, c0: int, c1: int,
     ``c0 .. c1 - 1``: ``(count, sum of columns - c0, sum of rows - r0)``, reading only the
     columns ``rmin``/``rmax`` say were touched (the rest must not pass).
     """
+    u = np.uint64  # unsigned indices: no wraparound test, the loop vectorises
     count, sum_u, sum_v = 0, 0, 0
     for r in range(r0, r1):
-        lo = min(rmin[2 * r], rmin[2 * r + 1]) // 2
-        hi = max(rmax[2 * r], rmax[2 * r + 1]) // 2
+        lo = max(min(rmin[2 * r], rmin[2 * r + 1]) // 2, c0)
+        hi = min(max(rmax[2 * r], rmax[2 * r + 1]) // 2 + 1, c1)
         row = 0
         n = 0
-        top, bottom = canvas[2 * r], canvas[2 * r + 1]
-        for c in range(max(lo, c0), min(hi + 1, c1)):
+        top, bottom = u(2 * r), u(2 * r + 1)
+        for c in range(lo, hi):  # (c signed: numba makes int64 + uint64 a float)
+            pc = u(2 * c)
             total = (
-                np.int32(top[2 * c])
-                + np.int32(top[2 * c + 1])
-                + np.int32(bottom[2 * c])
-                + np.int32(bottom[2 * c + 1])
+                np.int32(canvas[top, pc])
+                + np.int32(canvas[top, pc + u(1)])
+                + np.int32(canvas[bottom, pc])
+                + np.int32(canvas[bottom, pc + u(1)])
             )
             passes = np.int64(((total + 2) >> 2) > threshold)  # branch-free: it vectorises
             n += passes
