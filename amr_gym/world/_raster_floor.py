@@ -423,17 +423,28 @@ def _classify(base_row, lo_c, a, z, fail, sure, mask, ui, segment, where, k):
     and ``sure``) appended to ``where`` from ``k``; outside ``mask`` nothing counts.
     """
     u = np.uint64
-    count, row = 0, 0
-    for j in range(a, z):  # branch-free
-        b = base_row[u(j - lo_c)]
-        keep = b > fail
-        if segment:
-            keep = keep & (mask[ui, u(j)] != 0)
-        passes = np.int64(keep & (b >= sure))
-        count += passes
-        row += passes * j
-        where[u(k)] = j
-        k += np.int64(keep & (b < sure))
+    count, row, undecided = 0, 0, 0
+    if segment:
+        for j in range(a, z):  # branch-free: it vectorises
+            b = base_row[u(j - lo_c)]
+            keep = np.int64((b > fail) & (mask[ui, u(j)] != 0))
+            passes = keep * np.int64(b >= sure)
+            count += passes
+            row += passes * j
+            undecided += keep - passes
+    else:
+        for j in range(a, z):
+            b = base_row[u(j - lo_c)]
+            passes = np.int64(b >= sure)
+            count += passes
+            row += passes * j
+            undecided += np.int64(b > fail) - passes
+    if undecided > 0:  # (rare pixels: a branch)
+        for j in range(a, z):
+            b = base_row[u(j - lo_c)]
+            if fail < b < sure and (not segment or mask[ui, u(j)] != 0):
+                where[u(k)] = j
+                k += 1
     return count, row, k
 
 
