@@ -20,6 +20,7 @@ compilation excluded). Target (issue 21): >= 10x per robot-frame on the randomis
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import platform
 import sys
@@ -73,37 +74,42 @@ def poses(cams: list[TrackCamera], steps: int) -> np.ndarray:
     return out
 
 
-def scalar_rate(cams, table, repeats: int) -> tuple[float, list]:
-    """Robot-frames/s of the scalar loop, and its results."""
-    best, results = 0.0, []
+def scalar_rate(cams, table, repeats: int) -> tuple[float, float, list]:
+    """Robot-frames per second of the scalar loop (wall, CPU), and its results."""
+    best, best_cpu, results = 0.0, 0.0, []
+    frames = table.shape[0] * table.shape[1]
     for _ in range(repeats):
         results = []
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for k, step in enumerate(table):
             for cam, (x, y, theta, s, lateral) in zip(cams, step, strict=True):
                 m = cam.measure(Pose(x, y, theta), s, lateral, method="raster", frame=k)
                 results.append((m.centroid_px, m.area_px, m.visible))
-        best = max(best, table.shape[0] * table.shape[1] / (time.perf_counter() - t0))
-    return best, results
+        best = max(best, frames / (time.perf_counter() - t0))
+        best_cpu = max(best_cpu, frames / max(time.process_time() - c0, 1e-9))
+    return best, best_cpu, results
 
 
-def batch_rate(cams, table, repeats: int, parallel: bool) -> tuple[float, list]:
-    """Robot-frames/s of one CompiledRasterCameras call per step, and its results."""
+def batch_rate(cams, table, repeats: int, parallel: bool) -> tuple[float, float, list]:
+    """Robot-frames per second of one CompiledRasterCameras call per step (wall, CPU;
+    the CPU time of every thread), and its results.
+    """
     n = len(cams)
     batch = CompiledRasterCameras(n, parallel=parallel)
     for i, cam in enumerate(cams):
         batch.set(i, cam)
     active = np.ones(n, bool)
     batch.measure(*table[0].T, np.zeros(n, np.int64), active)  # warm-up (compilation)
-    best, results = 0.0, []
+    best, best_cpu, results = 0.0, 0.0, []
     for _ in range(repeats):
         results = []
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for k, step in enumerate(table):
             c, a, v = batch.measure(*step.T, np.full(n, k, np.int64), active)
             results += list(zip(c.tolist(), a.tolist(), v.tolist(), strict=True))
         best = max(best, table.shape[0] * n / (time.perf_counter() - t0))
-    return best, results
+        best_cpu = max(best_cpu, table.shape[0] * n / max(time.process_time() - c0, 1e-9))
+    return best, best_cpu, results
 
 
 def _same(a: list, b: list) -> bool:
@@ -120,6 +126,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--frames", type=int, default=2400, help="robot-frames per case")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--out", type=Path, default=Path("results/benchmarks.md"))
+    parser.add_argument(
+        "--no-threads", action="store_true", help="skip the batch on numba's threads"
+    )
     args = parser.parse_args(argv)
     threads = numba.get_num_threads()
     rows = []
@@ -127,16 +136,20 @@ def main(argv: list[str] | None = None) -> int:
         for n in SIZES:
             cams = cameras(n, floors)
             table = poses(cams, max(args.frames // n, 10))
-            scalar, expected = scalar_rate(cams, table, args.repeats)
-            serial, got = batch_rate(cams, table, args.repeats, parallel=False)
+            scalar, scalar_cpu, expected = scalar_rate(cams, table, args.repeats)
+            serial, serial_cpu, got = batch_rate(cams, table, args.repeats, parallel=False)
             same = _same(expected, got)
-            parallel, got = batch_rate(cams, table, args.repeats, parallel=True)
-            same = same and _same(expected, got)
+            parallel = math.nan
+            if not args.no_threads:
+                parallel, _, got = batch_rate(cams, table, args.repeats, parallel=True)
+                same = same and _same(expected, got)
+            cpu = serial_cpu / scalar_cpu
             name = "randomized, 'paper' floors" if floors else "nominal floor"
-            rows.append((name, n, scalar, serial, parallel, same))
+            rows.append((name, n, scalar, serial, parallel, cpu, same))
             print(f"{name:28s} N={n:4d} scalar {scalar:8.0f}/s batched {serial:8.0f}/s "
-                  f"(x{serial / scalar:4.1f}), {threads} threads {parallel:8.0f}/s "
-                  f"(x{parallel / scalar:4.1f}) same={same}", flush=True)  # fmt: skip
+                  f"(x{serial / scalar:4.1f}; CPU time x{cpu:4.1f}), {threads} threads "
+                  f"{parallel:8.0f}/s (x{parallel / scalar:4.1f}) same={same}",
+                  flush=True)  # fmt: skip
     lines = [
         HEADING,
         "",
@@ -148,27 +161,32 @@ def main(argv: list[str] | None = None) -> int:
         f"{platform.processor() or platform.machine()}, Python {platform.python_version()}; "
         f"load average at the end {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores. "
         "'same' checks the batch's (centroid, area, visible) against the scalar's, bit for "
-        "bit.",
+        "bit. 'x scalar, CPU' is the same ratio in CPU seconds of the process (the batch on "
+        "one thread against the scalar loop): on a shared machine it is the steadier figure.",
         "",
-        "| floor | N | scalar frames/s | batched, 1 thread | x scalar | "
-        f"batched, {threads} threads | x scalar | same | target (best of the two) |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| floor | N | scalar frames/s | batched, 1 thread | x scalar | x scalar, CPU | "
+        f"batched, {threads} threads | x scalar | same | target (best of the wall ratios) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for name, n, scalar, serial, parallel, same in rows:
-        ratio = max(serial, parallel) / scalar
+    for name, n, scalar, serial, parallel, cpu, same in rows:
+        ratio = max(serial, 0.0 if math.isnan(parallel) else parallel) / scalar
         target = ""
         if name.startswith("randomized"):
             target = f">= {TARGET:.0f}x: {'met' if ratio >= TARGET else 'NOT met'}"
+        threaded = "- | - | "
+        if not math.isnan(parallel):
+            threaded = f"{parallel:.0f} | {parallel / scalar:.1f} | "
         lines.append(
-            f"| {name} | {n} | {scalar:.0f} | {serial:.0f} | {serial / scalar:.1f} | "
-            f"{parallel:.0f} | {parallel / scalar:.1f} | {'yes' if same else 'NO'} | {target} |"
+            f"| {name} | {n} | {scalar:.0f} | {serial:.0f} | {serial / scalar:.1f} | {cpu:.1f} | "
+            + threaded
+            + f"{'yes' if same else 'NO'} | {target} |"
         )
     lines.append("")
     begin, end = markers("bench_raster")
     text = "\n".join([begin, *lines]).rstrip() + "\n" + end
     write_section(args.out, "bench_raster", text)
     print(f"wrote its section of {args.out}")
-    return 0 if all(r[5] for r in rows) else 1
+    return 0 if all(r[-1] for r in rows) else 1
 
 
 if __name__ == "__main__":
