@@ -150,12 +150,13 @@ def main(argv: list[str] | None = None) -> int:
                   f"(x{serial / scalar:4.1f}; CPU time x{cpu:4.1f}), {threads} threads "
                   f"{parallel:8.0f}/s (x{parallel / scalar:4.1f}) same={same}",
                   flush=True)  # fmt: skip
+    on_threads = "not on threads (--no-threads)" if args.no_threads else f"on numba's {threads}"
     lines = [
         HEADING,
         "",
         "Regenerate with `python benchmarks/bench_raster.py` (robot-frames per second, best "
         f"of {args.repeats}; {args.frames} robot-frames per case; the scalar loop on one "
-        f"thread, the batch on one thread and on numba's {threads}; tier (c)'s "
+        f"thread, the batch on one thread and {on_threads}; tier (c)'s "
         "robots: `generated-<i>` tracks, cameras drawn by `conditions='randomized'`, on the "
         "randomised rows that world's 'paper' floor). Machine: "
         f"{platform.processor() or platform.machine()}, Python {platform.python_version()}; "
