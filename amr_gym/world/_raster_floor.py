@@ -10,7 +10,9 @@ one compiled function of a robot's pose: the same steps and floating-point opera
 - the per-pixel composition and threshold of :func:`amr_gym.world.floor._threshold_moments`
   (the same expression), on the pixels that can pass: where the paint or a flaw was drawn,
   or, when the crop's light and the noise can lift the bare floor over the threshold,
-  every pixel of the crop.
+  every pixel of the crop. Most of them are decided by their base gray alone (certain to
+  pass or to fail whatever the row's light, the noise and the shadows, :func:`_compose`);
+  only the undecided (the line's edges, shadows) take the expression and read the noise.
 
 Each drawing goes to a scratch canvas kept at its background between calls (only the
 touched rows' columns are read and reset). A floor's constants travel as one float64
