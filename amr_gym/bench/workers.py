@@ -89,7 +89,7 @@ def per_episode(entry, block) -> bool:
     """Whether a built-in ``entry`` acts on ``block`` episode by episode (module doc)."""
     from amr_gym.baselines.batched import NETWORK_TWINS, as_batch
     from amr_gym.bench.batched import scalar_reason
-    from amr_gym.bench.runner import _for_mode, obs_mode_of
+    from amr_gym.bench.blocks import _for_mode, obs_mode_of
 
     protocol = _for_mode(block.protocol(), obs_mode_of(entry))
     kwargs = protocol.env_kwargs
@@ -105,7 +105,7 @@ def entry_units(order, entries: dict[str, Any], options: dict[str, Any]) -> list
     block cut into chunks where :func:`per_episode` allows (``entries``: the built-in
     entries loaded, by name).
     """
-    from amr_gym.bench.runner import obs_mode_of
+    from amr_gym.bench.blocks import obs_mode_of
 
     out = []
     for i, (block, spec, name, isolated) in enumerate(order):
@@ -170,8 +170,8 @@ def _run_entry_unit(unit: Unit) -> dict[str, Any]:
     from types import SimpleNamespace
 
     from amr_gym.baselines.loader import EntryError, load_entry
+    from amr_gym.bench.blocks import _run_builtin, _run_isolated
     from amr_gym.bench.evaluation import PolicyError
-    from amr_gym.bench.runner import _run_builtin, _run_isolated
 
     o = unit.options
     if unit.isolated:
