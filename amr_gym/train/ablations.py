@@ -68,23 +68,11 @@ def task_errors(policy, tracks: int = TRACKS) -> tuple[list[str], np.ndarray, np
     """``policy`` on every (world, track) validation task: task names, lap-equivalent
     errors (px) and laps completed (0/1), in task order.
     """
-    from amr_gym.bench.batched import run_batched
     from amr_gym.bench.stats import lap_equivalent_error
 
     worlds = list(dr.VALIDATION_WORLDS)
     val = dr.validation_tracks(tracks)
-    episodes = [(t, 0) for _ in worlds for t in val]
-    conds = [dr.VALIDATION_WORLDS[w] for w in worlds for _ in val]
-    rows = [
-        ep.row
-        for ep in run_batched(
-            policy,
-            episodes,
-            name="policy",
-            env_kwargs={**dr.VALIDATION_BASE, "conditions": conds},
-            env_id=dr.ENV_ID,
-        )
-    ]
+    rows = dr.validation_rows(policy, val)
     e = lap_equivalent_error(
         np.array([r["rms_error_px"] for r in rows]),
         np.array([min(float(r["completion"]), 1.0) for r in rows]),

@@ -220,6 +220,24 @@ def validation_worlds(config: dict[str, Any]) -> dict[str, Conditions]:
     return {n: VALIDATION_WORLDS[n] for n in names}
 
 
+def validation_rows(
+    policy, tracks: list[str], worlds: dict[str, Conditions] | None = None
+) -> list[dict]:
+    """The policy's episode rows on every track under every validation world (world-major
+    order: all tracks of the first world, then of the next), batched in one vector env.
+    """
+    from amr_gym.bench.batched import run_batched
+
+    worlds = VALIDATION_WORLDS if worlds is None else worlds
+    episodes = [(t, 0) for _ in worlds for t in tracks]
+    conds = [worlds[w] for w in worlds for _ in tracks]
+    kwargs = {**VALIDATION_BASE, "conditions": conds}
+    return [
+        ep.row
+        for ep in run_batched(policy, episodes, name="policy", env_kwargs=kwargs, env_id=ENV_ID)
+    ]
+
+
 def validate(
     policy, tracks: list[str], worlds: dict[str, Conditions] | None = None
 ) -> dict[str, float]:
@@ -227,23 +245,11 @@ def validate(
     mean laps completed, RMS error and lap-equivalent error (all worlds), and the
     lap-equivalent error per world.
     """
-    from amr_gym.bench.batched import run_batched
     from amr_gym.bench.stats import lap_equivalent_error
 
     worlds = VALIDATION_WORLDS if worlds is None else worlds
     names = list(worlds)
-    episodes = [(t, 0) for _ in names for t in tracks]
-    conds = [worlds[w] for w in names for _ in tracks]
-    rows = [
-        ep.row
-        for ep in run_batched(
-            policy,
-            episodes,
-            name="policy",
-            env_kwargs={**VALIDATION_BASE, "conditions": conds},
-            env_id=ENV_ID,
-        )
-    ]
+    rows = validation_rows(policy, tracks, worlds)
     rms = np.array([r["rms_error_px"] for r in rows])
     done = np.array([float(r["completed"]) for r in rows])
     completion = np.array([min(float(r["completion"]), 1.0) for r in rows])
