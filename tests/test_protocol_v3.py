@@ -241,7 +241,7 @@ def test_poi_tasks_needed_bounds_the_half_width():
         (["--protocol", "v3", "--scale", "1.5"], "--scale must be in (0, 1], got 1.5"),
         (["--protocol", "v2", "--scale", "0.5"], "--scale needs --protocol v3"),
         (["--scale", "0.5"], "--scale needs --protocol v3"),
-        (["--protocol", "v3", "--ray"], "--ray does not run --protocol v3 yet"),
+        (["--protocol", "v3", "--ray", "--workers", "2"], "--ray and --workers 2: choose one"),
         (["--protocol", "v3", "--plant", "identified"], "runs on the kinematic plant"),
     ],
 )

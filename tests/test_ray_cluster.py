@@ -264,3 +264,24 @@ def test_protocol_v2_on_ray_is_byte_identical_to_the_local_run(ray_local, tmp_pa
     local = _files(tmp_path / "local" / "leaderboard_v2")
     assert _files(tmp_path / "ray" / "leaderboard_v2") == local
     assert "episodes.csv" in local and len(there.rows) == len(here.rows) > 0
+
+
+def test_protocol_v3_on_ray_is_byte_identical_to_the_local_run(ray_local, tmp_path):
+    """Protocol v3 on Ray, screened, tiers (c) (a world per task, raster camera, networks
+    per episode) and (e) (the paper's experiment), a user entry isolated on the driver:
+    every file of the result set is the local run's."""
+    from amr_gym.bench import runner
+    from amr_gym.bench.protocols import protocol_by_name
+
+    entry = tmp_path / "mine.py"
+    entry.write_text(POLICY)
+    specs = ["P", "LQG-delay", "PPO-DR", f"mine={entry}:policy"]
+    v3 = protocol_by_name("v3")
+    kw = {"scale": 0.02, "progress": False, "reps": 50}
+    here = runner.run(v3, specs, ("c", "e"), tmp_path / "local", **kw)
+    there = runner.run(v3, specs, ("c", "e"), tmp_path / "ray", ray_address="local", **kw)
+    assert not here.failures and not there.failures
+    assert {r["policy"] for r in there.rows} == {"P", "LQG-delay", "PPO-DR", "mine"}
+    local = _files(tmp_path / "local" / "leaderboard_v3")
+    assert _files(tmp_path / "ray" / "leaderboard_v3") == local
+    assert "episodes.csv" in local and len(there.rows) == len(here.rows) > 0

@@ -4,6 +4,7 @@ episodes (``results/leaderboard*/``), and no result file holds a wall-clock time
 
 import csv
 import logging
+import math
 from pathlib import Path
 
 import pytest
@@ -91,14 +92,48 @@ def test_no_committed_result_file_holds_a_wall_time(name):
         assert "wall time" not in text and "seconds" not in text, file
 
 
+def _bytes(directory: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(directory.iterdir())}
+
+
 def test_a_result_set_renders_again_from_its_csvs(tmp_path):
-    """``runner.rewrite``: the set of a small v3 run, re-rendered from its episodes.csv
-    and feasibility.csv, has the same README and tier tables."""
+    """``runner.rewrite``: the set of a small v3 run (two tiers, so the robustness curves,
+    the gap and the figures are drawn), re-rendered from its episodes.csv and
+    feasibility.csv alone, is the run's set byte for byte: every file, the statistics and
+    the PNGs included (both are computed from the rows as episodes.csv holds them)."""
     protocol = protocol_by_name("v3")
-    result = runner.run(protocol, ["P", "lead"], ("a",), tmp_path, scale=0.03, reps=50)
-    path = tmp_path / protocol.result_set
-    before = {p.name: p.read_text() for p in path.glob("*.md")}
-    assert "## Feasibility (privileged reference)" in before["README.md"]
-    runner.rewrite(protocol, path, scale=0.03, reps=50)
-    assert {p.name: p.read_text() for p in path.glob("*.md")} == before
+    specs, tiers = ["P", "lead", "PID"], ("a", "d")
+    result = runner.run(protocol, specs, tiers, tmp_path / "run", scale=0.03, reps=50)
+    ran = tmp_path / "run" / protocol.result_set
+    again = tmp_path / "again" / protocol.result_set
+    again.mkdir(parents=True)
+    for name in ("episodes.csv", "feasibility.csv"):
+        (again / name).write_bytes((ran / name).read_bytes())
+    runner.rewrite(protocol, again, scale=0.03, reps=50)
+    files = _bytes(ran)
+    assert {"README.md", "tier_d.csv", "curves.csv", "MANIFEST.json"} <= set(files)
+    assert any(name.endswith(".png") for name in files)
+    assert _bytes(again) == files
     assert result.seconds["total"] > 0
+
+
+def test_a_v1_result_set_renders_again_from_its_episode_file(tmp_path):
+    """The same for v1's table over episodes: its leaderboard.csv, Markdown and figure
+    from ``leaderboard_episodes.csv`` alone are the run's, byte for byte."""
+    protocol = protocol_by_name("tiny")
+    runner.run(protocol, ["P", "lead"], None, tmp_path / "run", progress=False)
+    ran = tmp_path / "run" / protocol.result_set
+    rows = report.read_rows(protocol, ran)
+    result = runner.RunResult(protocol, protocol.check_tiers(None), rows=rows)
+    runner.write(result, tmp_path / "again")
+    files = _bytes(ran)
+    assert {"leaderboard.csv", "leaderboard.png"} <= set(files)
+    assert _bytes(tmp_path / "again" / protocol.result_set) == files
+
+
+def test_a_row_as_written_keeps_six_digits():
+    row = {"policy": "P", "rms_error_px": 12.3456789, "completion": 1 / 3, "steps": 17}
+    (back,) = report.as_written([row], "v2")
+    assert back["rms_error_px"] == 12.3457 and back["completion"] == 0.333333
+    assert back["policy"] == "P" and back["steps"] == "17"
+    assert math.isnan(report.as_written([{"rms_error_px": math.nan}], "v2")[0]["rms_error_px"])

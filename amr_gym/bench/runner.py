@@ -24,9 +24,9 @@ in the protocol's layout.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import logging
-import math
 import time
 import warnings
 from collections.abc import Sequence
@@ -417,7 +417,10 @@ def write(result: RunResult, out_dir: Path, *, reps: int = 2000) -> list[Path]:
     from amr_gym.bench import report
     from amr_gym.utils.atomic import result_set
 
-    texts, figures = report.build(result, reps=reps)
+    # the files are computed from the rows as episodes.csv holds them, so that a set
+    # rendered again from that file (rewrite) is this one, byte for byte
+    rows = report.as_written(result.rows, result.protocol.report)
+    texts, figures = report.build(dataclasses.replace(result, rows=rows), reps=reps)
     options = report.LAYOUTS[result.protocol.report].figure_options
     try:
         with result_set(Path(out_dir) / result.protocol.result_set) as rs:
@@ -453,9 +456,7 @@ def rewrite(
     from types import SimpleNamespace
 
     path = Path("results") / protocol.result_set if path is None else Path(path)
-    rows = load_rows(path)
-    if not rows:
-        raise ValueError(f"{path / 'episodes.csv'} holds no episodes")
+    rows = load_rows(path, protocol)
     tiers = protocol.check_tiers(tuple(dict.fromkeys(r["tier"] for r in rows)))
     result = RunResult(protocol, tiers, scale, rows=rows)
     feasibility = path / "feasibility.csv"
@@ -472,13 +473,11 @@ def rewrite(
     return write(result, path.parent, reps=reps)
 
 
-def load_rows(path: str | Path) -> list[dict[str, Any]]:
-    """The rows of a result set's ``episodes.csv``, with its numbers as floats."""
-    import csv
+def load_rows(path: str | Path, protocol: TieredProtocol | None = None) -> list[dict[str, Any]]:
+    """The rows of a result set's episode file, numbers as floats
+    (:func:`amr_gym.bench.report.read_rows`; default layout: the tiered one).
+    """
+    from amr_gym.bench import report
+    from amr_gym.bench.protocols import protocol_by_name
 
-    with (Path(path) / "episodes.csv").open(encoding="utf-8", newline="") as f:
-        rows = list(csv.DictReader(f))
-    for r in rows:
-        for key in ("completed", "completion", "rms_error_px"):
-            r[key] = float(r[key]) if r[key] != "" else math.nan
-    return rows
+    return report.read_rows(protocol or protocol_by_name("v3"), path)

@@ -99,8 +99,6 @@ def _check(args: argparse.Namespace, protocol) -> None:
         )
     if args.ray is not None and args.workers != 1:
         raise UsageError(f"--ray and --workers {args.workers}: choose one (drop --workers)")
-    if args.ray is not None and protocol.name == "v3":
-        raise UsageError(f"--ray does not run --protocol {protocol.name} yet: drop --ray")
     if args.ray is not None:
         from amr_gym.utils.engine import check_address
 

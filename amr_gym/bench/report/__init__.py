@@ -22,8 +22,9 @@ over episodes) and :mod:`~amr_gym.bench.report.statistics` (the rliable report o
 episodes, ``results/stats/``).
 
 No file of a result set holds a wall-clock time (the runner logs it), so a rerun writes
-the same bytes; :func:`read_rows` reads a set's episode rows back (for
-:func:`amr_gym.bench.runner.write`).
+the same bytes. Every file is computed from the episode rows as the episode file holds them
+(:func:`as_written`: 6 significant digits), in a run as in a rendering from that file
+(:func:`read_rows`, :func:`amr_gym.bench.runner.rewrite`), so both write the same bytes.
 
 This package imports no gymnasium.
 """
@@ -243,6 +244,30 @@ _NUMBERS = tuple(c for c in scoring.EPISODE_COLUMNS if c not in ("policy", "trac
                  "seed", "steps", "end")) + ("measurement_noise_px", "start_offset_px")  # fmt: skip
 
 
+def parse_rows(text: str) -> list[dict[str, Any]]:
+    """Episode rows from the text of an episode file: the number columns as floats (empty:
+    NaN), the others as written.
+    """
+    import csv
+    import io
+
+    rows = list(csv.DictReader(io.StringIO(text, newline="")))
+    for r in rows:
+        for key in _NUMBERS:
+            if key in r:
+                r[key] = float(r[key]) if r[key] != "" else math.nan
+    return rows
+
+
+def as_written(rows, report: str) -> list[dict[str, Any]]:
+    """``rows`` as the episode file of layout ``report`` holds them and :func:`read_rows`
+    reads them back (6 significant digits, :func:`amr_gym.bench.scoring.to_csv`): what a
+    result set's tables, statistics and figures are computed from, in a run and in a
+    rendering from the file alike, so that both write the same bytes.
+    """
+    return parse_rows(scoring.to_csv(rows, list(LAYOUTS[report].episode_columns)))
+
+
 def read_rows(protocol, path: str | Path) -> list[dict[str, Any]]:
     """The rows of a result set of ``protocol`` (its layout's episode file), numbers as
     floats (empty: NaN), for :func:`amr_gym.bench.runner.write` to render the set again
@@ -251,17 +276,10 @@ def read_rows(protocol, path: str | Path) -> list[dict[str, Any]]:
     Raises:
         ValueError: a set with no episodes.
     """
-    import csv
-
     file = Path(path) / LAYOUTS[protocol.report].episode_file
-    with file.open(encoding="utf-8", newline="") as f:
-        rows = list(csv.DictReader(f))
+    rows = parse_rows(file.read_text(encoding="utf-8"))
     if not rows:
         raise ValueError(f"{file} holds no episodes")
-    for r in rows:
-        for key in _NUMBERS:
-            if key in r:
-                r[key] = float(r[key]) if r[key] != "" else math.nan
     return rows
 
 
@@ -272,8 +290,10 @@ __all__ = [
     "LAYOUTS",
     "V2_EPISODE_COLUMNS",
     "Layout",
+    "as_written",
     "build",
     "curves",
     "leading_pair",
+    "parse_rows",
     "read_rows",
 ]

@@ -34,7 +34,9 @@ def main(argv: list[str]) -> int:
         rows = read_rows(protocol, path)
         protocol = protocol_by_name(name, rows[0]["plant"])
         seeds = Path("results/ppo/seeds.md")
-        extra = (seeds.read_text(encoding="utf-8"),) if name == "default" and seeds.exists() else ()
+        # the shipped PPO's training seeds close the kinematic set (the CLI adds them)
+        kinematic = name == "default" and rows[0]["plant"] == "kinematic"
+        extra = (seeds.read_text(encoding="utf-8"),) if kinematic and seeds.exists() else ()
         result = runner.RunResult(protocol, protocol.check_tiers(None), rows=rows,
                                   extra_sections=extra)  # fmt: skip
         files = runner.write(result, path.parent)
