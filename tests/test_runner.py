@@ -113,6 +113,7 @@ def test_a_result_set_renders_again_from_its_csvs(tmp_path):
     files = _bytes(ran)
     assert {"README.md", "tier_d.csv", "curves.csv", "MANIFEST.json"} <= set(files)
     assert any(name.endswith(".png") for name in files)
+    assert "## Feasibility (privileged reference)" in files["README.md"].decode()
     assert _bytes(again) == files
     assert result.seconds["total"] > 0
 

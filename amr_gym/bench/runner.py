@@ -455,8 +455,10 @@ def rewrite(
     import csv
     from types import SimpleNamespace
 
+    from amr_gym.bench import report
+
     path = Path("results") / protocol.result_set if path is None else Path(path)
-    rows = load_rows(path, protocol)
+    rows = report.read_rows(protocol, path)
     tiers = protocol.check_tiers(tuple(dict.fromkeys(r["tier"] for r in rows)))
     result = RunResult(protocol, tiers, scale, rows=rows)
     feasibility = path / "feasibility.csv"
@@ -471,13 +473,3 @@ def rewrite(
             sc = SimpleNamespace(drawn=[drawn], replacements=new)
             result.screenings.setdefault(r["tier"], []).append(sc)
     return write(result, path.parent, reps=reps)
-
-
-def load_rows(path: str | Path, protocol: TieredProtocol | None = None) -> list[dict[str, Any]]:
-    """The rows of a result set's episode file, numbers as floats
-    (:func:`amr_gym.bench.report.read_rows`; default layout: the tiered one).
-    """
-    from amr_gym.bench import report
-    from amr_gym.bench.protocols import protocol_by_name
-
-    return report.read_rows(protocol or protocol_by_name("v3"), path)
