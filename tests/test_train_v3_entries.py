@@ -58,6 +58,47 @@ def test_merge_rejects_rows_it_cannot_place(tmp_path, rows, message):
     assert (result / "episodes.csv").read_bytes() == before  # nothing written
 
 
+def _rows(tmp_path: Path, header: str, rows: dict[str, list[str]]) -> Path:
+    new = tmp_path / "rows"
+    new.mkdir()
+    width = header.count(",")
+    for name, lines in rows.items():
+        text = "".join(line + "," * (width - 1) + "\n" for line in lines)
+        (new / name).write_text(header + text, encoding="utf-8")
+    return new
+
+
+@pytest.mark.parametrize(
+    "rows, replace, message",
+    [
+        ({"x.csv": ["PPO-hist,1"]}, ["PID"], "cannot replace PID: the new rows"),
+        ({"x.csv": ["PPO-hist,1"]}, ["PPO-hist"], "cannot replace PPO-hist: .*episodes.csv"),
+    ],
+)
+def test_replace_needs_rows_on_both_sides(tmp_path, rows, replace, message):
+    result, header = _set(tmp_path, [n for n in V3_ENTRIES if n != "PPO-hist"])
+    with pytest.raises(ValueError, match=message):
+        v3_entries.combine(result, _rows(tmp_path, header, rows), replace)
+
+
+def test_replace_puts_the_new_rows_in_the_old_ones_place(tmp_path):
+    """The replaced entry's rows are the new ones, in its place in the protocol's order;
+    every other line is the committed one, byte for byte."""
+    result, header = _set(tmp_path, list(V3_ENTRIES))
+    new = _rows(tmp_path, header, {"LQG.csv": ["LQG,new0", "LQG,new1", "LQG,new2"]})
+    text, kept = v3_entries.combine(result, new, ["LQG"])
+    old = (result / "episodes.csv").read_text(encoding="utf-8").splitlines(keepends=True)
+    lines = text.splitlines(keepends=True)
+    assert lines[0] == header
+    names = [line.split(",", 1)[0] for line in lines[1:]]
+    assert names == [n for n in V3_ENTRIES for _ in range(3 if n == "LQG" else 2)]
+    assert [ln for ln in lines[1:] if not ln.startswith("LQG,")] == kept
+    assert kept == [ln for ln in old[1:] if not ln.startswith("LQG,")]
+    assert [ln.split(",")[1] for ln in lines if ln.startswith("LQG,")] == ["new0", "new1", "new2"]
+    with pytest.raises(ValueError, match="already has rows.*--replace LQG"):
+        v3_entries.combine(result, new)
+
+
 def test_merge_rejects_other_columns(tmp_path):
     result, _ = _set(tmp_path, list(V3_ENTRIES[:-2]))
     new = tmp_path / "rows"

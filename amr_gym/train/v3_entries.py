@@ -9,6 +9,8 @@ puts the committed ``results/leaderboard_v3/episodes.csv`` rows and the new ones
 in the protocol's entry order (:data:`~amr_gym.bench.protocol_v3_data.V3_ENTRIES`) and
 renders the set again with :func:`amr_gym.bench.runner.rewrite` (no episode is run
 again). The old entries' lines are copied byte for byte; :func:`merge` checks that.
+``--replace NAME`` lets the new rows of an entry that already has rows (retrained weights)
+take the place of its old rows; every other entry's lines stay byte for byte.
 """
 
 from __future__ import annotations
@@ -27,9 +29,12 @@ def entry_file(out: Path, name: str) -> Path:
     return out / f"{name.replace('/', '_')}.csv"
 
 
-def run_entries(names: Sequence[str], out: Path, *, progress: bool = True) -> list[Path]:
-    """Run each entry of ``names`` on the full protocol v3 (one :func:`runner.run` each)
-    and write its rows to ``out/<name>.csv`` in the leaderboard's columns.
+def run_entries(
+    names: Sequence[str], out: Path, *, progress: bool = True, workers: int = 1
+) -> list[Path]:
+    """Run each entry of ``names`` on the full protocol v3 (one :func:`runner.run` each,
+    on ``workers`` processes: the same rows as one) and write its rows to
+    ``out/<name>.csv`` in the leaderboard's columns.
 
     Raises:
         RuntimeError: an entry failed (its message), or returned a row count other than
@@ -42,7 +47,7 @@ def run_entries(names: Sequence[str], out: Path, *, progress: bool = True) -> li
     out.mkdir(parents=True, exist_ok=True)
     files = []
     for name in names:
-        result = runner.run(protocol, [name], out_dir=None, progress=progress)
+        result = runner.run(protocol, [name], out_dir=None, progress=progress, workers=workers)
         if result.failures:
             raise RuntimeError(f"{name} failed: {result.failures[0]}")
         path = entry_file(out, name)
@@ -56,18 +61,14 @@ def _lines(path: Path) -> tuple[str, list[str]]:
     return text[0], text[1:]
 
 
-def merge(rows_dir: Path, result: Path = RESULT, *, reps: int = 2000) -> list[Path]:
-    """Merge the committed rows of ``result`` with ``rows_dir``'s entries in the
-    protocol's entry order and render the set again.
+def combine(result: Path, rows_dir: Path, replace: Sequence[str] = ()) -> tuple[str, list[str]]:
+    """The merged ``episodes.csv`` text of :func:`merge` (nothing written) and the
+    committed lines it keeps (every entry's but the replaced ones', in their order).
 
     Raises:
-        ValueError: a header that differs from the committed one, an entry that is not in
-            the protocol's entries, an entry in both, an entry with no rows, or an old
-            entry's lines changed by the rewrite.
+        ValueError: as :func:`merge`, but for the rewrite.
     """
-    from amr_gym.bench import runner
     from amr_gym.bench.protocol_v3_data import V3_ENTRIES
-    from amr_gym.bench.protocols import protocol_by_name
 
     header, old = _lines(result / "episodes.csv")
     by_entry: dict[str, list[str]] = {}
@@ -84,19 +85,57 @@ def merge(rows_dir: Path, result: Path = RESULT, *, reps: int = 2000) -> list[Pa
         (name,) = names
         if name not in V3_ENTRIES:
             raise ValueError(f"{name} is not in protocol v3's entries: {', '.join(V3_ENTRIES)}")
-        if name in by_entry:
-            raise ValueError(f"{name} already has rows in {result / 'episodes.csv'}")
+        if name in by_entry and name not in replace:
+            raise ValueError(
+                f"{name} already has rows in {result / 'episodes.csv'} (--replace {name} "
+                "to put the new rows in their place)"
+            )
         new[name] = lines
+    for name in replace:
+        if name not in new or name not in by_entry:
+            side = "the new rows" if name not in new else result / "episodes.csv"
+            raise ValueError(f"cannot replace {name}: {side} hold no rows of it")
+        del by_entry[name]
     merged = {**by_entry, **new}
     missing = [n for n in V3_ENTRIES if n not in merged]
     if missing:
         raise ValueError(f"no rows for {', '.join(missing)}")
-    text = header + "".join(line for n in V3_ENTRIES for line in merged[n])
+    kept = [line for line in old if line.split(",", 1)[0] in by_entry]
+    return header + "".join(line for n in V3_ENTRIES for line in merged[n]), kept
+
+
+def merge(
+    rows_dir: Path,
+    result: Path = RESULT,
+    *,
+    reps: int = 2000,
+    replace: Sequence[str] = (),
+) -> list[Path]:
+    """Merge the committed rows of ``result`` with ``rows_dir``'s entries in the
+    protocol's entry order and render the set again.
+
+    Args:
+        rows_dir: one ``<entry>.csv`` per new entry (:func:`run_entries`).
+        result: the committed result set.
+        reps: bootstrap resamples of the rewrite.
+        replace: entries whose committed rows ``rows_dir``'s rows replace (each must have
+            rows on both sides).
+
+    Raises:
+        ValueError: a header that differs from the committed one, an entry that is not in
+            the protocol's entries, an entry in both that ``replace`` does not name, a
+            name of ``replace`` without rows on both sides, an entry with no rows, or an
+            old entry's lines changed by the rewrite.
+    """
+    from amr_gym.bench import runner
+    from amr_gym.bench.protocols import protocol_by_name
+
+    text, kept = combine(result, rows_dir, replace)
     write_text(result / "episodes.csv", text)
     files = runner.rewrite(protocol_by_name("v3"), result, reps=reps)
+    names = {line.split(",", 1)[0] for line in kept}
     _, after = _lines(result / "episodes.csv")
-    kept = [line for line in after if line.split(",", 1)[0] in by_entry]
-    if kept != old:
+    if [line for line in after if line.split(",", 1)[0] in names] != kept:
         raise ValueError("the rewrite changed the committed entries' rows")
     return files
 
@@ -108,15 +147,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     p_run = sub.add_parser("run", help="run new entries on protocol v3")
     p_run.add_argument("entries", nargs="+")
     p_run.add_argument("--out", type=Path, required=True)
+    p_run.add_argument("--workers", type=int, default=1, help="processes (as the leaderboard's)")
     p_merge = sub.add_parser("merge", help="merge the new rows into results/leaderboard_v3")
     p_merge.add_argument("rows", type=Path)
     p_merge.add_argument("--result", type=Path, default=RESULT)
+    p_merge.add_argument(
+        "--replace",
+        action="append",
+        default=[],
+        metavar="ENTRY",
+        help="an entry whose committed rows the new rows replace (repeatable)",
+    )
     args = parser.parse_args(argv)
     if args.command == "run":
-        for path in run_entries(args.entries, args.out):
+        for path in run_entries(args.entries, args.out, workers=args.workers):
             print(path)
     else:
-        for path in merge(args.rows, args.result):
+        for path in merge(args.rows, args.result, replace=args.replace):
             print(path)
     return 0
 

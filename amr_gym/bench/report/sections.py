@@ -316,7 +316,8 @@ def _against_strongest(ctx: Context, e: str, need, prefix: str) -> tuple[bool, l
 def _head(ctx: Context, winners: list[str], tiers: str, loses: str = "") -> str:
     poi = ctx.protocol.verdict_poi
     if winners:
-        return (f"**Verdict: {', '.join(winners)} beat(s) the strongest classical entry on "
+        verb = "beats" if len(winners) == 1 else "beat"
+        return (f"**Verdict: {', '.join(winners)} {verb} the strongest classical entry on "
                 f"tiers {tiers} with P(improvement) > {poi}.**")  # fmt: skip
     return (f"**Verdict: no learned entry beats the strongest classical entry on tiers "
             f"{tiers} with P(improvement) > {poi}.**{loses}")  # fmt: skip
