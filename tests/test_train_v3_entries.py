@@ -34,6 +34,16 @@ def _set(tmp_path: Path, names: list[str]) -> tuple[Path, str]:
     return result, header
 
 
+def _rows(tmp_path: Path, header: str, rows: dict[str, list[str]]) -> Path:
+    new = tmp_path / "rows"
+    new.mkdir()
+    width = header.count(",")
+    for name, lines in rows.items():
+        text = "".join(line + "," * (width - 1) + "\n" for line in lines)
+        (new / name).write_text(header + text, encoding="utf-8")
+    return new
+
+
 @pytest.mark.parametrize(
     "rows, message",
     [
@@ -47,25 +57,9 @@ def test_merge_rejects_rows_it_cannot_place(tmp_path, rows, message):
     old = [n for n in V3_ENTRIES if n not in ("PPO-hist", "PPO-residual")]
     result, header = _set(tmp_path, old)
     before = (result / "episodes.csv").read_bytes()
-    new = tmp_path / "rows"
-    new.mkdir()
-    width = header.count(",")
-    for name, lines in rows.items():
-        text = "".join(line + "," * (width - 1) + "\n" for line in lines)
-        (new / name).write_text(header + text, encoding="utf-8")
     with pytest.raises(ValueError, match=message):
-        v3_entries.merge(new, result)
+        v3_entries.merge(_rows(tmp_path, header, rows), result)
     assert (result / "episodes.csv").read_bytes() == before  # nothing written
-
-
-def _rows(tmp_path: Path, header: str, rows: dict[str, list[str]]) -> Path:
-    new = tmp_path / "rows"
-    new.mkdir()
-    width = header.count(",")
-    for name, lines in rows.items():
-        text = "".join(line + "," * (width - 1) + "\n" for line in lines)
-        (new / name).write_text(header + text, encoding="utf-8")
-    return new
 
 
 @pytest.mark.parametrize(
