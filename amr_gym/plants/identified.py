@@ -33,8 +33,35 @@ from amr_gym.world.geometry import pose_beside
 _LOW, _HIGH = -paper.REFERENCE_PX, paper.IMAGE_WIDTH_PX - paper.REFERENCE_PX
 
 
+#: ``(A, B)`` of :func:`identified_state_space` at ``paper.TS``, pinned. scipy's
+#: ``cont2discrete`` takes a matrix exponential whose last bits depend on the CPU's
+#: OpenBLAS kernel (at Ts: the SkylakeX kernel gives these, the Haswell and Zen kernels
+#: differ in A's second row by 6e-16, Sandybridge's by 1e-15), and AMRTrack-v0's rollouts
+#: must not depend on the machine. These are the SkylakeX values, with which v0's digests
+#: and result sets were recorded; ``tests/test_identified_pinned.py`` checks them against a
+#: fresh computation (to 1e-14) and that rollouts agree under every kernel.
+_ZOH_AT_TS = (
+    ((1.0011430726641488, 0.049513298770366455), (0.04557699151812232, 0.9809763060749783)),
+    (6.762817739222187, 269.6494251034157),
+)
+
+
 def identified_state_space(ts: float = paper.TS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """G_ol(s) as x = [y, dy/dt] sampled by ZOH at ``ts``: returns (A, B, C)."""
+    """G_ol(s) as x = [y, dy/dt] sampled by ZOH at ``ts``: returns (A, B, C); at
+    ``paper.TS`` the pinned values of :data:`_ZOH_AT_TS` (the same on every machine).
+    """
+    if ts == paper.TS:
+        a, b = _ZOH_AT_TS
+        return np.array(a), np.array(b), np.array([1.0, 0.0])
+    return zoh_state_space(ts)
+
+
+def zoh_state_space(ts: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """G_ol(s) as x = [y, dy/dt] sampled by ZOH at ``ts`` by scipy (``cont2discrete``),
+    computed afresh: (A, B, C), their last bits those of this machine's BLAS kernel.
+    """
+    if not (math.isfinite(ts) and ts > 0.0):
+        raise ValueError(f"the sampling time must be a finite number > 0 s, got {ts!r}")
     a2, a1, a0 = paper.G_OL_DEN
     (b0,) = paper.G_OL_NUM
     a_c = np.array([[0.0, 1.0], [-a0 / a2, -a1 / a2]])
