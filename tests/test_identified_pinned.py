@@ -50,7 +50,7 @@ def test_another_sampling_time_is_computed_afresh():
     assert IdentifiedPlant(ts=paper.TS / 2).a.tolist() == a.tolist()
 
 
-@pytest.mark.parametrize("ts", [0.0, -0.05, float("nan"), float("inf")])
+@pytest.mark.parametrize("ts", [0.0, -0.05, float("nan"), float("inf"), "0.05", True])
 def test_a_bad_sampling_time_is_refused(ts):
     with pytest.raises(ValueError, match="sampling time must be a finite number > 0 s"):
         zoh_state_space(ts)

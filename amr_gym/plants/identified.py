@@ -27,6 +27,7 @@ from scipy.signal import cont2discrete
 
 from amr_gym import paper
 from amr_gym.plants.base import RobotParameters
+from amr_gym.utils.checks import is_real
 from amr_gym.world.geometry import pose_beside
 
 #: The plant's output ``y = centroid - reference`` while the line is in the image.
@@ -60,7 +61,7 @@ def zoh_state_space(ts: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """G_ol(s) as x = [y, dy/dt] sampled by ZOH at ``ts`` by scipy (``cont2discrete``),
     computed afresh: (A, B, C), their last bits those of this machine's BLAS kernel.
     """
-    if not (math.isfinite(ts) and ts > 0.0):
+    if not (is_real(ts) and math.isfinite(ts) and ts > 0.0):
         raise ValueError(f"the sampling time must be a finite number > 0 s, got {ts!r}")
     a2, a1, a0 = paper.G_OL_DEN
     (b0,) = paper.G_OL_NUM
