@@ -352,8 +352,8 @@ results = dict([
     probe("write /usr", lambda: write("/usr/evil")),
     probe("write the python install", lambda: write({prefix!r} + "/evil")),
     probe("read the project", lambda: len(open({root!r} + "/pyproject.toml").read()) > 0),
-    probe("write /tmp", lambda: write("/tmp/x")),
-    probe("write $HOME", lambda: write(os.path.expanduser("~/x"))),
+    probe("write /tmp", lambda: write(f"/tmp/amr-gym-probe-{{os.getpid()}}")),
+    probe("write $HOME", lambda: write(os.path.expanduser(f"~/amr-gym-probe-{{os.getpid()}}"))),
     probe("tcp to 127.0.0.1", connect),
     probe("uid", os.getuid),
 ])
