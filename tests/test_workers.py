@@ -54,6 +54,7 @@ def test_v3_camera_tiers_cut_in_chunks_give_the_files_of_one_process(tmp_path, m
     """Protocol v3's raster tier (c) and paper tier (e), screened, with the networks'
     blocks cut into one-episode chunks (the smallest cut): the files of one process."""
     monkeypatch.setattr(workers, "CHUNK_EPISODES", 1)
+    monkeypatch.setattr(workers, "IMAGE_CHUNK_EPISODES", 1)  # PPO-CNN: batches of one
     protocol = protocol_by_name("v3")
     specs, tiers = ["P", "PPO-DR", "RPPO", "PPO-CNN"], ["c", "e"]
     _run(protocol, specs, tmp_path / "one", 1, tiers=tiers, scale=0.02)
@@ -81,6 +82,10 @@ def test_where_a_block_may_be_cut():
     assert episodes == list(raster.episodes)
     assert all(len(u.block.episodes) <= workers.CHUNK_EPISODES for u in units)
     assert [u.chunk for u in units] == list(range(len(units)))
+    block = v3.tier_blocks("c")[0]  # full scale: 120 tasks, PPO-CNN's in 4 chunks
+    units = workers.entry_units([(block, "PPO-CNN", "PPO-CNN", False)], {"PPO-CNN": cnn}, {})
+    assert [len(u.block.episodes) for u in units] == [30, 30, 30, 30]
+    assert [e for u in units for e in u.block.episodes] == list(block.episodes)
 
 
 @pytest.mark.parametrize("bad", [0, -1, 1.5, "2", True, None])

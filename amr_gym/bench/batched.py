@@ -14,7 +14,9 @@ scalar loop; :func:`scalar_reason` says why, for the leaderboards' log. The rast
 threshold centroids, disturbances and image observations are batched (the vector env's
 per-robot camera path, :mod:`amr_gym.envs._vector_camera`); there the network entries act
 per episode (:class:`~amr_gym.baselines.batched.PerEpisode`: a batch's ``predict``
-rounds otherwise, which the whole pixels amplify), so every row is the scalar loop's. The
+rounds otherwise, which the whole pixels amplify), PPO-CNN with its leading layers on the
+whole batch (:class:`~amr_gym.baselines.exact_batch.ExactBatchCNN`), so every row is the
+scalar loop's. The
 feed-forward twin is given each sub-env's track, as the scalar loop gives its
 controller. Conditions are batched: each episode draws its world from its seed as the
 scalar env does.
@@ -30,7 +32,9 @@ import gymnasium as gym
 import numpy as np
 
 from amr_gym import paper
+from amr_gym.baselines import exact_batch
 from amr_gym.baselines.batched import NETWORK_TWINS, BatchFeedforward, PerEpisode, as_batch
+from amr_gym.baselines.exact_batch import ExactBatchCNN
 from amr_gym.bench import evaluation, scoring
 from amr_gym.bench.evaluation import Episode, PolicyError
 
@@ -114,7 +118,9 @@ def run_batched(
     env = _vector_env([t for t, _ in episodes], kwargs, limit, env_id)
     venv = env.unwrapped
     if isinstance(batch, NETWORK_TWINS) and venv.per_robot_cameras:
-        batch = PerEpisode(controller)  # the scalar loop's actions, bit for bit
+        # The scalar loop's actions, bit for bit: PPO-CNN's leading layers on the batch.
+        batch = ExactBatchCNN(controller) if exact_batch.supports(controller) else None
+        batch = batch or PerEpisode(controller)
     try:
         if type(batch) is BatchFeedforward:  # as run_episode gives FeedforwardController
             batch.set_tracks([venv.track_of(i) for i in range(n)])

@@ -10,7 +10,9 @@ protocol order, so that every row, log line, warning and output is where one pro
 puts it.
 
 Where a block may be cut: a built-in entry acting per episode there, i.e. a network
-entry on the vector env's camera paths (:class:`~amr_gym.baselines.batched.PerEpisode`)
+entry on the vector env's camera paths (:class:`~amr_gym.baselines.batched.PerEpisode`,
+or PPO-CNN's :class:`~amr_gym.baselines.exact_batch.ExactBatchCNN`, whose rows are a
+batch of one's)
 or any built-in entry in the scalar loop (each episode on a fresh env after
 ``reset()``). There each episode's row is the same whatever else runs beside it
 (``tests/test_exact_forward.py``, ``tests/test_batched_images.py``). A network twin on
@@ -34,6 +36,10 @@ from typing import Any
 
 #: Largest chunk of a block's episodes that a unit which may cut it runs.
 CHUNK_EPISODES = 8
+#: The same for an image entry, whose leading layers run on the chunk as one batch
+#: (:class:`~amr_gym.baselines.exact_batch.ExactBatchCNN`: the larger the batch, the
+#: cheaper a row; tier (c)'s 120 tasks are 4 units).
+IMAGE_CHUNK_EPISODES = 32
 #: Relative cost of one episode, by what runs it (the order of submission only).
 _COST = {"screen": 1.0, "batched": 1.0, "per_episode": 4.0, "image": 12.0}
 
@@ -113,8 +119,9 @@ def entry_units(order, entries: dict[str, Any], options: dict[str, Any]) -> list
         pieces = [block]
         weight = _COST["batched"]
         if entry is not None and not isolated and per_episode(entry, block):
-            pieces = _chunks(block, CHUNK_EPISODES)
-            weight = _COST["image" if obs_mode_of(entry) == "image" else "per_episode"]
+            image = obs_mode_of(entry) == "image"
+            pieces = _chunks(block, IMAGE_CHUNK_EPISODES if image else CHUNK_EPISODES)
+            weight = _COST["image" if image else "per_episode"]
         for j, piece in enumerate(pieces):
             cost = weight * len(piece.episodes)
             out.append(Unit("entry", i, piece, spec, name, isolated, j, cost, options))

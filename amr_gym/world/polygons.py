@@ -106,10 +106,17 @@ def fill_polygon(
     changes). ``erase_outline`` redraws the outline in ``background``.
     """
     h, w = image.shape[:2]
-    for a, b, c in ((1.0, 0.0, w), (-1.0, 0.0, 2.0 * w), (0.0, 1.0, h), (0.0, -1.0, 2.0 * h)):
-        uv = clip_half_plane(uv, a, b, c)  # a guard band: far-off vertices fit in int32
-        if len(uv) < 3:
-            return
+    u, v = uv[:, 0], uv[:, 1]
+    # Inside the band already (the clips' own tests, which would return uv unchanged)?
+    inside = (u + w >= 0.0) & (-u + 2.0 * w >= 0.0) & (v + h >= 0.0) & (-v + 2.0 * h >= 0.0)
+    if not inside.all():
+        planes = ((1.0, 0.0, w), (-1.0, 0.0, 2.0 * w), (0.0, 1.0, h), (0.0, -1.0, 2.0 * h))
+        for a, b, c in planes:
+            uv = clip_half_plane(uv, a, b, c)  # a guard band: far-off vertices fit in int32
+            if len(uv) < 3:
+                return
+    elif len(uv) < 3:
+        return
     pts = np.round((uv - 0.5) * 256.0).astype(np.int32)
     cv2.fillPoly(image, [pts], int(value), cv2.LINE_AA if antialias else cv2.LINE_8, 8)
     if erase_outline:
