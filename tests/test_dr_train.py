@@ -14,7 +14,7 @@ from amr_gym.plants.conditions import Conditions  # noqa: E402
 from amr_gym.train import dr  # noqa: E402
 
 CONFIGS = sorted(dr.CONFIGS.glob("*.json"))
-DR_CONFIGS = [p for p in CONFIGS if p.stem in ("ppo_hist", "ppo_residual", "rppo_dr")]
+DR_CONFIGS = [p for p in CONFIGS if p.stem in ("ppo_hist", "ppo_residual", "rppo_dr", "rppo_hist")]
 
 
 def test_conditions_are_parsed_from_json_and_checked():
@@ -59,6 +59,22 @@ def test_the_declared_distribution_spans_the_in_distribution_shifts():
     assert 2 + nominal.extra_latency_frames[1] == 5
     assert nominal.motor_lag_scale[0] <= 3.0 <= nominal.motor_lag_scale[1]
     assert nominal.speed_scale[0] <= 1.3 <= nominal.speed_scale[1]
+
+
+def test_the_recurrent_entry_trains_on_the_quick_robot_corner():
+    """RPPO-hist's third world group is the nominal robot with only its speed drawn, so
+    the validation world 'speed x1.3' (latency 2, lag x1, wheel base x1) is inside it; its
+    first two groups are PPO-hist's."""
+    hist = json.loads((dr.CONFIGS / "ppo_hist.json").read_text(encoding="utf-8"))
+    rppo = json.loads((dr.CONFIGS / "rppo_hist.json").read_text(encoding="utf-8"))
+    assert rppo["learner"] == "recurrent" and rppo["features"]["history"] == 4
+    groups = dr.env_kwargs(rppo)["conditions"]
+    assert groups[:2] == dr.env_kwargs(hist)["conditions"]
+    third = groups[2]
+    world = dr.VALIDATION_WORLDS["speed x1.3"]
+    assert third.robots == "nominal" and third.speed_scale[0] <= 1.3 <= third.speed_scale[1]
+    for field in ("motor_lag_scale", "wheel_base_scale", "extra_latency_frames"):
+        assert getattr(third, field) == getattr(world, field), field
 
 
 def test_validation_tracks_refuse_a_bad_count():

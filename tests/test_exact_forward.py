@@ -109,7 +109,7 @@ def _slow(controller):
     return controller
 
 
-@pytest.mark.parametrize("name", ["PPO-DR", "RPPO", "PPO-residual", "PPO-CNN"])
+@pytest.mark.parametrize("name", ["PPO-DR", "RPPO", "PPO-residual", "RPPO-hist", "PPO-CNN"])
 def test_scalar_episodes_are_those_of_predict(name):
     """Real observations: whole scalar episodes on the raster camera, step by step the
     trajectory of SB3's ``predict``."""
@@ -129,7 +129,7 @@ def test_scalar_episodes_are_those_of_predict(name):
         assert np.array_equal(getattr(fast, key), getattr(slow, key)), key
 
 
-@pytest.mark.parametrize("name", ["PPO-DR", "RPPO", "PPO-residual"])
+@pytest.mark.parametrize("name", ["PPO-DR", "RPPO", "PPO-residual", "RPPO-hist"])
 def test_per_episode_rows_on_the_camera_path_are_the_scalar_loop(name):
     """The vector env's raster path (PerEpisode, each copy through the forward) against
     the scalar loop through SB3's ``predict``: the same rows."""

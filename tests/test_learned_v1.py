@@ -1,5 +1,5 @@
-"""The shipped entries of issue 22 (PPO-hist, PPO-residual): loaded without unpickling,
-their batch twins give the scalar loop's episodes on AMRTrack-v1.
+"""The shipped entries of issue 22 (PPO-hist, PPO-residual, RPPO-hist): loaded without
+unpickling, their batch twins give the scalar loop's episodes on AMRTrack-v1.
 """
 
 from __future__ import annotations
@@ -8,8 +8,8 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from amr_gym.baselines.batched import BatchPPO, as_batch  # noqa: E402
-from amr_gym.baselines.learned import SHIPPED  # noqa: E402
+from amr_gym.baselines.batched import BatchPPO, BatchRecurrent, as_batch  # noqa: E402
+from amr_gym.baselines.learned import SHIPPED, RecurrentPolicy  # noqa: E402
 from amr_gym.baselines.loader import load_entry  # noqa: E402
 from amr_gym.baselines.ppo import PPOPolicy  # noqa: E402
 from amr_gym.baselines.residual import BatchResidual, ResidualPolicy  # noqa: E402
@@ -17,7 +17,11 @@ from amr_gym.baselines.sb3_zip import load_safe  # noqa: E402
 from amr_gym.bench.batched import run_batched  # noqa: E402
 from amr_gym.bench.evaluation import run_episodes  # noqa: E402
 
-ENTRIES = {"PPO-hist": (PPOPolicy, BatchPPO), "PPO-residual": (ResidualPolicy, BatchResidual)}
+ENTRIES = {
+    "PPO-hist": (PPOPolicy, BatchPPO),
+    "PPO-residual": (ResidualPolicy, BatchResidual),
+    "RPPO-hist": (RecurrentPolicy, BatchRecurrent),
+}
 KWARGS = {"measurement_noise_px": 1.0, "start_offset_px": 10.0, "max_episode_steps": 300}
 
 

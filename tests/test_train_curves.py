@@ -1,5 +1,6 @@
 """``python -m amr_gym.train.dr_report curves``: the validation curves of groups of runs
-(the recurrent diagnosis' figure), and its errors on bad arguments.
+(the recurrent diagnosis' figure), ``oscillation`` (how a loop rings), and their errors
+on bad arguments.
 """
 
 from __future__ import annotations
@@ -38,3 +39,42 @@ def test_curves_rejects_bad_groups_and_references(tmp_path, capsys, extra, messa
         dr_report.main(["curves", *extra, "--out", str(tmp_path / "c.png")])
     assert message in capsys.readouterr().err
     assert not (tmp_path / "c.png").exists()
+
+
+def test_oscillation_table_is_the_scalar_loops_episode(tmp_path):
+    """PID on one validation track under one world: the table's RMS error is the scalar
+    loop's, its sign changes per second and RMS dV are computed again from that episode
+    here; the figure is a PNG and the table sits beside it."""
+    import gymnasium as gym
+    import numpy as np
+
+    from amr_gym.baselines.pid import PIDController
+    from amr_gym.bench.evaluation import run_episode
+    from amr_gym.train import dr
+
+    out = tmp_path / "osc.png"
+    track = dr.validation_tracks(10)[0]
+    table = dr_report.oscillation({"PID": "PID"}, ["speed x1.3"], out)
+    env = gym.make(
+        "AMRTrack-v1",
+        track=track,
+        **{**dr.VALIDATION_BASE, "conditions": dr.VALIDATION_WORLDS["speed x1.3"]},
+    )
+    ep = run_episode(PIDController(), env, 0, name="PID")
+    env.close()
+    err = ep.centroid_px[1:] - 160.0
+    changes = np.count_nonzero(np.diff(np.sign(err)) != 0) / (len(err) * 0.05)
+    rms_dv = np.sqrt(np.mean(np.asarray(ep.dv) ** 2))
+    row = f"| PID | speed x1.3 | {ep.row['rms_error_px']:.1f} | {changes:.2f} | {rms_dv:.3f} |"
+    assert row in table
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert out.with_suffix(".md").read_text(encoding="utf-8") == table
+
+
+def test_oscillation_rejects_unknown_worlds_and_bad_entries(tmp_path, capsys):
+    with pytest.raises(ValueError, match="unknown or no validation world.*'windy'.*known: "):
+        dr_report.oscillation({"PID": "PID"}, ["windy"], tmp_path / "o.png")
+    with pytest.raises(SystemExit):
+        dr_report.main(["oscillation", "--entry", "PID", "--world", "nominal", "--out", "o.png"])
+    assert "an entry is LABEL=SPEC, got 'PID'" in capsys.readouterr().err
+    assert not (tmp_path / "o.png").exists()

@@ -17,10 +17,10 @@ RESULTS = Path(__file__).resolve().parents[1] / "results" / "leaderboard_v3"
 
 
 def test_v3_lists_the_issue_22_entries_as_learned():
-    for name in ("PPO-hist", "PPO-residual"):
+    for name in ("PPO-hist", "PPO-residual", "RPPO-hist"):
         assert name in V3_ENTRIES
         assert ENTRY_FAMILIES[name] == "learned"
-    assert V3_ENTRIES[-2:] == ("PPO-hist", "PPO-residual")  # after the old entries
+    assert V3_ENTRIES[-3:] == ("PPO-hist", "PPO-residual", "RPPO-hist")  # after the old ones
 
 
 def _set(tmp_path: Path, names: list[str]) -> tuple[Path, str]:

@@ -263,6 +263,35 @@ def test_sb3_vec_env_learns_and_answers_attributes():
     assert model.num_timesteps == 256
 
 
+def test_failure_weight_charges_the_step_the_line_is_lost_and_no_other():
+    """Sub-env 0 steers off the line at full dV, sub-env 1 drives straight on: the
+    failure weight changes the reward of sub-env 0's last step by exactly its value and
+    nothing else (an independent run without it is the reference)."""
+    from amr_gym.train.vec_env import AMRTrackVecEnv
+
+    rewards = []
+    for weight in (0.0, 50.0):
+        shaping = {"error_weight": 1.0, "failure_weight": weight}
+        venv = AMRTrackVecEnv(
+            2, ["oval"], {"plant": "kinematic"}, FeatureConfig(action_limit_v=3.5), 50,
+            shaping, env_id="AMRTrack-v1",
+        )  # fmt: skip
+        venv.seed(0)
+        venv.reset()
+        got = []
+        for _ in range(6):
+            _, r, done, _ = venv.step(np.array([[1.0], [0.0]], dtype=np.float32))
+            got.append((r.copy(), done.copy()))
+        rewards.append(got)
+    lost = [k for k, (_, done) in enumerate(rewards[0]) if done[0]]
+    assert lost and not any(done[1] for _, done in rewards[0])
+    for k, ((a, _), (b, _)) in enumerate(zip(*rewards, strict=True)):
+        want = a - np.array([50.0 if k in lost else 0.0, 0.0], dtype=np.float32)
+        np.testing.assert_allclose(b, want, rtol=0, atol=1e-4)
+    with pytest.raises(ValueError, match="unknown shaping weights: crash .*failure_weight"):
+        AMRTrackVecEnv(2, ["oval"], {"plant": "kinematic"}, shaping={"crash": 1.0})
+
+
 @pytest.mark.parametrize(
     "kwargs, match",
     [

@@ -50,6 +50,7 @@ SHIPPED = {
     "RPPO": WEIGHTS / "rppo.zip",
     "PPO-hist": WEIGHTS / "ppo_hist.zip",
     "PPO-residual": WEIGHTS / "ppo_residual.zip",
+    "RPPO-hist": WEIGHTS / "rppo_hist.zip",
 }
 
 
@@ -263,3 +264,11 @@ def shipped_residual(name: str = "PPO-residual"):
     from amr_gym.baselines.residual import ResidualPolicy
 
     return ResidualPolicy(_shipped("PPO-residual"), name=name)
+
+
+def shipped_rppo_hist(name: str = "RPPO-hist") -> RecurrentPolicy:
+    """The shipped recurrent entry of issue 22: sb3-contrib's RecurrentPPO (an LSTM of 64
+    on 4 centroids and 4 actions) trained as :func:`shipped_hist`, on a tracking reward
+    (config ``amr_gym/train/configs/rppo_hist.json``; ``results/learned/README.md``).
+    """
+    return RecurrentPolicy(_shipped("RPPO-hist"), name=name)

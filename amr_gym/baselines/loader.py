@@ -7,9 +7,10 @@ Specs (optionally ``NAME=SPEC`` to choose the entry's name):
   is the shipped model; ``LQG-delay`` the LQG designed for a longer latency,
   :mod:`amr_gym.baselines.lqg_delay`); ``PPO-DR``, ``PPO-CNN``, ``RPPO``: the shipped
   learned entries of :mod:`amr_gym.baselines.learned` (domain-randomised, pixel and
-  recurrent PPO; ``PPO-CNN`` has ``obs_mode = "image"``); ``PPO-hist``, ``PPO-residual``:
-  the delay-covering entries of issue 22 (a history MLP trained under a declared world
-  distribution, and a learned correction on LQG-delay, :mod:`amr_gym.baselines.residual`;
+  recurrent PPO; ``PPO-CNN`` has ``obs_mode = "image"``); ``PPO-hist``, ``PPO-residual``,
+  ``RPPO-hist``: the delay-covering entries of issue 22 (a history MLP trained under a
+  declared world distribution, a learned correction on LQG-delay,
+  :mod:`amr_gym.baselines.residual`, and a recurrent PPO trained as the history MLP;
   ``results/learned/README.md``); ``feedforward``, the diagnostic floor that
   never reads the observation (the evaluation loop gives it each episode's track:
   :mod:`amr_gym.baselines.feedforward`).
@@ -138,6 +139,7 @@ def builtin_entries() -> dict[str, Any]:
                 "RPPO": learned.shipped_rppo,
                 "PPO-hist": learned.shipped_hist,
                 "PPO-residual": learned.shipped_residual,
+                "RPPO-hist": learned.shipped_rppo_hist,
             }[name]()
 
         return factory
@@ -155,11 +157,20 @@ def builtin_entries() -> dict[str, Any]:
         "LQG-delay": LQGDelayController,
         "PPO-hist": learned("PPO-hist"),
         "PPO-residual": learned("PPO-residual"),
+        "RPPO-hist": learned("RPPO-hist"),
     }
 
 
 #: The built-in entries that need the ``train`` extra (torch, stable-baselines3).
-LEARNED_ENTRIES: tuple[str, ...] = ("PPO", "PPO-DR", "PPO-CNN", "RPPO", "PPO-hist", "PPO-residual")
+LEARNED_ENTRIES: tuple[str, ...] = (
+    "PPO",
+    "PPO-DR",
+    "PPO-CNN",
+    "RPPO",
+    "PPO-hist",
+    "PPO-residual",
+    "RPPO-hist",
+)
 
 
 def train_extra_missing() -> str | None:

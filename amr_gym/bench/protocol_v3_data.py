@@ -103,6 +103,7 @@ V3_ENTRIES: tuple[str, ...] = (
     "PPO-CNN",
     "PPO-hist",
     "PPO-residual",
+    "RPPO-hist",
 )
 
 #: v2's entry families (LQG-delay among the classical ones) and issue 22's learned entries.
@@ -110,6 +111,7 @@ ENTRY_FAMILIES: dict[str, str] = {
     **V2_ENTRY_FAMILIES,
     "PPO-hist": "learned",
     "PPO-residual": "learned",
+    "RPPO-hist": "learned",
 }
 
 TIERS: dict[str, str] = {

@@ -17,6 +17,10 @@ the choice. Selection uses validation scores only.
 ``curves --group LABEL=DIR[,DIR] ... --reference NAME=PX --out F.png``: validation
 curves of groups of runs (:func:`curves`).
 
+``oscillation --entry LABEL=SPEC ... --world NAME ... --out F.png``: how each entry's
+loop rings on one validation track (:func:`oscillation`; the table beside it as
+``F.md``).
+
 ``shifts``: the issue's table (total latency 4 and 5, motor lag x3, speed x1.3, lag x2
 with latency 4, and the nominal robot) on **test** tracks of protocol v3's tier (a)
 (the first 4 per training family, seeds 4000-4003: 20 tracks; no entry trained or was
@@ -239,6 +243,84 @@ def curves(groups: dict[str, list[Path]], out: Path, references: dict[str, float
     return out
 
 
+#: Seconds of each episode :func:`oscillation` draws.
+TRACE_S = 12.0
+
+
+def oscillation(
+    specs: dict[str, str], worlds: list[str], out: Path, track: str | None = None
+) -> str:
+    """How each entry's loop rings on one validation track under some validation worlds
+    (:data:`~amr_gym.train.dr.VALIDATION_WORLDS`, reset seed 0, batched): a PNG of the
+    tracking error over the first :data:`TRACE_S` seconds (one panel per world) and a
+    Markdown table per (entry, world) of the RMS error, the sign changes of the error per
+    second, the RMS dV and the share of steps at the entry's largest |dV|.
+
+    Args:
+        specs: label -> entry spec (a built-in name or a model zip).
+        worlds: names of validation worlds.
+        out: the PNG; the table goes beside it as ``<stem>.md``.
+        track: a validation track (default: the first of :func:`dr.validation_tracks`).
+
+    Raises:
+        ValueError: an unknown world.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from amr_gym import paper
+    from amr_gym.baselines.loader import load_entry
+    from amr_gym.bench.batched import run_batched
+
+    unknown = [w for w in worlds if w not in dr.VALIDATION_WORLDS]
+    if unknown or not worlds:
+        known = ", ".join(dr.VALIDATION_WORLDS)
+        raise ValueError(f"unknown or no validation world(s) {unknown}; known: {known}")
+    track = track or dr.validation_tracks(10)[0]
+    fig, axes = plt.subplots(len(worlds), 1, figsize=(8, 2.6 * len(worlds)), squeeze=False)
+    lines = [
+        f"Validation track `{track}`, reset seed 0, `AMRTrack-v1` (`dr.VALIDATION_BASE`).",
+        "",
+        "| entry | world | RMS error, px | sign changes of the error per s | RMS dV, V "
+        "| steps at the largest abs(dV), % |",
+        "|---|---|---|---|---|---|",
+    ]
+    for i, (label, spec) in enumerate(specs.items()):
+        entry = load_entry(spec)
+        conds = [dr.VALIDATION_WORLDS[w] for w in worlds]
+        eps = run_batched(
+            entry.controller,
+            [(track, 0)] * len(worlds),
+            name=label,
+            env_kwargs={**dr.VALIDATION_BASE, "conditions": conds},
+            env_id="AMRTrack-v1",
+        )
+        for ax, world, ep in zip(axes[:, 0], worlds, eps, strict=True):
+            err = np.asarray(ep.centroid_px[1:], dtype=float) - paper.REFERENCE_PX
+            dv = np.abs(np.asarray(ep.dv, dtype=float))
+            changes = np.count_nonzero(np.diff(np.sign(err)) != 0) / (len(err) * paper.TS)
+            at_max = 100.0 * np.mean(dv >= dv.max() - 1e-9) if len(dv) else math.nan
+            lines.append(
+                f"| {label} | {world} | {ep.row['rms_error_px']:.1f} | {changes:.2f} | "
+                f"{np.sqrt(np.mean(dv**2)):.3f} | {at_max:.0f} |"
+            )
+            k = int(TRACE_S / paper.TS)
+            t = np.arange(len(err[:k])) * paper.TS
+            ax.plot(t, err[:k], color=f"C{i}", lw=1, label=label)
+            ax.set_title(world, fontsize=9)
+            ax.set_ylabel("error, px")
+    axes[-1, 0].set_xlabel("time, s")
+    axes[0, 0].legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    atomic.save_figure(out, fig, dpi=90)
+    plt.close(fig)
+    table = "\n".join(lines) + "\n"
+    atomic.write_text(out.with_suffix(".md"), table)
+    return table
+
+
 def _reference(text: str) -> tuple[str, float]:
     """``"NAME=PX"`` as ``(name, px)``; raises ValueError naming the bad text."""
     name, _, value = text.rpartition("=")
@@ -265,7 +347,24 @@ def main(argv: list[str] | None = None) -> int:
     p_curves.add_argument("--group", action="append", required=True, metavar="LABEL=DIR,...")
     p_curves.add_argument("--reference", action="append", default=[], metavar="NAME=PX")
     p_curves.add_argument("--out", type=Path, required=True)
+    p_osc = sub.add_parser("oscillation", help="error traces and ringing on one track")
+    p_osc.add_argument("--entry", action="append", required=True, metavar="LABEL=SPEC")
+    p_osc.add_argument("--world", action="append", required=True)
+    p_osc.add_argument("--track", default=None)
+    p_osc.add_argument("--out", type=Path, required=True)
     args = parser.parse_args(argv)
+    if args.command == "oscillation":
+        specs = {}
+        for item in args.entry:
+            label, sep, spec = item.partition("=")
+            if not sep or not label or not spec:
+                parser.error(f"an entry is LABEL=SPEC, got {item!r}")
+            specs[label] = spec
+        try:
+            print(oscillation(specs, args.world, args.out, args.track))
+        except ValueError as exc:
+            parser.error(str(exc))
+        return 0
     if args.command == "curves":
         from amr_gym.train.ablations import parse_variant
 

@@ -24,6 +24,13 @@ from amr_gym.envs.amr_track_vector import AMRTrackVectorEnv
 from amr_gym.envs.amr_track_vector_v1 import AMRTrackV1VectorEnv
 
 _HALF_WIDTH = paper.IMAGE_WIDTH_PX / 2
+#: The reward shaping weights the env takes (``shaping``; each defaults to 0).
+SHAPING_WEIGHTS: tuple[str, ...] = (
+    "error_weight",
+    "effort_weight",
+    "smoothness_weight",
+    "failure_weight",
+)
 
 #: Attributes that differ between sub-envs: :meth:`AMRTrackVecEnv.get_attr` gives each
 #: sub-env's own value.
@@ -92,7 +99,10 @@ class AMRTrackVecEnv(VecEnv):
         features: the policy's pre-processing.
         max_episode_steps: the time limit.
         shaping: weights of :class:`~amr_gym.train.wrappers.PolicyObservation`
-            (``error_weight``, ``effort_weight``, ``smoothness_weight``).
+            (``error_weight``, ``effort_weight``, ``smoothness_weight``), and
+            ``failure_weight``: a penalty on the step an episode ends with the line lost,
+            on top of the env's own (an ablation of the recurrent entry's reward,
+            ``results/learned/recurrent/``).
         num_threads: threads of the env's compiled kernel (None: numba's setting).
         env_id: ``"AMRTrack-v0"`` (default) or ``"AMRTrack-v1"`` (ground-truth
             termination and scores, :class:`~amr_gym.envs.amr_track_vector_v1.AMRTrackV1VectorEnv`).
@@ -132,12 +142,16 @@ class AMRTrackVecEnv(VecEnv):
             BatchFeatures(num_envs, features) if batch_features is None else batch_features
         )
         shaping = dict(shaping or {})
-        unknown = set(shaping) - {"error_weight", "effort_weight", "smoothness_weight"}
+        unknown = set(shaping) - set(SHAPING_WEIGHTS)
         if unknown:
-            raise ValueError(f"unknown shaping weights: {', '.join(sorted(unknown))}")
+            raise ValueError(
+                f"unknown shaping weights: {', '.join(sorted(unknown))} (known: "
+                f"{', '.join(SHAPING_WEIGHTS)})"
+            )
         self.error_weight = float(shaping.get("error_weight", 0.0))
         self.effort_weight = float(shaping.get("effort_weight", 0.0))
         self.smoothness_weight = float(shaping.get("smoothness_weight", 0.0))
+        self.failure_weight = float(shaping.get("failure_weight", 0.0))
         size = self.features.config.size
         super().__init__(
             num_envs,
@@ -179,6 +193,9 @@ class AMRTrackVecEnv(VecEnv):
             - self.effort_weight * a * a
             - self.smoothness_weight * (a - self._last_action) ** 2
         )
+        if self.failure_weight and terminated.any():
+            lost = terminated & ~np.asarray(info["final_info"]["line_visible"], dtype=np.bool_)
+            shaping = shaping - self.failure_weight * lost
         self._last_action = np.where(done, 0.0, a)
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         if done.any():
@@ -225,7 +242,7 @@ class AMRTrackVecEnv(VecEnv):
         """Sub-envs share their settings: only all of them at once, and only settings
         the vector env reads at every step.
         """
-        if attr_name not in ("error_weight", "effort_weight", "smoothness_weight"):
+        if attr_name not in SHAPING_WEIGHTS:
             raise AttributeError(
                 f"cannot set {attr_name!r} on the native vector env's sub-envs (they are "
                 "rows of arrays; build a new AMRTrackVecEnv, or use DummyVecEnv)"
