@@ -37,7 +37,7 @@ from __future__ import annotations
 import copy
 import functools
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -363,6 +363,23 @@ class BatchRecurrent(BatchPPO):
         return action
 
 
+def camera_images(obs: Any, n: int, shape: tuple[int, int, int]) -> np.ndarray:
+    """``obs`` as ``n`` camera images of an image stack of ``shape`` (height, width,
+    frames): ``(n, height, width, 1)`` uint8.
+
+    Raises:
+        ValueError: another shape or dtype (naming both).
+    """
+    images = np.asarray(obs)
+    want = (n, *shape[:2], 1)
+    if images.shape != want or images.dtype != np.uint8:
+        raise ValueError(
+            f"expected uint8 camera images of shape {want} (obs_mode='image'), "
+            f"got {images.dtype} {images.shape}"
+        )
+    return images
+
+
 class BatchCNN:
     """:class:`~amr_gym.baselines.learned.CNNPolicy` for a batch: the frame stacks of
     ``n`` episodes, ``(n, H, W, frames)`` uint8, newest frame in channel 0.
@@ -381,13 +398,7 @@ class BatchCNN:
 
     def observe(self, obs: np.ndarray) -> np.ndarray:
         """Push one camera image per sub-env, ``(n, 60, 80, 1)`` uint8; the stacks."""
-        images = np.asarray(obs)
-        want = (len(self._stack), *self.config.shape[:2], 1)
-        if images.shape != want or images.dtype != np.uint8:
-            raise ValueError(
-                f"expected uint8 camera images of shape {want} (obs_mode='image'), "
-                f"got {images.dtype} {images.shape}"
-            )
+        images = camera_images(obs, len(self._stack), self.config.shape)
         if self._fresh:
             self._stack[:] = images
             self._fresh = False

@@ -112,14 +112,9 @@ class ExactBatchCNN:
         """Push one camera image per episode, ``(n, 60, 80, 1)`` uint8; the stacks,
         ``(n, 60, 80, frames)`` (a view).
         """
-        images = np.asarray(obs)
-        want = (len(self._frames), *self.config.shape[:2], 1)
-        if images.shape != want or images.dtype != np.uint8:
-            raise ValueError(
-                f"expected uint8 camera images of shape {want} (obs_mode='image'), "
-                f"got {images.dtype} {images.shape}"
-            )
-        newest = images[..., 0]
+        from amr_gym.baselines.batched import camera_images
+
+        newest = camera_images(obs, len(self._frames), self.config.shape)[..., 0]
         if self._fresh:
             self._frames[:] = newest[:, None]
             self._fresh = False

@@ -1,11 +1,13 @@
 """Train the delay-covering learned entries of issue 22 on ``AMRTrack-v1``: PPO on a
 history of centroids and actions (``PPO-hist``), the residual on LQG-delay
-(``PPO-residual``), and the recurrent ablation, under a declared world distribution.
+(``PPO-residual``) and a recurrent PPO (``RPPO-hist``), under a declared world
+distribution.
 
 Usage::
 
     python -m amr_gym.train.dr --config amr_gym/train/configs/ppo_hist.json --out runs/hist0
     python -m amr_gym.train.dr --config amr_gym/train/configs/ppo_residual.json --out runs/res0
+    python -m amr_gym.train.dr --config amr_gym/train/configs/rppo_hist.json --out runs/rh0
 
 What differs from :mod:`amr_gym.train.ppo` (whose model, saving and curve code this
 reuses):
@@ -23,7 +25,7 @@ reuses):
   (:class:`~amr_gym.baselines.residual.ResidualConfig`), else the history of
   :class:`~amr_gym.baselines.ppo.FeatureConfig`;
 - ``learner: "recurrent"``: sb3-contrib's RecurrentPPO (``MlpLstmPolicy``) on the same
-  env (the ablation of ``results/learned/README.md``);
+  env (``RPPO-hist``, and the ablations of ``results/learned/README.md``);
 - selection: every ``eval_every`` steps the deterministic policy drives the validation
   worlds (:data:`VALIDATION_WORLDS` on :func:`validation_tracks`, v3's validation split,
   batched); the checkpoint of lowest mean lap-equivalent error is ``best_model.zip``.
