@@ -88,7 +88,7 @@ class ExactBatchCNN:
             )
         from stable_baselines3.common.preprocessing import preprocess_obs
 
-        self.model, self.name = scalar.model, scalar.name
+        self.name = scalar.name
         self.config = scalar.features.config
         self.channels_first = scalar.channels_first
         self.policy = scalar.model.policy
@@ -153,10 +153,11 @@ class ExactBatchCNN:
         """How many leading layers give each row of ``x`` its batch-of-one result."""
         import torch
 
+        if len(x) < 2:
+            return 0  # a batch of one: nothing to gain
         for k, layer in enumerate(self.layers):
             batch = layer(x)
-            one = torch.cat([layer(x[i : i + 1]) for i in range(len(x))])
-            if len(x) < 2 or not torch.equal(batch, one):
+            if not torch.equal(batch, torch.cat([layer(x[i : i + 1]) for i in range(len(x))])):
                 return k
             x = batch
         return len(self.layers)

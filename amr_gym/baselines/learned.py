@@ -268,7 +268,8 @@ def shipped_residual(name: str = "PPO-residual"):
 
 def shipped_rppo_hist(name: str = "RPPO-hist") -> RecurrentPolicy:
     """The shipped recurrent entry of issue 22: sb3-contrib's RecurrentPPO (an LSTM of 64
-    on 4 centroids and 4 actions) trained as :func:`shipped_hist`, on a tracking reward
-    (config ``amr_gym/train/configs/rppo_hist.json``; ``results/learned/README.md``).
+    on 4 centroids and 4 actions) trained as :func:`shipped_hist`, with its reward, plus a
+    third world group: the nominal robot with only its speed drawn (config
+    ``amr_gym/train/configs/rppo_hist.json``; ``results/learned/README.md``).
     """
     return RecurrentPolicy(_shipped("RPPO-hist"), name=name)

@@ -34,7 +34,6 @@ import numpy as np
 from amr_gym import paper
 from amr_gym.baselines import exact_batch
 from amr_gym.baselines.batched import NETWORK_TWINS, BatchFeedforward, PerEpisode, as_batch
-from amr_gym.baselines.exact_batch import ExactBatchCNN
 from amr_gym.bench import evaluation, scoring
 from amr_gym.bench.evaluation import Episode, PolicyError
 
@@ -119,8 +118,8 @@ def run_batched(
     venv = env.unwrapped
     if isinstance(batch, NETWORK_TWINS) and venv.per_robot_cameras:
         # The scalar loop's actions, bit for bit: PPO-CNN's leading layers on the batch.
-        batch = ExactBatchCNN(controller) if exact_batch.supports(controller) else None
-        batch = batch or PerEpisode(controller)
+        exact = exact_batch.supports(controller)
+        batch = exact_batch.ExactBatchCNN(controller) if exact else PerEpisode(controller)
     try:
         if type(batch) is BatchFeedforward:  # as run_episode gives FeedforwardController
             batch.set_tracks([venv.track_of(i) for i in range(n)])
