@@ -52,14 +52,18 @@ def test_v1_raster_randomized_rows_are_the_scalar_rows(make):
 
 
 @pytest.mark.slow
-def test_ppo_raster_randomized_rows_are_the_scalar_rows():
-    """A network acts per episode on the camera paths (PerEpisode): bit for bit (a batch's
+@pytest.mark.parametrize("name", ["PPO", "PPO-residual", "RPPO-hist"])
+def test_network_raster_randomized_rows_are_the_scalar_rows(name):
+    """A network acts through its exact batch twin on the camera paths (each layer in a
+    batch form that keeps every row's result): bit for bit the scalar loop (a batch's
     predict would part the trajectories by up to a few percent through whole pixels)."""
-    from amr_gym.baselines.ppo import shipped_policy
+    from amr_gym.baselines.loader import load_entry
 
+    pairs = [(t, s) for t in TRACKS for s in SEEDS]
+    kw = {"env_kwargs": RASTER, "name": name, "env_id": "AMRTrack-v1"}
     with torch_threads(1):
-        scalar = evaluate(shipped_policy(), tracks=TRACKS, seeds=SEEDS, env_kwargs=RASTER)
-        batched = evaluate_batched(shipped_policy(), tracks=TRACKS, seeds=SEEDS, env_kwargs=RASTER)
+        scalar = run_episodes(load_entry(name).controller, pairs, **kw)
+        batched = [ep.row for ep in run_batched(load_entry(name).controller, pairs, **kw)]
     _assert_same_rows(scalar, batched)
 
 

@@ -1,6 +1,6 @@
-"""PPO-CNN on a batch with its leading layers batched (amr_gym.baselines.exact_batch):
-every action SB3's ``predict`` of one observation, bit for bit; the layers it batches are
-those that give each row its batch-of-one result, found by measurement."""
+"""SB3 policies on a batch (amr_gym.baselines.exact_batch): every action SB3's ``predict``
+of one observation, bit for bit; each layer runs in the first batch form that gives every
+row its batch-of-one result, found by measurement (MLP, recurrent and CNN entries)."""
 
 from __future__ import annotations
 
@@ -13,15 +13,34 @@ pytest.importorskip("stable_baselines3")
 import torch  # noqa: E402
 
 from amr_gym.baselines import exact_batch  # noqa: E402
-from amr_gym.baselines.exact_batch import ExactBatchCNN  # noqa: E402
-from amr_gym.baselines.learned import CNNPolicy, ImageFeatures, shipped_cnn  # noqa: E402
+from amr_gym.baselines.batched import BatchRecurrent  # noqa: E402
+from amr_gym.baselines.classical import PController  # noqa: E402
+from amr_gym.baselines.exact_batch import (  # noqa: E402
+    BATCH,
+    LSTM,
+    PRODUCTS,
+    ROWS,
+    ExactBatchCNN,
+    ExactBatchModel,
+    exact_twin,
+)
+from amr_gym.baselines.learned import (  # noqa: E402
+    CNNPolicy,
+    ImageFeatures,
+    shipped_cnn,
+    shipped_dr,
+    shipped_rppo_hist,
+)
 from amr_gym.baselines.ppo import shipped_policy, torch_threads  # noqa: E402
+from amr_gym.baselines.residual import BatchResidual  # noqa: E402
 from amr_gym.bench import protocol  # noqa: E402
 
 PROTOCOL = protocol.default_protocol()
 #: Tier (c)'s camera path (a world per task, raster centroid), image observations.
 IMAGE = {**PROTOCOL.env_kwargs, "conditions": "randomized", "centroid_method": "raster"}
 IMAGE.update(obs_mode="image")
+#: The same without images: the centroid entries' camera path.
+RASTER = {k: v for k, v in IMAGE.items() if k != "obs_mode"}
 PAIRS = [(t, s) for t in PROTOCOL.tracks[:2] for s in PROTOCOL.seeds[:2]]
 
 
@@ -51,25 +70,79 @@ def test_actions_are_those_of_predict_on_real_episodes(threads):
             obs = np.stack([env.step(a)[0] for env, a in zip(envs, want, strict=True)])
     for env in envs:
         env.close()
-    (lead,) = batch.lead.values()
-    assert 0 <= lead <= len(batch.layers)
+    (forms,) = batch.model.forms.values()
+    assert len(forms) == len(batch.model.layers) and set(forms) <= {BATCH, PRODUCTS, ROWS}
 
 
-def test_the_batched_layers_are_exactly_those_that_keep_each_row():
-    """Each layer the twin runs on the whole batch gives every row the output of a batch
-    of one; the first layer it runs row by row does not (or none is left)."""
-    batch = ExactBatchCNN(shipped_cnn())
+def _predict_twin(entry):
+    """``entry`` acting through SB3's own ``predict`` (the forward off)."""
+    entry.model._forward = None
+    return entry
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+@pytest.mark.parametrize("make", [shipped_dr, shipped_rppo_hist])
+def test_centroid_networks_act_as_predict_on_real_raster_episodes(make, threads):
+    """An MLP and a recurrent entry (its LSTM state per episode, reset at the start) on
+    tier (c)'s raster centroid: the exact twin returns at every step the actions of four
+    scalar entries, each on its own episode through SB3's predict."""
+    envs = [gym.make("AMRTrack-v1", track=t, **RASTER) for t, _ in PAIRS]
+    scalars = [_predict_twin(make()) for _ in PAIRS]
+    batch = exact_twin(make())
+    assert isinstance(batch.model, ExactBatchModel)
+    batch.reset(len(PAIRS))
+    obs = np.stack([env.reset(seed=s)[0] for env, (_, s) in zip(envs, PAIRS, strict=True)])
+    with torch_threads(threads):
+        for _ in range(60):
+            want = np.stack([s.act(o) for s, o in zip(scalars, obs, strict=True)])
+            got = batch.act(obs)
+            assert got.dtype == np.float32 and got.shape == (len(PAIRS), 1)
+            assert np.array_equal(got, want)
+            obs = np.stack([env.step(a)[0] for env, a in zip(envs, want, strict=True)])
+    for env in envs:
+        env.close()
+    if batch.model.recurrent:  # the first step (episodes start) and the rest: two keys
+        assert sorted(k[2] for k in batch.model.forms) == [False, True]
+
+
+def _walk(model: ExactBatchModel, x, forms):
+    """Each layer's input and output on ``x`` row by row, with its measured form."""
+    state = None
+    if model.recurrent:
+        state = model._lstm_inputs(len(x), None, np.ones(len(x), dtype=np.bool_))
+    for layer, form in zip(model.layers, forms, strict=True):
+        out, state = model._apply(layer, ROWS, x, state)
+        yield layer, form, x, out
+        x = out
+
+
+@pytest.mark.parametrize("make", [shipped_dr, shipped_rppo_hist, shipped_cnn])
+def test_each_layer_takes_the_first_form_that_keeps_every_row(make):
+    """A layer in form 'batch' gives every row its batch-of-one output on the whole batch;
+    one in 'products' does so through one matrix product per row and not on the batch;
+    one in 'rows' through neither. Measured forms agree with an independent check."""
+    entry = make()
+    model = ExactBatchModel(entry.model)
+    space = model.policy.observation_space
     rng = np.random.default_rng(3)
-    x = torch.from_numpy(rng.random((6, *batch.policy.observation_space.shape), np.float32))
+    obs = rng.integers(0, 256, (8, *space.shape)).astype(space.dtype)
+    if space.dtype != np.uint8:
+        obs = rng.normal(0.0, 0.5, (8, *space.shape)).astype(space.dtype)
+    start = np.ones(8, dtype=np.bool_) if model.recurrent else None
     with torch.inference_mode():
-        k = batch._leading(x)
-        for layer in batch.layers[:k]:
-            one = torch.cat([layer(x[i : i + 1]) for i in range(len(x))])
-            x = layer(x)
-            assert torch.equal(x, one)
-        if k < len(batch.layers):
-            one = torch.cat([batch.layers[k](x[i : i + 1]) for i in range(len(x))])
-            assert not torch.equal(batch.layers[k](x), one)
+        model.predict(obs, None, start)
+        (forms,) = model.forms.values()
+        x = model._preprocess(torch.from_numpy(obs), space, model.policy.normalize_images)
+        for layer, form, xin, rows in _walk(model, x, forms):
+            if layer == LSTM:
+                assert form in (BATCH, ROWS)
+                continue
+            on_batch = torch.equal(layer(xin), rows)
+            assert (form == BATCH) == on_batch, (layer, form)
+            if isinstance(layer, torch.nn.Linear) and not on_batch:
+                products = torch.equal(exact_batch._products(layer, xin), rows)
+                assert (form == PRODUCTS) == products, (layer, form)
+    assert PRODUCTS in forms  # the hidden Linear layers: one product per row
 
 
 class _MixRows(torch.nn.Module):
@@ -80,12 +153,62 @@ class _MixRows(torch.nn.Module):
 
 
 def test_a_layer_that_couples_rows_is_run_row_by_row():
-    batch = ExactBatchCNN(shipped_cnn())
-    batch.layers = [torch.nn.ReLU(), _MixRows(), torch.nn.ReLU()]
-    x = torch.linspace(-1.0, 1.0, 12).reshape(4, 3)
-    with torch.inference_mode():
-        assert batch._leading(x) == 1
-        assert batch._leading(x[:1]) == 0  # a batch of one: nothing to gain
+    model = ExactBatchModel(shipped_dr().model)
+    model.layers = [torch.nn.ReLU(), _MixRows(), torch.nn.ReLU()]
+    assert model.measure(4) == [BATCH, ROWS, BATCH]
+    assert model.measure(1) == [ROWS, ROWS, ROWS]  # a batch of one: nothing to gain
+
+
+@pytest.mark.parametrize("n", [2, 3, 5])
+def test_a_form_that_holds_by_chance_on_one_batch_is_not_taken(n):
+    """The action layer on a batch of 2 or 3 gives every row its own result on about
+    half of random batches (and on a first step's mostly-zero features): the probes must
+    see through it, so every later batch is exact."""
+    entry = shipped_policy()
+    model = ExactBatchModel(entry.model)
+    rng = np.random.default_rng(n)
+    with torch_threads(1):
+        for _ in range(200):
+            obs = rng.normal(0.0, 0.3, (n, 17)).astype(np.float32)
+            want = np.stack([entry.model.predict(o, deterministic=True)[0] for o in obs])
+            assert np.array_equal(model.predict(obs)[0], want)
+    assert model.forms[(n, 1, False)][-1] == ROWS
+
+
+def test_exact_twins_of_every_network_twin():
+    """Every shipped network entry has an exact twin, its features the scalar twin's and
+    its model the exact batch model; a classical entry or a subclass has none."""
+    from amr_gym.baselines.learned import shipped_hist, shipped_residual, shipped_rppo
+
+    for make in (shipped_policy, shipped_dr, shipped_hist, shipped_rppo, shipped_rppo_hist):
+        twin = exact_twin(make())
+        assert isinstance(twin.model, ExactBatchModel)
+    assert isinstance(exact_twin(shipped_rppo()), BatchRecurrent)
+    assert isinstance(exact_twin(shipped_residual()), BatchResidual)
+    assert isinstance(exact_twin(shipped_cnn()), ExactBatchCNN)
+    assert exact_twin(PController()) is None
+    entry = shipped_dr()
+    entry.model.policy.train()  # training mode: predict would switch it, so no twin
+    assert exact_twin(entry) is None
+
+
+def test_bad_batches_are_refused_by_name():
+    model = ExactBatchModel(shipped_dr().model)
+    with pytest.raises(ValueError, match=r"observations of shape \(n, 17\), got \(17,\)"):
+        model.predict(np.zeros(17, dtype=np.float32))
+    with pytest.raises(ValueError, match=r"got \(0, 17\)"):
+        model.predict(np.zeros((0, 17), dtype=np.float32))
+    with pytest.raises(ValueError, match="deterministic actions only"):
+        model.predict(np.zeros((2, 17), dtype=np.float32), deterministic=False)
+    recurrent = ExactBatchModel(shipped_rppo_hist().model)
+    obs = np.zeros((3, 8), dtype=np.float32)
+    bad = (np.zeros((1, 2, 64)), np.zeros((1, 2, 64)))
+    with pytest.raises(ValueError, match=r"LSTM state of two arrays of shape \(1, 3, 64\)"):
+        recurrent.predict(obs, bad, np.ones(3, dtype=np.bool_))
+    with pytest.raises(ValueError, match="expected 3 episode starts, got 2"):
+        recurrent.predict(obs, None, np.ones(2, dtype=np.bool_))
+    with pytest.raises(TypeError, match="expected an SB3 actor-critic policy in eval mode"):
+        ExactBatchModel(object())
 
 
 def test_frame_stacks_are_those_of_the_scalar_features():

@@ -76,6 +76,32 @@ def test_bad_reps_are_refused(reps):
 
 
 # ------------------------------------------------------------ probability of improvement
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_score_distribution_is_rliables_bit_for_bit(dtype):
+    """The vectorised profile equals rliable's own ``score_distributions`` (ties at tau,
+    NaN scores and float32 matrices included), and the profiles with their bootstrap
+    intervals equal those of rliable's default profile function."""
+    from rliable import library
+
+    rng = np.random.default_rng(4)
+    scores = rng.normal(0.5, 0.3, size=(3, 41)).astype(dtype)
+    scores[0, :5] = 0.25  # ties with a tau
+    scores[1, 7] = np.nan
+    taus = np.linspace(0.0, 1.0, 21)
+    want = library.score_distributions(scores, taus)
+    got = stats.score_distribution(scores, taus)
+    assert got.dtype == want.dtype and np.array_equal(got, want)
+    matrices = {"a": scores, "b": scores[::-1] * 0.9}
+    profiles, cis = stats.performance_profiles(matrices, taus, reps=50, seed=2)
+    with stats._seeded(2):
+        ref_profiles, ref_cis = library.create_performance_profile(
+            matrices, taus, reps=50, task_bootstrap=True
+        )
+    for key in matrices:
+        assert np.array_equal(profiles[key], ref_profiles[key])
+        assert np.array_equal(cis[key], ref_cis[key])
+
+
 def test_probability_of_improvement_identical_and_dominating():
     rng = np.random.default_rng(3)
     a = rng.random((3, 5))

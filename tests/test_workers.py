@@ -1,6 +1,7 @@
 """``amr-gym leaderboard --workers N`` (amr_gym/bench/workers.py): a pool of processes
 writes the files one process writes, byte for byte; bad N is refused by name."""
 
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -54,7 +55,7 @@ def test_v3_camera_tiers_cut_in_chunks_give_the_files_of_one_process(tmp_path, m
     """Protocol v3's raster tier (c) and paper tier (e), screened, with the networks'
     blocks cut into one-episode chunks (the smallest cut): the files of one process."""
     monkeypatch.setattr(workers, "CHUNK_EPISODES", 1)
-    monkeypatch.setattr(workers, "IMAGE_CHUNK_EPISODES", 1)  # PPO-CNN: batches of one
+    monkeypatch.setattr(workers, "NETWORK_CHUNK_EPISODES", 1)  # the exact twins: batches of one
     protocol = protocol_by_name("v3")
     specs, tiers = ["P", "PPO-DR", "RPPO", "PPO-CNN"], ["c", "e"]
     _run(protocol, specs, tmp_path / "one", 1, tiers=tiers, scale=0.02)
@@ -77,15 +78,19 @@ def test_where_a_block_may_be_cut():
     ppo, p, cnn = (load_entry(n) for n in ("PPO-DR", "P", "PPO-CNN"))
     assert workers.per_episode(ppo, raster) and workers.per_episode(cnn, fast)
     assert not workers.per_episode(ppo, fast) and not workers.per_episode(p, raster)
-    units = workers.entry_units([(raster, "PPO-DR", "PPO-DR", False)], {"PPO-DR": ppo}, {})
-    episodes = [e for u in units for e in u.block.episodes]
-    assert episodes == list(raster.episodes)
-    assert all(len(u.block.episodes) <= workers.CHUNK_EPISODES for u in units)
-    assert [u.chunk for u in units] == list(range(len(units)))
-    block = v3.tier_blocks("c")[0]  # full scale: 120 tasks, PPO-CNN's in 4 chunks
-    units = workers.entry_units([(block, "PPO-CNN", "PPO-CNN", False)], {"PPO-CNN": cnn}, {})
-    assert [len(u.block.episodes) for u in units] == [30, 30, 30, 30]
-    assert [e for u in units for e in u.block.episodes] == list(block.episodes)
+    block = v3.tier_blocks("c")[0]  # full scale: 120 tasks, an exact twin's in 4 chunks
+    for name, entry in (("PPO-DR", ppo), ("PPO-CNN", cnn)):
+        units = workers.entry_units([(block, name, name, False)], {name: entry}, {})
+        assert [len(u.block.episodes) for u in units] == [30, 30, 30, 30]
+        assert [e for u in units for e in u.block.episodes] == list(block.episodes)
+        assert [u.chunk for u in units] == list(range(len(units)))
+    # In the scalar loop (the dynamic plant): chunks of CHUNK_EPISODES.
+    scalar = replace(block, plant="dynamic")
+    units = workers.entry_units([(scalar, "PPO-DR", "PPO-DR", False)], {"PPO-DR": ppo}, {})
+    assert [len(u.block.episodes) for u in units] == [8] * 15
+    # A batched classical twin: the whole block.
+    units = workers.entry_units([(block, "P", "P", False)], {"P": p}, {})
+    assert len(units) == 1
 
 
 @pytest.mark.parametrize("bad", [0, -1, 1.5, "2", True, None])

@@ -26,10 +26,10 @@ from the native vector env's ``(n, 60, 80, 1)`` uint8 images (``obs_mode="image"
 the scalar env's image). On those camera paths (images, the raster centroid) the batch's
 float32 rounding would part the trajectories by up to a few percent, so the network
 entries (the residual's :class:`~amr_gym.baselines.residual.BatchResidual` too) act
-there through :class:`PerEpisode` (the scalar controller per episode, bit for bit:
-``tests/test_batched_images.py``, ``tests/test_exact_forward.py``), each copy's
-``predict`` on one observation running the exact per-row forward of
-:mod:`amr_gym.baselines.forward` (a zip read by the safe loader).
+there through their exact twins (:func:`amr_gym.baselines.exact_batch.exact_twin`: the
+same twin, its ``predict`` replaced by one whose every row is a batch of one's, bit for
+bit: ``tests/test_exact_batch.py``, ``tests/test_batched_images.py``), or, for a model
+that has none, through :class:`PerEpisode` (the scalar controller per episode).
 """
 
 from __future__ import annotations
@@ -196,14 +196,14 @@ class PerEpisode:
     (its own histories, frame stack or LSTM state; the model shared), each ``act`` on its
     own observation, so each episode's actions are the scalar loop's bit for bit.
 
-    :func:`amr_gym.bench.batched.run_batched` uses it for the network entries on the
+    :func:`amr_gym.bench.batched.run_batched` uses it for a network entry on the
     vector env's per-robot camera paths (raster or threshold centroid, image
-    observations): there one ``predict`` for the batch (the twins above), whose float32
-    rounding differs from a single observation's, parts the trajectories by up to a few
-    percent in the scores (whole pixels amplify it: PPO-CNN's tier-(c) scores moved by
-    3e-2 relative), whereas on the fast centroid it stays below 1e-5. Its cost is the
-    scalar loop's controller cost: for a zip of the safe loader, the exact per-row
-    forward (:mod:`amr_gym.baselines.forward`), not SB3's ``predict``.
+    observations) that has no exact twin (:func:`amr_gym.baselines.exact_batch.exact_twin`:
+    a policy in training mode, an unknown layer chain): there one ``predict`` for the
+    batch (the twins above), whose float32 rounding differs from a single observation's,
+    parts the trajectories by up to a few percent in the scores (whole pixels amplify it:
+    PPO-CNN's tier-(c) scores moved by 3e-2 relative), whereas on the fast centroid it
+    stays below 1e-5. Its cost is the scalar loop's controller cost.
 
     Args:
         scalar: the scalar controller (its ``model`` is shared, the rest copied).

@@ -12,11 +12,11 @@ cannot act on a batch, and env settings the vector env does not batch (the dynam
 plant, rendering, condition fields it does not know, other keywords), fall back to the
 scalar loop; :func:`scalar_reason` says why, for the leaderboards' log. The raster and
 threshold centroids, disturbances and image observations are batched (the vector env's
-per-robot camera path, :mod:`amr_gym.envs._vector_camera`); there the network entries act
-per episode (:class:`~amr_gym.baselines.batched.PerEpisode`: a batch's ``predict``
-rounds otherwise, which the whole pixels amplify), PPO-CNN with its leading layers on the
-whole batch (:class:`~amr_gym.baselines.exact_batch.ExactBatchCNN`), so every row is the
-scalar loop's. The
+per-robot camera path, :mod:`amr_gym.envs._vector_camera`); there a batch's ``predict``
+would round otherwise, which the whole pixels amplify, so the network entries act through
+their exact twins (:func:`~amr_gym.baselines.exact_batch.exact_twin`: each layer in a
+batch form that gives every row a batch of one's result) or else per episode
+(:class:`~amr_gym.baselines.batched.PerEpisode`), and every row is the scalar loop's. The
 feed-forward twin is given each sub-env's track, as the scalar loop gives its
 controller. Conditions are batched: each episode draws its world from its seed as the
 scalar env does.
@@ -117,9 +117,8 @@ def run_batched(
     env = _vector_env([t for t, _ in episodes], kwargs, limit, env_id)
     venv = env.unwrapped
     if isinstance(batch, NETWORK_TWINS) and venv.per_robot_cameras:
-        # The scalar loop's actions, bit for bit: PPO-CNN's leading layers on the batch.
-        exact = exact_batch.supports(controller)
-        batch = exact_batch.ExactBatchCNN(controller) if exact else PerEpisode(controller)
+        # The scalar loop's actions, bit for bit: the network's exact batch forms.
+        batch = exact_batch.exact_twin(controller) or PerEpisode(controller)
     try:
         if type(batch) is BatchFeedforward:  # as run_episode gives FeedforwardController
             batch.set_tracks([venv.track_of(i) for i in range(n)])

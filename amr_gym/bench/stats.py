@@ -359,14 +359,38 @@ def improvement_probabilities(
 def performance_profiles(
     matrices: Mapping[str, np.ndarray], taus: np.ndarray, *, reps: int = 2000, seed: int = 0
 ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
-    """Score distributions (fraction of runs x tasks with score > tau) and their CIs."""
+    """Score distributions (fraction of runs x tasks with score > tau) and their CIs.
+
+    rliable's ``create_performance_profile`` and bootstrap, with its own profile
+    (``run_score_deviation``: ``np.mean(scores > tau)`` at each tau through
+    ``np.vectorize``) given as ``custom_profile_func`` in one array operation
+    (:func:`score_distribution`): the same numbers bit for bit, in a fraction of the time.
+    """
     from rliable import library
 
     _check_reps(reps)
     with _seeded(seed):
         return library.create_performance_profile(
-            dict(matrices), np.asarray(taus), reps=reps, task_bootstrap=True
+            dict(matrices),
+            np.asarray(taus),
+            custom_profile_func=score_distribution,
+            reps=reps,
+            task_bootstrap=True,
         )
+
+
+def score_distribution(scores: np.ndarray, taus: np.ndarray) -> np.ndarray:
+    """rliable's score distribution, ``np.mean(scores > tau)`` for each tau (float64).
+
+    The mean of a boolean array is its count of True (an integer, exact in float64)
+    divided by its size, whatever the order of the sum: so one comparison of every score
+    with every tau, counted, then divided, is rliable's ``score_distributions`` bit for
+    bit (``tests/test_stats.py``).
+    """
+    flat = np.asarray(scores).reshape(-1)
+    taus = np.asarray(taus).reshape(-1)
+    counts = np.count_nonzero(flat[None, :] > taus[:, None], axis=1)
+    return counts / flat.size
 
 
 # ---------------------------------------------------------------------------- power

@@ -10,12 +10,12 @@ protocol order, so that every row, log line, warning and output is where one pro
 puts it.
 
 Where a block may be cut: a built-in entry acting per episode there, i.e. a network
-entry on the vector env's camera paths (:class:`~amr_gym.baselines.batched.PerEpisode`,
-or PPO-CNN's :class:`~amr_gym.baselines.exact_batch.ExactBatchCNN`, whose rows are a
-batch of one's)
-or any built-in entry in the scalar loop (each episode on a fresh env after
-``reset()``). There each episode's row is the same whatever else runs beside it
-(``tests/test_exact_forward.py``, ``tests/test_batched_images.py``). A network twin on
+entry on the vector env's camera paths (its exact batch twin,
+:func:`~amr_gym.baselines.exact_batch.exact_twin`, whose rows are a batch of one's, or
+:class:`~amr_gym.baselines.batched.PerEpisode`), or any built-in entry in the scalar
+loop (each episode on a fresh env after ``reset()``). There each episode's row is the
+same whatever else runs beside it (``tests/test_exact_forward.py``,
+``tests/test_batched_images.py``, ``tests/test_exact_batch.py``). A network twin on
 the fast centroid (one ``predict`` for the batch, whose float32 sums depend on the
 batch) and every user entry (whose state across episodes is its own) run whole blocks,
 as in one process.
@@ -36,12 +36,12 @@ from typing import Any
 
 #: Largest chunk of a block's episodes that a unit which may cut it runs.
 CHUNK_EPISODES = 8
-#: The same for an image entry, whose leading layers run on the chunk as one batch
-#: (:class:`~amr_gym.baselines.exact_batch.ExactBatchCNN`: the larger the batch, the
+#: The same for a network entry with an exact batch twin, whose exact layers run on the
+#: chunk as one batch (:mod:`~amr_gym.baselines.exact_batch`: the larger the batch, the
 #: cheaper a row; tier (c)'s 120 tasks are 4 units).
-IMAGE_CHUNK_EPISODES = 32
+NETWORK_CHUNK_EPISODES = 32
 #: Relative cost of one episode, by what runs it (the order of submission only).
-_COST = {"screen": 1.0, "batched": 1.0, "per_episode": 4.0, "image": 12.0}
+_COST = {"screen": 1.0, "batched": 1.0, "per_episode": 4.0, "network": 1.5, "image": 8.0}
 
 
 def check_workers(n: Any) -> int:
@@ -106,6 +106,20 @@ def per_episode(entry, block) -> bool:
     return kwargs.get("centroid_method") not in (None, "fast") or kwargs.get("obs_mode") == "image"
 
 
+def _exact(entry, block) -> bool:
+    """Whether a built-in ``entry`` runs on ``block`` through an exact batch twin
+    (:func:`amr_gym.baselines.exact_batch.exact_twin`) rather than the scalar loop.
+    """
+    from amr_gym.baselines import exact_batch
+    from amr_gym.bench.batched import scalar_reason
+    from amr_gym.bench.blocks import _for_mode, obs_mode_of
+
+    kwargs = _for_mode(block.protocol(), obs_mode_of(entry)).env_kwargs
+    if scalar_reason(entry.controller, kwargs) is not None:
+        return False
+    return exact_batch.exact_twin(entry.controller) is not None
+
+
 def entry_units(order, entries: dict[str, Any], options: dict[str, Any]) -> list[Unit]:
     """The entry units of ``order`` (the runner's ``(block, spec, name, isolated)``), a
     block cut into chunks where :func:`per_episode` allows (``entries``: the built-in
@@ -119,9 +133,10 @@ def entry_units(order, entries: dict[str, Any], options: dict[str, Any]) -> list
         pieces = [block]
         weight = _COST["batched"]
         if entry is not None and not isolated and per_episode(entry, block):
+            exact = _exact(entry, block)
+            pieces = _chunks(block, NETWORK_CHUNK_EPISODES if exact else CHUNK_EPISODES)
             image = obs_mode_of(entry) == "image"
-            pieces = _chunks(block, IMAGE_CHUNK_EPISODES if image else CHUNK_EPISODES)
-            weight = _COST["image" if image else "per_episode"]
+            weight = _COST["image" if image else "network" if exact else "per_episode"]
         for j, piece in enumerate(pieces):
             cost = weight * len(piece.episodes)
             out.append(Unit("entry", i, piece, spec, name, isolated, j, cost, options))
