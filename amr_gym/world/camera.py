@@ -79,6 +79,7 @@ from amr_gym.world.polygons import (
     binary_moments,
     clip_half_plane,
     fill_polygon,
+    fill_polygons,
     inner_half_planes,
     plane_to_world,
 )
@@ -389,10 +390,8 @@ class TrackCamera:
         ct, st = math.cos(pose.theta), math.sin(pose.theta)
         front = plane_to_world(self.near_plane, ct, st, pose.x, pose.y)
         hom = self.view(pose)[2]
-        for poly in self.markings_near(pose):
-            poly = clip_half_plane(poly, *front)
-            if len(poly) >= 3:
-                fill_polygon(gray, apply_homography(hom, poly) * scale, PAINT_GRAY, antialias=True)
+        markings = self.markings_near(pose)
+        fill_polygons(gray, markings, front, hom, (float(scale[0]), float(scale[1])), PAINT_GRAY)
         view = self._floor_view()
         if view is not None:
             return view.image_overlay(gray, pose, hom, tuple(scale), frame)

@@ -41,6 +41,7 @@ from amr_gym.world.polygons import (
     apply_homography,
     clip_half_plane,
     fill_polygon,
+    fill_polygons,
     plane_to_world,
 )
 
@@ -245,10 +246,7 @@ class FloorView:
         ct, st = math.cos(pose.theta), math.sin(pose.theta)
         front = plane_to_world(self.camera.near_plane, ct, st, pose.x, pose.y)
         to_image = np.diag([scale[0], scale[1], 1.0]) @ hom
-        for poly in near[2]:
-            poly = clip_half_plane(poly, *front)
-            if len(poly) >= 3:
-                fill_polygon(gray, apply_homography(to_image, poly), FLOOR_GRAY, antialias=True)
+        fill_polygons(gray, near[2], front, to_image, (1.0, 1.0), FLOOR_GRAY)
         out = self.compose(gray, pose, hom, (0, 0), scale, frame, near)
         return np.clip(np.rint(out), 0, 255).astype(np.uint8)
 

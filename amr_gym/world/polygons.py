@@ -126,6 +126,39 @@ def fill_polygon(
         cv2.polylines(image, [pts], True, int(background), 1, cv2.LINE_8, 8)
 
 
+def fill_polygons(
+    image: np.ndarray,
+    polygons: list[np.ndarray],
+    plane: tuple[float, float, float],
+    hom: np.ndarray,
+    scale: tuple[float, float],
+    value: int,
+) -> None:
+    """Each world polygon clipped to the half-plane ``plane``, through ``hom`` and times
+    ``scale``, filled anti-aliased in ``value``: the loop of
+    ``clip_half_plane``, ``apply_homography(hom, poly) * scale`` and
+    ``fill_polygon(..., antialias=True)`` over ``polygons``, its geometry in one compiled
+    call (:mod:`amr_gym.world._image_kernels`, bit for bit), then OpenCV's fill per
+    polygon in the same order.
+    """
+    if not polygons:
+        return
+    from amr_gym.world._image_kernels import polygon_points
+
+    flat = np.ascontiguousarray(np.concatenate(polygons), dtype=np.float64)
+    offsets = np.zeros(len(polygons) + 1, dtype=np.int64)
+    np.cumsum([len(p) for p in polygons], out=offsets[1:])
+    h, w = image.shape[:2]
+    a, b, c = (float(x) for x in plane)
+    points, starts = polygon_points(
+        flat, offsets, a, b, c, np.ascontiguousarray(hom, dtype=np.float64),
+        float(scale[0]), float(scale[1]), float(w), float(h),
+    )  # fmt: skip
+    value = int(value)
+    for i in range(len(starts) - 1):
+        cv2.fillPoly(image, [points[starts[i] : starts[i + 1]]], value, cv2.LINE_AA, 8)
+
+
 def binary_moments(binary: np.ndarray) -> tuple[float, float, float]:
     """Area and centroid (area, u, v) of a 0/1 image, continuous pixel coordinates."""
     m = cv2.moments(binary, binaryImage=True)
