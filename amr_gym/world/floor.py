@@ -247,8 +247,14 @@ class FloorView:
         front = plane_to_world(self.camera.near_plane, ct, st, pose.x, pose.y)
         to_image = np.diag([scale[0], scale[1], 1.0]) @ hom
         fill_polygons(gray, near[2], front, to_image, (1.0, 1.0), FLOOR_GRAY)
-        out = self.compose(gray, pose, hom, (0, 0), scale, frame, near)
-        return np.clip(np.rint(out), 0, 255).astype(np.uint8)
+        # :meth:`compose`, rounded and clipped to uint8, pixel by pixel (_composed_image).
+        base, gains, (a, b, c, _, e, f) = self.modulation(gray, pose, hom, (0, 0), scale, near)
+        h, w = base.shape
+        noise = _NO_NOISE if self._noise is None else self._noise_crop(frame, 0, 0, h, w)
+        return _composed_image(
+            base, _NO_GAINS if gains is None else np.ascontiguousarray(gains),
+            np.ascontiguousarray(noise), a, b, c, e, f, MIN_ILLUMINATION,
+        )  # fmt: skip
 
     def raster(self, pose, s: float, frame: int) -> tuple[float, float, float]:
         """The raster centroid on this floor (area, u, v); see the module docstring."""
@@ -344,6 +350,40 @@ def _fill(canvas: np.ndarray, uv: np.ndarray, value: int, background: int) -> No
     pts = np.round((uv - 0.5) * 256.0).astype(np.int32)
     cv2.fillPoly(canvas, [pts], int(value), cv2.LINE_8, 8)
     cv2.polylines(canvas, [pts], True, int(background), 1, cv2.LINE_8, 8)
+
+
+#: :func:`_composed_image`'s "no shadow gains" and "no noise".
+_NO_GAINS = np.empty((0, 0))
+_NO_NOISE = np.empty((0, 0), np.float32)
+
+
+@njit
+def _composed_image(base, gains, noise, a, b, c, e, f, lowest):
+    """``np.clip(np.rint(compose(...)), 0, 255).astype(np.uint8)`` of a whole image (crop
+    origin ``(0, 0)``) from :meth:`FloorView.modulation`'s ``base``, ``gains`` (an empty
+    array: none) and light ``(a, b, c, e, f)``, and the frame's ``noise`` (empty: none):
+    the same operations pixel by pixel (no fused multiply-adds), so the same bytes
+    (``tests/test_image_kernels.py``).
+    """
+    h, w = base.shape
+    out = np.empty((h, w), np.uint8)
+    shaded, noisy = gains.shape[0] > 0, noise.shape[0] > 0
+    for r in range(h):
+        v = r + 0.5
+        den = e * v + f
+        alpha, beta = a / den, (b * v + c) / den
+        for k in range(w):
+            light = alpha * (k + 0.5) + beta
+            if light < lowest:  # np.maximum (a NaN stays NaN)
+                light = lowest
+            g = base[r, k] * light
+            if shaded:
+                g = g * gains[r, k]
+            if noisy:
+                g = g + np.float64(noise[r, k])
+            g = np.rint(g)
+            out[r, k] = 0 if g < 0.0 else (255 if g > 255.0 else np.uint8(g))
+    return out
 
 
 def _coverage(shape, k: int, hom, polygons, values, background: int) -> np.ndarray | None:
