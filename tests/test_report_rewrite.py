@@ -56,13 +56,15 @@ def _copy(committed: Path, into: Path, names) -> Path:
     return into
 
 
-@pytest.mark.parametrize("name", ["v2", "v3"])
-def test_a_tiered_result_set_renders_again(name, tmp_path, monkeypatch):
+@pytest.mark.parametrize(("name", "workers"), [("v2", 1), ("v3", 2)])
+def test_a_tiered_result_set_renders_again(name, workers, tmp_path, monkeypatch):
+    """v3's tiers' statistics on a pool of two processes (as ``--workers auto`` has them
+    here): the committed set too."""
     monkeypatch.chdir(ROOT)  # the paper tier's section reads results/conditions/
     protocol = protocol_by_name(name)
     committed = RESULTS / protocol.result_set
     path = _copy(committed, tmp_path / protocol.result_set, ["episodes.csv", "feasibility.csv"])
-    runner.rewrite(protocol, path)
+    runner.rewrite(protocol, path, workers=workers)
     _same_set(path, committed)
 
 

@@ -116,6 +116,13 @@ def test_a_result_set_renders_again_from_its_csvs(tmp_path):
     assert "## Feasibility (privileged reference)" in files["README.md"].decode()
     assert _bytes(again) == files
     assert result.seconds["total"] > 0
+    # The tiers' statistics on a pool of two processes: the same set.
+    pooled = tmp_path / "pooled" / protocol.result_set
+    pooled.mkdir(parents=True)
+    for name in ("episodes.csv", "feasibility.csv"):
+        (pooled / name).write_bytes((ran / name).read_bytes())
+    runner.rewrite(protocol, pooled, scale=0.03, reps=50, workers=2)
+    assert _bytes(pooled) == files
 
 
 def test_a_v1_result_set_renders_again_from_its_episode_file(tmp_path):

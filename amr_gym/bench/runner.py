@@ -339,7 +339,7 @@ def run(
     result.seconds["total"] = time.perf_counter() - start
     _log_seconds(result)
     if out_dir is not None:
-        result.files = write(result, Path(out_dir), reps=reps)
+        result.files = write(result, Path(out_dir), reps=reps, workers=workers)
     return result
 
 
@@ -408,9 +408,10 @@ def _label(rows, blocks, worlds, family: str) -> None:
         raise RuntimeError(f"{len(rows)} rows for {start} tasks")
 
 
-def write(result: RunResult, out_dir: Path, *, reps: int = 2000) -> list[Path]:
+def write(result: RunResult, out_dir: Path, *, reps: int = 2000, workers: int = 1) -> list[Path]:
     """Every file of the result set (:func:`amr_gym.bench.report.build`, in the
-    protocol's layout), published together as ``out_dir/<protocol.result_set>/``.
+    protocol's layout, its tiers' statistics on ``workers`` processes: the same files),
+    published together as ``out_dir/<protocol.result_set>/``.
     """
     import matplotlib.pyplot as plt
 
@@ -420,7 +421,8 @@ def write(result: RunResult, out_dir: Path, *, reps: int = 2000) -> list[Path]:
     # the files are computed from the rows as episodes.csv holds them, so that a set
     # rendered again from that file (rewrite) is this one, byte for byte
     rows = report.as_written(result.rows, result.protocol.report)
-    texts, figures = report.build(dataclasses.replace(result, rows=rows), reps=reps)
+    rendered = dataclasses.replace(result, rows=rows)
+    texts, figures = report.build(rendered, reps=reps, workers=workers)
     options = report.LAYOUTS[result.protocol.report].figure_options
     try:
         with result_set(Path(out_dir) / result.protocol.result_set) as rs:
@@ -438,6 +440,7 @@ def rewrite(
     *,
     scale: float = 1.0,
     reps: int = 2000,
+    workers: int = 1,
 ) -> list[Path]:
     """Render a result set of ``protocol`` again from its ``episodes.csv`` (and
     ``feasibility.csv``): no episode is run again; the tables, statistics and figures are
@@ -448,6 +451,7 @@ def rewrite(
         path: the result set (default: ``results/<protocol.result_set>``).
         scale: the scale of the run that wrote it (the README names it).
         reps: bootstrap resamples of every interval.
+        workers: processes for the tiers' statistics (the same files).
 
     Raises:
         ValueError: a set with no episodes.
@@ -472,4 +476,4 @@ def rewrite(
             )
             sc = SimpleNamespace(drawn=[drawn], replacements=new)
             result.screenings.setdefault(r["tier"], []).append(sc)
-    return write(result, path.parent, reps=reps)
+    return write(result, path.parent, reps=reps, workers=workers)

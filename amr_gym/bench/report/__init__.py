@@ -111,7 +111,7 @@ class Layout:
         words: the layout's wording: ``about`` (result -> the protocol line), ``scores``
             (what the scores are), ``files`` (the data files, before the figures' names).
         figure_options: the keyword arguments of every figure's ``savefig``.
-        build: ``(result, layout, reps=...) -> (texts, figures)``: the renderer
+        build: ``(result, layout, reps=..., workers=...) -> (texts, figures)``: the renderer
             (tiered result sets: :func:`~amr_gym.bench.report.sections.render`).
     """
 
@@ -128,8 +128,10 @@ class Layout:
     build: Callable[..., tuple[dict[str, str], dict[str, Any]]] = sections.render
 
 
-def _v1(result, layout: Layout, *, reps: int = 2000) -> tuple[dict[str, str], dict[str, Any]]:
-    """v1's files (``reps`` is v1's fixed 2000)."""
+def _v1(
+    result, layout: Layout, *, reps: int = 2000, workers: int = 1
+) -> tuple[dict[str, str], dict[str, Any]]:
+    """v1's files (``reps`` is v1's fixed 2000; one process)."""
     return summary_files(v1_result(result), result.extra_sections)
 
 
@@ -233,10 +235,12 @@ LAYOUTS: dict[str, Layout] = {
 }
 
 
-def build(result, *, reps: int = 2000) -> tuple[dict[str, str], dict[str, Any]]:
-    """The text files and figures of a run's result set in its protocol's layout."""
+def build(result, *, reps: int = 2000, workers: int = 1) -> tuple[dict[str, str], dict[str, Any]]:
+    """The text files and figures of a run's result set in its protocol's layout (a
+    tiered set's statistics on up to ``workers`` processes, the same files).
+    """
     layout = LAYOUTS[result.protocol.report]
-    return layout.build(result, layout, reps=reps)
+    return layout.build(result, layout, reps=reps, workers=workers)
 
 
 #: The number columns of an episode file (read back as floats, empty = NaN).

@@ -479,20 +479,39 @@ DATA_FILES: dict[str, Callable[[Context], dict[str, str]]] = {
 }
 
 
-def render(result, layout, *, reps: int = 2000) -> tuple[dict[str, str], dict[str, Any]]:
+def tier_statistics(jobs, reps: int, family, workers: int = 1) -> dict[str, TierStats]:
+    """``{tier: TierStats}`` of ``jobs`` (``(tier, rows)`` pairs), in order, on up to
+    ``workers`` spawned processes (the costliest tiers, by rows, first).
+    """
+    if workers < 2 or len(jobs) < 2:
+        return {t: TierStats(t, rows, reps, family=family) for t, rows in jobs}
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    context = multiprocessing.get_context("spawn")
+    order = sorted(range(len(jobs)), key=lambda i: -len(jobs[i][1]))
+    with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=context) as pool:
+        futures = {i: pool.submit(TierStats, *jobs[i], reps, family) for i in order}
+        return {jobs[i][0]: futures[i].result() for i in range(len(jobs))}
+
+
+def render(
+    result, layout, *, reps: int = 2000, workers: int = 1
+) -> tuple[dict[str, str], dict[str, Any]]:
     """The text files and figures (name -> text, name -> figure) of a tiered result set
     in ``layout``: its README sections, per-tier files, data files, figures, and the
-    episode (and feasibility) rows in the layout's columns.
+    episode (and feasibility) rows in the layout's columns. With ``workers`` > 1 the
+    tiers' statistics (:class:`TierStats`: every bootstrap seeds its own generator) are
+    computed on a pool of that many processes: the same numbers, so the same files.
     """
     from amr_gym.bench import scoring
     from amr_gym.bench.report.figures import build as build_figures
 
     p = result.protocol
     ctx = Context(result, layout, reps)
-    for t in result.tiers:
-        rows = [r for r in result.rows if r.get("tier") == t]
-        if rows:
-            ctx.by_tier[t] = TierStats(t, rows, reps, family=p.family_of)
+    jobs = [(t, [r for r in result.rows if r.get("tier") == t]) for t in result.tiers]
+    jobs = [(t, rows) for t, rows in jobs if rows]
+    ctx.by_tier.update(tier_statistics(jobs, reps, p.family_of, workers))
     if "leading" in layout.data_files or "verdict_leading" in layout.readme:
         ctx.pairs = {t: ts_.leading_pair(ts) for t, ts in ctx.by_tier.items()}
     ctx.curve_rows = ts_.curves(result.rows, p.shift_tier, p.family_of)
