@@ -491,7 +491,7 @@ def tier_statistics(jobs, reps: int, family, workers: int = 1) -> dict[str, Tier
     context = multiprocessing.get_context("spawn")
     order = sorted(range(len(jobs)), key=lambda i: -len(jobs[i][1]))
     with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=context) as pool:
-        futures = {i: pool.submit(TierStats, *jobs[i], reps, family) for i in order}
+        futures = {i: pool.submit(TierStats, jobs[i][0], jobs[i][1], reps, family) for i in order}
         return {jobs[i][0]: futures[i].result() for i in range(len(jobs))}
 
 
