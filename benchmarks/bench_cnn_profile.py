@@ -8,7 +8,7 @@ Run: ``python benchmarks/bench_cnn_profile.py [--episodes 8] [--steps 150]``.
 PPO-CNN runs as the leaderboard runs it there: the native vector env of AMRTrack-v1 on
 the first ``--episodes`` tasks of tier (c)'s first block (a world per task, the raster
 centroid, ``obs_mode="image"``), torch on one thread, three times on the same episodes:
-the leading layers on the batch (:class:`~amr_gym.baselines.exact_batch.ExactBatchCNN`,
+every layer in its exact batch form (:class:`~amr_gym.baselines.exact_batch.ExactBatchCNN`,
 what the leaderboard runs), and per episode
 (:class:`~amr_gym.baselines.batched.PerEpisode`) through the exact per-row forward
 (:mod:`amr_gym.baselines.forward`) and through SB3's own ``predict`` (the forward
@@ -62,7 +62,7 @@ class Timer:
 
 #: The ways PPO-CNN acts, as the table's columns name them.
 MODES = {
-    "batch": "leading layers batched",
+    "batch": "exact batch forms",
     "exact": "per episode, exact forward",
     "predict": "per episode, SB3 predict",
 }
@@ -153,8 +153,8 @@ def main(argv: list[str] | None = None) -> int:
         f"`obs_mode='image'`), at most {args.steps} steps, {n} robot-steps, torch on one "
         f"thread; load average at the end {load:.1f} on {os.cpu_count()} cores. "
         "Milliseconds per robot-step (and share of the step) for the three ways PPO-CNN "
-        "can act there, the same actions bit for bit (checked): its leading layers on "
-        "the batch (`ExactBatchCNN`, what the leaderboard runs), and per episode "
+        "can act there, the same actions bit for bit (checked): each layer in its exact "
+        "batch form (`ExactBatchCNN`, what the leaderboard runs), and per episode "
         "(`PerEpisode`) through the exact per-row forward or SB3's `predict`.",
         "",
         "| part | " + " | ".join(MODES.values()) + " |",

@@ -23,7 +23,8 @@ LSTM for a recurrent policy, the policy net, the action net), each in the first 
 three forms that gives every row exactly what the row alone gives. Which form a layer
 takes is measured, not assumed: for each batch size (and torch thread count, and for the
 LSTM whether an episode starts) each layer's batch forms are compared, bit for bit, with
-its rows one at a time on :data:`PROBES` random batches (:meth:`ExactBatchModel.measure`).
+its rows one at a time on random batches of :data:`PROBE_ROWS` rows in all
+(:meth:`ExactBatchModel.measure`).
 The kernels a layer runs depend on the shapes and the thread count, not on the values;
 but two summation orders often round alike (the 64-to-1 action layer's batch of 3 gives
 every row its own result on about half of random batches), so the live batch (a first
@@ -40,6 +41,7 @@ exact actions; :class:`ExactBatchCNN` is PPO-CNN's, with its frame stacks frames
 
 from __future__ import annotations
 
+import weakref
 from typing import Any
 
 import numpy as np
@@ -50,8 +52,11 @@ CHAINED_EXTRACTORS: tuple[str, ...] = ("SmallCNN", "NatureCNN")
 BATCH, PRODUCTS, ROWS = "batch", "products", "rows"
 #: Marks the recurrent policy's LSTM in :func:`actor_layers`' list.
 LSTM = "lstm"
-#: Random batches on which a batch form must give every row its result alone.
-PROBES = 32
+#: Rows (at least 4 batches of them) on which a batch form must give every row its
+#: result alone: a form that holds by chance holds on a random batch less often the
+#: larger the batch (the action layer: about half the batches of 2 or 3 rows, 2 % of 4,
+#: none of 8 in 500), so a small batch takes many probes and a large one few.
+PROBE_ROWS = 512
 
 
 def actor_layers(policy: Any) -> list | None:
@@ -99,6 +104,10 @@ def model_supports(model: Any) -> bool:
     )
 
 
+#: The measured forms of each policy (:attr:`ExactBatchModel.forms`), while it lives.
+_FORMS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
 def _products(layer: Any, x: Any) -> Any:
     """``layer(x[i:i+1])`` for every row as one batched call: ``(1, in) @ (in, out)``
     per row (plus the bias, as ``addmm`` adds it), the kernel of a batch of one.
@@ -140,8 +149,9 @@ class ExactBatchModel:
         self._space = tuple(self.policy.observation_space.shape)
         self._action_shape = tuple(self.policy.action_space.shape)
         self._low, self._high = self.policy.action_space.low, self.policy.action_space.high
-        #: Each layer's form, by (batch size, torch threads, an episode starting).
-        self.forms: dict[tuple[int, int, bool], list[str]] = {}
+        #: Each layer's form, by (batch size, torch threads, an episode starting); shared
+        #: by every instance on the same policy (a leaderboard builds one per block).
+        self.forms: dict[tuple[int, int, bool], list[str]] = _FORMS.setdefault(self.policy, {})
 
     @property
     def recurrent(self) -> bool:
@@ -242,11 +252,12 @@ class ExactBatchModel:
     def measure(self, n: int, starting: bool = False) -> list[str]:
         """Each layer's form for batches of ``n`` (with an episode starting in one row or
         more, for the LSTM): the first of ``batch``, ``products`` (a ``Linear`` layer)
-        that gives every row of :data:`PROBES` random batches exactly its result alone,
-        else ``rows``. The probes are drawn from a fixed seed (the observation box's
-        integers for images, normal floats otherwise, random LSTM states) and each layer
-        is given the previous layer's rows: a form that holds by chance on a batch (the
-        64-to-1 action layer at n = 3 does on about half of them) fails one of them.
+        that gives every row of ``max(4, PROBE_ROWS / n)`` random batches exactly its
+        result alone (:data:`PROBE_ROWS`), else ``rows``. The probes are drawn from a
+        fixed seed (the observation box's integers for images, normal floats otherwise,
+        random LSTM states) and each layer is given the previous layer's rows: a form that
+        holds by chance on a batch (the 64-to-1 action layer at n = 3 does on about half
+        of them) fails one of them.
         """
         import torch
         from torch import nn
@@ -256,7 +267,7 @@ class ExactBatchModel:
         space = self.policy.observation_space
         rng = np.random.default_rng(0)
         held = [[BATCH, PRODUCTS] if isinstance(x, nn.Linear) else [BATCH] for x in self.layers]
-        for _ in range(PROBES):
+        for _ in range(max(4, -(-PROBE_ROWS // n))):
             if space.dtype == np.uint8:
                 obs = rng.integers(0, 256, (n, *self._space)).astype(np.uint8)
             else:
