@@ -44,56 +44,22 @@ RASTER = {k: v for k, v in IMAGE.items() if k != "obs_mode"}
 PAIRS = [(t, s) for t in PROTOCOL.tracks[:2] for s in PROTOCOL.seeds[:2]]
 
 
-def _predict_entry() -> CNNPolicy:
-    """The shipped PPO-CNN acting through SB3's own ``predict`` (the forward off)."""
-    entry = shipped_cnn()
-    entry.model._forward = None
-    return entry
-
-
-@pytest.mark.parametrize("threads", [1, 2])
-def test_actions_are_those_of_predict_on_real_episodes(threads):
-    """Four scalar envs stepped by the scalar entry (SB3's predict, one image at a time);
-    the batch twin is given the same images and must return the same actions at every
-    step, the stacks' first frames and the steps after included."""
-    envs = [gym.make("AMRTrack-v1", track=t, **IMAGE) for t, _ in PAIRS]
-    scalars = [_predict_entry() for _ in PAIRS]
-    batch = ExactBatchCNN(shipped_cnn())
-    batch.reset(len(PAIRS))
-    obs = np.stack([env.reset(seed=s)[0] for env, (_, s) in zip(envs, PAIRS, strict=True)])
-    with torch_threads(threads):
-        for _ in range(40):
-            want = np.stack([s.act(o) for s, o in zip(scalars, obs, strict=True)])
-            got = batch.act(obs)
-            assert got.dtype == np.float32 and got.shape == (len(PAIRS), 1)
-            assert np.array_equal(got, want)
-            obs = np.stack([env.step(a)[0] for env, a in zip(envs, want, strict=True)])
-    for env in envs:
-        env.close()
-    (forms,) = batch.model.forms.values()
-    assert len(forms) == len(batch.model.layers) and set(forms) <= {BATCH, PRODUCTS, ROWS}
-
-
 def _predict_twin(entry):
     """``entry`` acting through SB3's own ``predict`` (the forward off)."""
     entry.model._forward = None
     return entry
 
 
-@pytest.mark.parametrize("threads", [1, 2])
-@pytest.mark.parametrize("make", [shipped_dr, shipped_rppo_hist])
-def test_centroid_networks_act_as_predict_on_real_raster_episodes(make, threads):
-    """An MLP and a recurrent entry (its LSTM state per episode, reset at the start) on
-    tier (c)'s raster centroid: the exact twin returns at every step the actions of four
-    scalar entries, each on its own episode through SB3's predict."""
-    envs = [gym.make("AMRTrack-v1", track=t, **RASTER) for t, _ in PAIRS]
+def _step_against_predict(make, batch, kwargs, threads: int, steps: int) -> None:
+    """Four scalar envs stepped by scalar entries of ``make`` (SB3's predict, one
+    observation at a time); ``batch`` is given the same observations and must return the
+    same actions at every step, the first (episodes start) and the steps after included."""
+    envs = [gym.make("AMRTrack-v1", track=t, **kwargs) for t, _ in PAIRS]
     scalars = [_predict_twin(make()) for _ in PAIRS]
-    batch = exact_twin(make())
-    assert isinstance(batch.model, ExactBatchModel)
     batch.reset(len(PAIRS))
     obs = np.stack([env.reset(seed=s)[0] for env, (_, s) in zip(envs, PAIRS, strict=True)])
     with torch_threads(threads):
-        for _ in range(60):
+        for _ in range(steps):
             want = np.stack([s.act(o) for s, o in zip(scalars, obs, strict=True)])
             got = batch.act(obs)
             assert got.dtype == np.float32 and got.shape == (len(PAIRS), 1)
@@ -101,8 +67,27 @@ def test_centroid_networks_act_as_predict_on_real_raster_episodes(make, threads)
             obs = np.stack([env.step(a)[0] for env, a in zip(envs, want, strict=True)])
     for env in envs:
         env.close()
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_actions_are_those_of_predict_on_real_episodes(threads):
+    """PPO-CNN's twin on tier (c)'s images (its frame stacks included)."""
+    batch = ExactBatchCNN(shipped_cnn())
+    _step_against_predict(shipped_cnn, batch, IMAGE, threads, 40)
+    forms = batch.model.forms[(len(PAIRS), threads, False)]
+    assert len(forms) == len(batch.model.layers) and set(forms) <= {BATCH, PRODUCTS, ROWS}
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+@pytest.mark.parametrize("make", [shipped_dr, shipped_rppo_hist])
+def test_centroid_networks_act_as_predict_on_real_raster_episodes(make, threads):
+    """An MLP and a recurrent entry (its LSTM state per episode, reset at the start) on
+    tier (c)'s raster centroid."""
+    batch = exact_twin(make())
+    assert isinstance(batch.model, ExactBatchModel)
+    _step_against_predict(make, batch, RASTER, threads, 60)
     if batch.model.recurrent:  # the first step (episodes start) and the rest: two keys
-        assert sorted(k[2] for k in batch.model.forms) == [False, True]
+        assert sorted(k[2] for k in batch.model.forms if k[1] == threads) == [False, True]
 
 
 def _walk(model: ExactBatchModel, x, forms):
