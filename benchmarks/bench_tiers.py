@@ -9,9 +9,10 @@ Per tier and entry, :func:`amr_gym.bench.leaderboard.run_entry` runs the tier's 
 with ``batched=False`` and then ``batched=True`` (the leaderboard's path); both are timed
 and their rows compared (equal for the classical entries; for the networks the same
 steps, ends and laps, scores within 1e-5 relative on the fast centroid; on the raster
-centroid and images they act per episode, :class:`~amr_gym.baselines.batched.PerEpisode`,
-so their rows are equal there too). The raster tier (c) and the image entry
-(PPO-CNN, ``obs_mode="image"``) run batched on the vector env's per-robot camera path.
+centroid and images they act through their exact batch twins,
+:func:`~amr_gym.baselines.exact_batch.exact_twin`, so their rows are equal there too).
+The raster tier (c) and the image entry (PPO-CNN, ``obs_mode="image"``) run batched on
+the vector env's per-robot camera path.
 Where the vector env cannot serve an entry (``amr_gym.bench.batched.scalar_reason``),
 both paths are the scalar loop: the table gives the reason and times it once. Protocol
 v3's blocks run on AMRTrack-v1 as its leaderboard's do (unscreened tasks: the timing does

@@ -108,13 +108,15 @@ def main(argv: list[str] | None = None) -> int:
             f'Same run; N = {args.n} robots, {args.steps} steps, `conditions="randomized"`, '
             f"the lead on the reported centroid; load average at the end "
             f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores. Robot-steps per second: "
-            "N scalar envs stepped in turn (the scalar loop) and one vector env of N robots, "
-            "whose raster centroid and images are drawn per robot "
-            "(`amr_gym/envs/_vector_camera.py`, everything else compiled). The camera's "
-            "raster and image calls are the same on both sides and dominate (about 95% of "
-            "a vector raster step, cProfile), so the ratio is about 1, within the noise of a "
-            "shared machine: the compiled raster (`amr_gym/world/raster_batch.py`) and a "
-            "batched renderer are what would raise it.",
+            "N scalar envs stepped in turn (the scalar loop) and one vector env of N robots "
+            "(`amr_gym/envs/_vector_camera.py`): its raster centroid is the compiled batch "
+            "(`amr_gym/world/raster_batch.py`), its images are drawn per robot by the "
+            "scalar env's own renderer (each image's polygon geometry and a disturbed "
+            "floor's light and noise compiled, `amr_gym/world/_image_kernels.py`, then "
+            "OpenCV's anti-aliased fill per polygon and the floor's flaws and shadows drawn "
+            "with OpenCV), so an image step costs the renderer on both sides and the ratio "
+            "is the scalar env's own per-step overhead: a renderer that draws many robots' "
+            "images in one call is what would raise it.",
             "",
             "| env | mode | scalar steps/s | vector steps/s | ratio |",
             "|---|---|---|---|---|",
