@@ -124,10 +124,32 @@ def test_each_layer_takes_the_first_form_that_keeps_every_row(make):
                 continue
             on_batch = torch.equal(layer(xin), rows)
             assert (form == BATCH) == on_batch, (layer, form)
-            if isinstance(layer, torch.nn.Linear) and not on_batch:
+            if exact_batch._has_products(layer) and not on_batch:
                 products = torch.equal(exact_batch._products(layer, xin), rows)
                 assert (form == PRODUCTS) == products, (layer, form)
-    assert PRODUCTS in forms  # the hidden Linear layers: one product per row
+
+
+@pytest.mark.parametrize(
+    "conv",
+    [
+        dict(in_channels=3, out_channels=8, kernel_size=3),
+        dict(in_channels=4, out_channels=6, kernel_size=(3, 5), stride=2, padding=1),
+        dict(in_channels=2, out_channels=5, kernel_size=3, dilation=2, bias=False),
+        dict(in_channels=32, out_channels=32, kernel_size=3),  # PPO-CNN's third
+    ],
+)
+def test_convolution_products_are_the_convolution(conv):
+    """A Conv2d's per-row products (unfold, then weight @ columns) have its output's shape
+    and values (to float32 rounding; whether bit for bit is for the probes to decide:
+    which kernels agree is the torch build's and the CPU's, so no test asserts a form)."""
+    torch.manual_seed(0)
+    layer = torch.nn.Conv2d(**conv)
+    x = torch.randn(5, conv["in_channels"], 11, 13)
+    with torch.inference_mode():
+        got, want = exact_batch._products(layer, x), layer(x)
+    assert got.shape == want.shape
+    assert torch.allclose(got, want, rtol=1e-5, atol=1e-5)
+    assert not exact_batch._has_products(torch.nn.Conv2d(4, 4, 3, groups=2))
 
 
 class _MixRows(torch.nn.Module):

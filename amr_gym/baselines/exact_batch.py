@@ -108,16 +108,54 @@ def model_supports(model: Any) -> bool:
 _FORMS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
+def _has_products(layer: Any) -> bool:
+    """Whether :func:`_products` computes ``layer`` (a ``Linear``, or a ``Conv2d`` with
+    one group and zero padding given as numbers).
+    """
+    from torch import nn
+
+    if isinstance(layer, nn.Linear):
+        return True
+    return (
+        isinstance(layer, nn.Conv2d)
+        and layer.groups == 1
+        and layer.padding_mode == "zeros"
+        and not isinstance(layer.padding, str)
+    )
+
+
 def _products(layer: Any, x: Any) -> Any:
-    """``layer(x[i:i+1])`` for every row as one batched call: ``(1, in) @ (in, out)``
-    per row (plus the bias, as ``addmm`` adds it), the kernel of a batch of one.
+    """``layer(x[i:i+1])`` for every row as one batched call of one matrix product per
+    row, the kernel of a batch of one: ``(1, in) @ (in, out)`` for a ``Linear`` (plus the
+    bias, as ``addmm`` adds it), ``weight (out, in k k) @ columns (in k k, positions)``
+    of the row's image (``unfold``) for a ``Conv2d``.
     """
     import torch
+    import torch.nn.functional as F
+    from torch import nn
 
-    weight = layer.weight.t().expand(len(x), *layer.weight.t().shape)
+    n = len(x)
+    if isinstance(layer, nn.Conv2d):
+        out = layer.out_channels
+        columns = F.unfold(
+            x, layer.kernel_size, dilation=layer.dilation, padding=layer.padding,
+            stride=layer.stride,
+        )  # fmt: skip
+        weight = layer.weight.reshape(out, -1).expand(n, out, columns.shape[1])
+        if layer.bias is None:
+            y = torch.bmm(weight, columns)
+        else:
+            bias = layer.bias[None, :, None].expand(n, out, columns.shape[2])
+            y = torch.baddbmm(bias, weight, columns)
+        size = []
+        for i in (0, 1):
+            span = layer.dilation[i] * (layer.kernel_size[i] - 1) + 1
+            size.append((x.shape[2 + i] + 2 * layer.padding[i] - span) // layer.stride[i] + 1)
+        return y.reshape(n, out, *size)
+    weight = layer.weight.t().expand(n, *layer.weight.t().shape)
     if layer.bias is None:
         return torch.bmm(x.unsqueeze(1), weight).squeeze(1)
-    bias = layer.bias.expand(len(x), 1, layer.bias.shape[0])
+    bias = layer.bias.expand(n, 1, layer.bias.shape[0])
     return torch.baddbmm(bias, x.unsqueeze(1), weight).squeeze(1)
 
 
@@ -260,13 +298,12 @@ class ExactBatchModel:
         of them) fails one of them.
         """
         import torch
-        from torch import nn
 
         if n < 2:
             return [ROWS] * len(self.layers)
         space = self.policy.observation_space
         rng = np.random.default_rng(0)
-        held = [[BATCH, PRODUCTS] if isinstance(x, nn.Linear) else [BATCH] for x in self.layers]
+        held = [[BATCH, PRODUCTS] if _has_products(x) else [BATCH] for x in self.layers]
         for _ in range(max(4, -(-PROBE_ROWS // n))):
             if space.dtype == np.uint8:
                 obs = rng.integers(0, 256, (n, *self._space)).astype(np.uint8)
