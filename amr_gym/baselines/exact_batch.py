@@ -137,10 +137,10 @@ def _products(layer: Any, x: Any) -> Any:
     n = len(x)
     if isinstance(layer, nn.Conv2d):
         out = layer.out_channels
+        padding = tuple(int(p) for p in layer.padding)  # numbers (_has_products)
         columns = F.unfold(
-            x, layer.kernel_size, dilation=layer.dilation, padding=layer.padding,
-            stride=layer.stride,
-        )  # fmt: skip
+            x, layer.kernel_size, dilation=layer.dilation, padding=padding, stride=layer.stride
+        )
         weight = layer.weight.reshape(out, -1).expand(n, out, columns.shape[1])
         if layer.bias is None:
             y = torch.bmm(weight, columns)
@@ -150,7 +150,7 @@ def _products(layer: Any, x: Any) -> Any:
         size = []
         for i in (0, 1):
             span = layer.dilation[i] * (layer.kernel_size[i] - 1) + 1
-            size.append((x.shape[2 + i] + 2 * layer.padding[i] - span) // layer.stride[i] + 1)
+            size.append((x.shape[2 + i] + 2 * padding[i] - span) // layer.stride[i] + 1)
         return y.reshape(n, out, *size)
     weight = layer.weight.t().expand(n, *layer.weight.t().shape)
     if layer.bias is None:
