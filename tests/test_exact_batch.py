@@ -207,6 +207,10 @@ def test_bad_batches_are_refused_by_name():
         model.predict(np.zeros((0, 17), dtype=np.float32))
     with pytest.raises(ValueError, match="deterministic actions only"):
         model.predict(np.zeros((2, 17), dtype=np.float32), deterministic=False)
+    model.policy.train()
+    with pytest.raises(ValueError, match="the policy is in training mode"):
+        model.predict(np.zeros((2, 17), dtype=np.float32))
+    model.policy.eval()
     recurrent = ExactBatchModel(shipped_rppo_hist().model)
     obs = np.zeros((3, 8), dtype=np.float32)
     bad = (np.zeros((1, 2, 64)), np.zeros((1, 2, 64)))

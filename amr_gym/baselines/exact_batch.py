@@ -14,9 +14,13 @@ does, and a layer that does can often be computed otherwise:
 - a ``Linear`` layer on the batch does not (one ``addmm`` over the rows), but one
   matrix product per row, all in one batched call (``baddbmm`` of the ``(1, in)`` rows
   with the weight), runs the kernel of a batch of one on each row, and gives its result
-  (64-wide hidden layers here);
+  (64-wide hidden layers here); so does a convolution as the product of its weight with
+  each image's ``unfold`` ed columns (PPO-CNN's third convolution here);
 - what neither form reproduces (here the 64-to-1 action layer, whose batch of one takes
-  a dot-product kernel, and PPO-CNN's third convolution) runs row by row.
+  a dot-product kernel) runs row by row.
+
+Which layers take which form is this machine's torch build's and CPU's (here: MKL on an
+AMD EPYC, AVX-512); another may take fewer batch forms, never a different action.
 
 :class:`ExactBatchModel` runs the actor's layers in order (the feature extractor's, the
 LSTM for a recurrent policy, the policy net, the action net), each in the first of those
@@ -215,6 +219,8 @@ class ExactBatchModel:
 
         if not deterministic:
             raise ValueError("ExactBatchModel computes deterministic actions only")
+        if self.policy.training:  # predict would switch it to eval mode first
+            raise ValueError("the policy is in training mode: call policy.set_training_mode(False)")
         obs = np.asarray(observation)
         if obs.ndim != len(self._space) + 1 or obs.shape[1:] != self._space or not len(obs):
             want = ", ".join(map(str, self._space))
