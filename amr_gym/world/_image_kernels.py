@@ -7,7 +7,8 @@ camera's near plane), :func:`~amr_gym.world.polygons.apply_homography`, a scale,
 then OpenCV's anti-aliased fill). :func:`polygon_points` does everything but the fill for
 all of an image's polygons at once, with the same floating-point operations in the same
 order (numpy's fused multiply-adds in the matrix products, as
-:mod:`amr_gym.world._raster_kernels` has them; no fast-math), and keeps each clipped
+:mod:`amr_gym.world._raster_kernels` has them, and the raster path's own projection,
+:func:`amr_gym.world._raster_camera.project`; no fast-math), and keeps each clipped
 polygon's vertices in :func:`clip_half_plane`'s own order, not merely the same cycle: the
 anti-aliased fill blends its outline edge by edge, so where the outline starts changes
 pixels. :func:`amr_gym.world.polygons.fill_polygons` then calls ``cv2.fillPoly`` on each,
@@ -22,6 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from amr_gym.world._kernels import njit
+from amr_gym.world._raster_camera import project
 from amr_gym.world._raster_kernels import fma
 
 
@@ -83,15 +85,10 @@ def _image_points(poly, hom, sx, sy, w, h):
     then :func:`fill_polygon`'s guard band and rounding; int32 ``(k, 2)`` (``k = 0``:
     nothing to draw).
     """
-    m = poly.shape[0]
-    uv = np.empty((m, 2))
+    uv = project(hom, poly, poly.shape[0])
     inside = True
-    for k in range(m):
-        px, py = poly[k, 0], poly[k, 1]
-        p0 = fma(py, hom[0, 1], px * hom[0, 0]) + hom[0, 2]
-        p1 = fma(py, hom[1, 1], px * hom[1, 0]) + hom[1, 2]
-        p2 = fma(py, hom[2, 1], px * hom[2, 0]) + hom[2, 2]
-        u, v = p0 / p2 * sx, p1 / p2 * sy
+    for k in range(uv.shape[0]):
+        u, v = uv[k, 0] * sx, uv[k, 1] * sy
         uv[k, 0], uv[k, 1] = u, v
         if not (u + w >= 0.0 and -u + 2.0 * w >= 0.0 and v + h >= 0.0 and -v + 2.0 * h >= 0.0):
             inside = False
