@@ -91,38 +91,38 @@ def _chunks(block, size: int) -> list:
     return [replace(block, episodes=eps[i : i + step]) for i in range(0, len(eps), step)]
 
 
-def per_episode(entry, block) -> bool:
-    """Whether a built-in ``entry`` acts on ``block`` episode by episode (module doc)."""
-    from amr_gym.baselines.batched import NETWORK_TWINS, as_batch
-    from amr_gym.bench.batched import scalar_reason
-    from amr_gym.bench.blocks import _for_mode, obs_mode_of
-
-    protocol = _for_mode(block.protocol(), obs_mode_of(entry))
-    kwargs = protocol.env_kwargs
-    if scalar_reason(entry.controller, kwargs) is not None:
-        return True
-    if not isinstance(as_batch(entry.controller), NETWORK_TWINS):
-        return False  # the exact twins: cheap, a whole block is fine
-    return kwargs.get("centroid_method") not in (None, "fast") or kwargs.get("obs_mode") == "image"
-
-
-def _exact(entry, block) -> bool:
-    """Whether a built-in ``entry`` runs on ``block`` through an exact batch twin
-    (:func:`amr_gym.baselines.exact_batch.exact_twin`) rather than the scalar loop.
+def run_mode(entry, block) -> str:
+    """How a built-in ``entry`` runs ``block``: ``"scalar"`` (the scalar loop),
+    ``"exact"`` (a network's exact batch twin on the camera paths,
+    :func:`amr_gym.baselines.exact_batch.exact_twin`), ``"per_episode"`` (a network
+    without one there, :class:`~amr_gym.baselines.batched.PerEpisode`) or ``"batched"``
+    (a classical twin, or a network's one ``predict`` per batch on the fast centroid).
     """
     from amr_gym.baselines import exact_batch
+    from amr_gym.baselines.batched import NETWORK_TWINS, as_batch
     from amr_gym.bench.batched import scalar_reason
     from amr_gym.bench.blocks import _for_mode, obs_mode_of
 
     kwargs = _for_mode(block.protocol(), obs_mode_of(entry)).env_kwargs
     if scalar_reason(entry.controller, kwargs) is not None:
-        return False
-    return exact_batch.exact_twin(entry.controller) is not None
+        return "scalar"
+    if not isinstance(as_batch(entry.controller), NETWORK_TWINS):
+        return "batched"  # the classical twins: cheap, a whole block is fine
+    if kwargs.get("centroid_method") in (None, "fast") and kwargs.get("obs_mode") != "image":
+        return "batched"  # the fast centroid: one predict per batch, as recorded
+    return "exact" if exact_batch.exact_twin(entry.controller) is not None else "per_episode"
+
+
+def per_episode(entry, block) -> bool:
+    """Whether a built-in ``entry`` acts on ``block`` episode by episode, each row the
+    same whatever else runs beside it, so that the block may be cut (module doc).
+    """
+    return run_mode(entry, block) != "batched"
 
 
 def entry_units(order, entries: dict[str, Any], options: dict[str, Any]) -> list[Unit]:
     """The entry units of ``order`` (the runner's ``(block, spec, name, isolated)``), a
-    block cut into chunks where :func:`per_episode` allows (``entries``: the built-in
+    block cut into chunks where :func:`run_mode` allows (``entries``: the built-in
     entries loaded, by name).
     """
     from amr_gym.bench.blocks import obs_mode_of
@@ -132,8 +132,9 @@ def entry_units(order, entries: dict[str, Any], options: dict[str, Any]) -> list
         entry = entries.get(name)
         pieces = [block]
         weight = _COST["batched"]
-        if entry is not None and not isolated and per_episode(entry, block):
-            exact = _exact(entry, block)
+        mode = "batched" if entry is None or isolated else run_mode(entry, block)
+        if mode != "batched":
+            exact = mode == "exact"
             pieces = _chunks(block, NETWORK_CHUNK_EPISODES if exact else CHUNK_EPISODES)
             image = obs_mode_of(entry) == "image"
             weight = _COST["image" if image else "network" if exact else "per_episode"]
