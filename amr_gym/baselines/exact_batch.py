@@ -250,8 +250,7 @@ class ExactBatchModel:
         """The LSTM state and episode starts as the float32 tensors ``predict`` makes."""
         import torch
 
-        shape = list(self.policy.lstm_hidden_state_shape)
-        shape[1] = n
+        shape = self._state_shape(n)
         if state is None:
             zeros = np.zeros(shape)
             state = (zeros, zeros)
@@ -266,6 +265,12 @@ class ExactBatchModel:
         if len(starts) != n:
             raise ValueError(f"expected {n} episode starts, got {len(starts)}")
         return (h, c), starts
+
+    def _state_shape(self, n: int) -> list[int]:
+        """The LSTM state's shape for ``n`` episodes, ``(layers, n, hidden)``."""
+        shape = list(self.policy.lstm_hidden_state_shape)
+        shape[1] = n
+        return shape
 
     def _apply(self, layer: Any, form: str, x: Any, lstm: Any) -> tuple:
         """``layer`` on the batch ``x`` in ``form`` (the LSTM state carried along)."""
@@ -295,13 +300,13 @@ class ExactBatchModel:
 
     def measure(self, n: int, starting: bool = False) -> list[str]:
         """Each layer's form for batches of ``n`` (with an episode starting in one row or
-        more, for the LSTM): the first of ``batch``, ``products`` (a ``Linear`` layer)
-        that gives every row of ``max(4, PROBE_ROWS / n)`` random batches exactly its
-        result alone (:data:`PROBE_ROWS`), else ``rows``. The probes are drawn from a
-        fixed seed (the observation box's integers for images, normal floats otherwise,
-        random LSTM states) and each layer is given the previous layer's rows: a form that
-        holds by chance on a batch (the 64-to-1 action layer at n = 3 does on about half
-        of them) fails one of them.
+        more, for the LSTM): the first of ``batch``, ``products`` (a ``Linear`` or a
+        ``Conv2d``, :func:`_products`) that gives every row of ``max(4, PROBE_ROWS / n)``
+        random batches exactly its result alone (:data:`PROBE_ROWS`), else ``rows``. The
+        probes are drawn from a fixed seed (the observation box's integers for images,
+        normal floats otherwise, random LSTM states) and each layer is given the previous
+        layer's rows: a form that holds by chance on a batch (the 64-to-1 action layer at
+        n = 3 does on about half of them) fails one of them.
         """
         import torch
 
@@ -317,8 +322,7 @@ class ExactBatchModel:
                 obs = rng.normal(0.0, 1.0, (n, *self._space)).astype(space.dtype)
             x, lstm = self._tensor(obs), None
             if self.recurrent:
-                shape = list(self.policy.lstm_hidden_state_shape)
-                shape[1] = n
+                shape = self._state_shape(n)
                 state = (rng.normal(0.0, 0.5, shape), rng.normal(0.0, 0.5, shape))
                 starts = rng.random(n) < 0.5 if starting else np.zeros(n, dtype=np.bool_)
                 if starting and not starts.any():
