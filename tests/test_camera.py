@@ -177,3 +177,39 @@ def test_defaults_share_the_identified_pixel_scale():
     c_e, _ = camera_sensitivities()
     assert_allclose(c_e * RobotParameters().metres_per_pixel, 1.0, rtol=2e-3)
     assert dataclasses.replace(CameraParameters()).hfov > 0.5  # about 37 degrees
+
+
+def test_cameras_of_one_track_share_its_per_track_work():
+    """The resampled line, its frames and the marking grid are built once per track
+    (immutable, independent of the camera): a second camera of the track, with other
+    parameters too, reuses them, and they are what a fresh build gives.
+    """
+    from amr_gym.world import camera as camera_module
+    from amr_gym.world.painted import MarkingIndex, SampledLine
+    from amr_gym.world.tracks import generate_track
+
+    track = generate_track(4321)  # not make_track's cached object: this test's own
+    first = TrackCamera(track)
+    other = TrackCamera(track, dataclasses.replace(CameraParameters(), tilt=0.9))
+    assert other.line is first.line and other.markings is first.markings
+    assert other._frames is first._frames
+    fresh = SampledLine(track.reference, track.line_width)
+    np.testing.assert_array_equal(first.line.left, fresh.left)
+    np.testing.assert_array_equal(first.line.right, fresh.right)
+    assert first._frames == fresh.frames.tolist()
+    grid = MarkingIndex(track.markings())
+    pose = track.start_pose()
+    near = first.markings.near(first.footprint_world(pose))
+    expected = grid.near(first.footprint_world(pose))
+    assert len(near) == len(expected) > 0
+    for a, b in zip(near, expected, strict=True):
+        np.testing.assert_array_equal(a, b)
+    # Another track has its own; a track no longer used is not kept alive by the cache.
+    assert TrackCamera(generate_track(4322)).line is not first.line
+    import gc
+
+    del first, other, near, expected
+    count = len(camera_module._TRACK_WORK)
+    del track
+    gc.collect()
+    assert len(camera_module._TRACK_WORK) == count - 1

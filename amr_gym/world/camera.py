@@ -54,6 +54,7 @@ from __future__ import annotations
 
 import copy
 import math
+import weakref
 
 import cv2
 import numpy as np
@@ -95,6 +96,22 @@ _RASTER_PAD = 2
 _BOTTOM_EDGE = 2
 #: Centroid methods of :meth:`TrackCamera.measure`.
 METHODS: tuple[str, ...] = ("fast", "raster", "threshold")
+#: Each track's per-track work (:func:`_track_work`), kept while the track lives.
+_TRACK_WORK: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _track_work(track: Track) -> tuple[SampledLine, list, MarkingIndex]:
+    """``track``'s resampled line, that line's frames as a list and its marking grid,
+    built once per track and shared by all its cameras (as :meth:`TrackCamera.with_params`
+    shares them): a track is immutable, and none of it depends on the camera. A leaderboard
+    builds a camera of every task's track for each entry; this was about 10 ms of each.
+    """
+    work = _TRACK_WORK.get(track)
+    if work is None:
+        line = SampledLine(track.reference, track.line_width)
+        work = (line, line.frames.tolist(), MarkingIndex(track.markings()))
+        _TRACK_WORK[track] = work
+    return work
 
 
 class TrackCamera:
@@ -103,8 +120,9 @@ class TrackCamera:
     Everything per track is precomputed: the followed line's edges resampled every
     :data:`LINE_SAMPLE_SPACING_M` (indexed by arc length, so a frame takes a window of
     them in O(1)), and a uniform grid of :data:`GRID_CELL_M` over every painted marking (so
-    drawing the camera image looks only at the markings near the footprint). The work of a
-    frame does not depend on how many points the track has.
+    drawing the camera image looks only at the markings near the footprint), once per
+    track and shared by all its cameras. The work of a frame does not depend on how many
+    points the track has.
 
     The fast centroid repeats :meth:`view`, :meth:`arc_window` and :meth:`line_polygon`
     inside its compiled kernel (:func:`amr_gym.world._kernels.line_centroid`): a change to one
@@ -117,12 +135,10 @@ class TrackCamera:
 
     def __init__(self, track: Track, params: CameraParameters | None = None) -> None:
         self.track = track
-        self.line = SampledLine(track.reference, track.line_width)
+        self.line, self._frames, self.markings = _track_work(track)
         line = self.line
         self._closed, self._s0, self._ds, self._n = line.closed, line.s0, line.ds, line.n
-        self._frames = line.frames.tolist()
         self._max_curvature = track.max_abs_curvature
-        self.markings = MarkingIndex(track.markings())
         self._set_params(params or CameraParameters())
 
     def _set_params(self, params: CameraParameters) -> None:
