@@ -217,3 +217,46 @@ def test_held_sub_envs_stay_as_they_are_and_the_others_run_on(mode):
     held.reset(seed=5, options={"reset_mask": mask})  # released by its reset
     held.step(action)
     assert held.unwrapped.poses[1].tobytes() != frozen.tobytes()
+
+
+@pytest.mark.parametrize("centroid_method", ["fast", "raster"])
+def test_step_without_info_is_step_less_its_info(centroid_method):
+    """step_without_info: step's obs, rewards, ends and state bit for bit, the info's
+    values read back (current_info, scored_centroid_px, last_dv); it refuses a step that
+    would autoreset a sub-env (its reset info would be lost) and SAME_STEP, and a bad mask.
+    """
+    kwargs = dict(num_envs=3, vectorization_mode="vector_entry_point", track=TRACKS[:3],
+                  centroid_method=centroid_method, conditions="randomized",
+                  max_episode_steps=40)  # fmt: skip
+    lean, full = gym.make_vec("AMRTrack-v1", **kwargs), gym.make_vec("AMRTrack-v1", **kwargs)
+    lean.reset(seed=3), full.reset(seed=3)
+    rng = np.random.default_rng(0)
+    ended = np.zeros(3, dtype=bool)
+    for _ in range(40):
+        action = rng.uniform(-1.0, 1.0, (3, 1)).astype(np.float32)
+        o1, r1, t1, u1 = lean.unwrapped.step_without_info(action)
+        o2, r2, t2, u2, info = full.step(action)
+        assert o1.tobytes() == o2.tobytes() and r1.tobytes() == r2.tobytes()
+        assert list(t1) == list(t2) and list(u1) == list(u2)
+        assert lean.unwrapped.poses.tobytes() == full.unwrapped.poses.tobytes()
+        assert lean.unwrapped.scored_centroid_px.tobytes() == info["centroid_px"].tobytes()
+        assert lean.unwrapped.last_dv.tobytes() == info["dv"].tobytes()
+        again = lean.unwrapped.current_info()
+        for key in ("total_progress", "laps_completed", "line_visible", "s_m"):
+            assert again[key].tobytes() == info[key].tobytes(), key
+        assert list(again["lap_times"]) == list(info["lap_times"])
+        done = (t1 | u1) & ~ended
+        if done.any():  # the next step would reset them: refused, until they are held
+            where = str(np.flatnonzero(done).tolist()).replace("[", r"\[").replace("]", r"\]")
+            with pytest.raises(RuntimeError, match=f"sub-envs {where} finished and would be"):
+                lean.unwrapped.step_without_info(action)
+            lean.unwrapped.hold(done), full.unwrapped.hold(done)
+            ended |= done
+    assert ended.all()  # the time limit, if nothing else, ended all three
+    lean.unwrapped.step_without_info(action)  # all held: nothing to reset
+    with pytest.raises(TypeError, match="must be None or a numpy bool array of shape"):
+        lean.unwrapped.current_info([True, False, True])
+    same = gym.make_vec("AMRTrack-v1", **kwargs, autoreset_mode="same_step")
+    same.reset(seed=3)
+    with pytest.raises(RuntimeError, match="SAME_STEP resets in the step itself"):
+        same.unwrapped.step_without_info(action)

@@ -135,16 +135,19 @@ def run_batched(
     k = 0
     while running.any():
         action = _checked(batch, obs, name, k)
-        obs, reward, terminated, truncated, info = env.step(action)
+        # (no info a step: the values read here are the env's; the finals at the end)
+        obs, reward, terminated, truncated = venv.step_without_info(action)
         k += 1
         steps[running] = k
         rewards.append(np.where(running, reward, 0.0))
-        centroids.append(info["centroid_px"].copy())
-        dvs.append(info["dv"].copy())
+        centroids.append(venv.scored_centroid_px)
+        dvs.append(venv.last_dv)
         xys.append(venv.poses[:, :2])
         done = running & (terminated | truncated)
-        if done.any():
-            venv.hold(done)  # a finished episode is not simulated further
+        if not done.any():
+            continue
+        venv.hold(done)  # a finished episode is not simulated further
+        info = venv.current_info(done)
         for i in np.flatnonzero(done):
             if terminated[i]:
                 ends[i] = "lap" if info["line_visible"][i] else "line_lost"

@@ -650,6 +650,23 @@ class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
 
     def step(self, actions):
         """Apply ``dV = actions[i, 0]`` to every robot for 0.05 s (see Autoreset)."""
+        return self._step(actions, True)
+
+    def step_without_info(self, actions):
+        """:meth:`step` without its ``info``: ``(obs, reward, terminated, truncated)``,
+        for a loop that reads the few values it needs itself (an evaluation,
+        :func:`amr_gym.bench.batched.run_batched`: building the info's 30-odd arrays is
+        about a quarter of a small batch's step). Everything else is :meth:`step`'s;
+        only while no sub-env is due an autoreset (each finished one :meth:`hold` -ed or
+        reset), since a reset's info would be lost.
+
+        Raises:
+            RuntimeError: a sub-env would be reset by this step (its ``NEXT_STEP``
+                autoreset), or the env resets in the step itself (``SAME_STEP``).
+        """
+        return self._step(actions, False)[:4]
+
+    def _step(self, actions, with_info: bool):
         dv = self._actions(actions)
         mode = self.autoreset_mode
         held = self._held.any()
@@ -661,6 +678,16 @@ class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
                 "reset(options={'reset_mask': mask}) before stepping them again"
             )
         restart = self._needs_reset.copy() if mode == AutoresetMode.NEXT_STEP else None
+        if not with_info and mode == AutoresetMode.SAME_STEP:
+            raise RuntimeError(
+                "step_without_info: autoreset_mode=SAME_STEP resets in the step itself; "
+                "call step(), or build the env with NEXT_STEP or DISABLED"
+            )
+        if not with_info and restart is not None and restart.any():
+            raise RuntimeError(
+                f"step_without_info: sub-envs {np.flatnonzero(restart).tolist()} finished "
+                "and would be reset here; hold(mask) them or reset them first, or call step()"
+            )
         active = ~restart if restart is not None else np.ones(self.num_envs, dtype=np.bool_)
         if held:
             active &= ~self._held
@@ -678,7 +705,8 @@ class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
             for i in np.flatnonzero(restart):
                 self._reset_one(int(i), None)
             self._needs_reset = done
-            return self._obs(), reward, terminated, truncated, self._info(reset=restart)
+            info = self._info(reset=restart) if with_info else None
+            return self._obs(), reward, terminated, truncated, info
         if mode == AutoresetMode.SAME_STEP and done.any():
             final_obs, final_info = self._obs(), self._info(done)
             for i in np.flatnonzero(done):
@@ -691,13 +719,39 @@ class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
             info.update(final_info=final_info, _final_info=done.copy())
             return self._obs(), reward, terminated, truncated, info
         self._needs_reset = done
-        return self._obs(), reward, terminated, truncated, self._info()
+        return self._obs(), reward, terminated, truncated, self._info() if with_info else None
 
     # ------------------------------------------------------------------ obs and info
     def _obs(self) -> np.ndarray:
         if self._frame_cameras is not None and self._frame_cameras.images:
             return self._frame_cameras.obs.copy()
         return self._measured.astype(np.float32)[:, None]
+
+    def current_info(self, mask: np.ndarray | None = None) -> dict[str, Any]:
+        """The info :meth:`step` returned last (of every sub-env, or of those of ``mask``,
+        a bool array of N): for a loop of :meth:`step_without_info` at an episode's end.
+        """
+        if mask is not None and not (
+            isinstance(mask, np.ndarray)
+            and mask.dtype == np.bool_
+            and mask.shape == (self.num_envs,)
+        ):
+            raise TypeError(
+                f"current_info(mask): mask must be None or a numpy bool array of shape "
+                f"({self.num_envs},), got {type(mask).__name__} {getattr(mask, 'dtype', '')} "
+                f"{getattr(mask, 'shape', '')}"
+            )
+        return self._info(mask)
+
+    @property
+    def scored_centroid_px(self) -> np.ndarray:
+        """(N,) ``info["centroid_px"]`` now (a copy)."""
+        return self._scored()[0].copy()
+
+    @property
+    def last_dv(self) -> np.ndarray:
+        """(N,) ``info["dv"]`` now (a copy): the dV each robot applied in the last step."""
+        return self._dv.copy()
 
     def _info(self, mask: np.ndarray | None = None, reset=None) -> dict[str, Any]:
         """The scalar env's info of every sub-env (or those of ``mask``), batched; the
