@@ -115,7 +115,11 @@ class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
     info in ``info["final_obs"]`` / ``info["final_info"]``) or ``DISABLED`` (reset with
     ``options={"reset_mask": mask}``); ``metadata["autoreset_mode"]`` says which. ``info``
     follows Gymnasium's vector conventions: every key of the scalar env's info as an array
-    of N values with its ``_key`` mask (``reward_terms`` a nested dict of them).
+    of N values with its ``_key`` mask (``reward_terms`` a nested dict of them). An
+    evaluation loop that holds its finished sub-envs (:meth:`hold`) can step with
+    :meth:`step_without_info` and read :attr:`scored_centroid_px`, :attr:`last_dv` and,
+    when an episode ends, :meth:`current_info` (the same values, without building the
+    info every step).
 
     ## Seeding
     ``reset(seed=s)`` seeds sub-env i with ``s + i`` (a list gives one seed each), exactly
