@@ -546,16 +546,20 @@ class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
         nothing, where autoreset would start and simulate a new one (on the image paths,
         a raster centroid or image per robot and step). The other sub-envs are unchanged.
         """
+        self._held |= self._check_mask("hold(mask): mask must be", mask)
+
+    def _check_mask(self, what: str, mask) -> np.ndarray:
+        """``mask`` if it is a numpy bool array of N, else a TypeError saying ``what``."""
         if not (
             isinstance(mask, np.ndarray)
             and mask.dtype == np.bool_
             and mask.shape == (self.num_envs,)
         ):
             raise TypeError(
-                f"hold(mask): mask must be a numpy bool array of shape ({self.num_envs},), got "
+                f"{what} a numpy bool array of shape ({self.num_envs},), got "
                 f"{type(mask).__name__} {getattr(mask, 'dtype', '')} {getattr(mask, 'shape', '')}"
             )
-        self._held |= mask
+        return mask
 
     # ------------------------------------------------------------------ step
     def _actions(self, actions) -> np.ndarray:
@@ -735,16 +739,8 @@ class AMRTrackVectorEnv(SubEnvAttributes, VectorEnv):
         """The info :meth:`step` returned last (of every sub-env, or of those of ``mask``,
         a bool array of N): for a loop of :meth:`step_without_info` at an episode's end.
         """
-        if mask is not None and not (
-            isinstance(mask, np.ndarray)
-            and mask.dtype == np.bool_
-            and mask.shape == (self.num_envs,)
-        ):
-            raise TypeError(
-                f"current_info(mask): mask must be None or a numpy bool array of shape "
-                f"({self.num_envs},), got {type(mask).__name__} {getattr(mask, 'dtype', '')} "
-                f"{getattr(mask, 'shape', '')}"
-            )
+        if mask is not None:
+            self._check_mask("current_info(mask): mask must be None or", mask)
         return self._info(mask)
 
     @property
