@@ -68,13 +68,39 @@ def test_every_shipped_zip_acts_as_predict_bit_for_bit(name, threads):
                 assert fast_state is None and slow_state is None
 
 
+@pytest.mark.parametrize("threads", [1, 2])
+@pytest.mark.parametrize("name", sorted(ZIPS))
+def test_every_shipped_zip_acts_on_a_batch_as_predict_bit_for_bit(name, threads):
+    """A batch of n observations (n = 1, 2, 7, 10, 64: the vector env's blocks; the
+    recurrent one with its (layers, n, hidden) state carried and episode starts): the
+    actions and states of SB3's ``predict`` on that batch, bit for bit."""
+    model = load_model(ZIPS[name])
+    rng = np.random.default_rng(1)
+    with torch_threads(threads):
+        for n in (1, 2, 7, 10, 64):
+            fast_state = slow_state = None
+            for k in range(6):
+                obs = np.stack(_observations(model, n + 2, rng)[2:])  # (the corners: above)
+                start = rng.random(n) < 0.3 if k else None
+                # (the forward itself, not predict behind it: None would mean predict)
+                assert model._forward(obs, fast_state, start, deterministic=True) is not None
+                got, fast_state = model.predict(obs, fast_state, start, deterministic=True)
+                want, slow_state = model.policy.predict(obs, slow_state, start, deterministic=True)
+                _assert_identical(got, want)
+                if model.kind == "recurrent":
+                    for a, b in zip(fast_state, slow_state, strict=True):
+                        _assert_identical(a, b)
+
+
 def test_what_the_forward_leaves_to_predict():
-    """A batch of two, a stochastic action, a wrong shape, training mode: ``None`` (the
-    model's ``predict`` runs), so those results are predict's by construction."""
+    """A stochastic action, a wrong shape, training mode, a recurrent state or episode
+    starts of another batch size: ``None`` (the model's ``predict`` runs), so those
+    results are predict's by construction."""
     model = load_model(SHIPPED_MODEL)
     forward, obs = model._forward, np.zeros(model.observation_space.shape, np.float32)
     assert forward(obs, deterministic=True) is not None
-    assert forward(np.stack([obs, obs]), deterministic=True) is None
+    assert forward(np.stack([obs, obs]), deterministic=True)[0].shape == (2, 1)
+    assert forward(obs[None][:0], deterministic=True) is None  # an empty batch
     assert forward(obs, deterministic=False) is None
     assert forward(obs[:-1], deterministic=True) is None
     assert forward(obs.tolist(), deterministic=True) is None
@@ -87,6 +113,14 @@ def test_what_the_forward_leaves_to_predict():
     assert batch.shape == (2, 1)
     with pytest.raises(ValueError, match="Unexpected observation shape"):
         model.predict(obs[:-1], deterministic=True)
+    recurrent = load_model(ZIPS["RPPO"])
+    forward, obs = recurrent._forward, np.zeros(recurrent.observation_space.shape, np.float32)
+    layers, _, hidden = recurrent.policy.lstm_hidden_state_shape
+    two = np.zeros((layers, 2, hidden), np.float32)
+    assert forward(np.stack([obs] * 3), (two, two), None, deterministic=True) is None
+    assert forward(np.stack([obs] * 2), (two, two), np.zeros(3), deterministic=True) is None
+    assert forward(np.stack([obs] * 2), two, None, deterministic=True) is None  # not a pair
+    assert forward(np.stack([obs] * 2), (two, two), np.zeros(2), deterministic=True) is not None
 
 
 def test_a_policy_it_does_not_cover_is_refused_by_name():

@@ -263,9 +263,9 @@ class SafeModel:
                 setattr(self, key, value)
 
     def predict(self, observation, state=None, episode_start=None, deterministic=False):
-        """As ``BaseAlgorithm.predict`` (it delegates to the policy); one observation,
-        deterministic, through :class:`~amr_gym.baselines.forward.Forward` (the same
-        action bit for bit, without ``predict``'s overhead).
+        """As ``BaseAlgorithm.predict`` (it delegates to the policy); deterministic, on one
+        observation or a batch, through :class:`~amr_gym.baselines.forward.Forward` (the
+        same actions bit for bit, without ``predict``'s overhead).
         """
         if self._forward is not None:
             out = self._forward(observation, state, episode_start, deterministic)

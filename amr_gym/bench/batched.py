@@ -135,7 +135,7 @@ def run_batched(
     k = 0
     while running.any():
         action = _checked(batch, obs, name, k)
-        # (no info a step: the values read here are the env's; the finals at the end)
+        # (no info built a step: the env's values are read here, an episode's finals when it ends)
         obs, reward, terminated, truncated = venv.step_without_info(action)
         k += 1
         steps[running] = k
