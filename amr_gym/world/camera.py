@@ -52,7 +52,6 @@ This module imports no gymnasium.
 
 from __future__ import annotations
 
-import copy
 import math
 import weakref
 
@@ -100,16 +99,18 @@ METHODS: tuple[str, ...] = ("fast", "raster", "threshold")
 _TRACK_WORK: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-def _track_work(track: Track) -> tuple[SampledLine, list, MarkingIndex]:
-    """``track``'s resampled line, that line's frames as a list and its marking grid,
-    built once per track and shared by all its cameras (as :meth:`TrackCamera.with_params`
-    shares them): a track is immutable, and none of it depends on the camera. A leaderboard
-    builds a camera of every task's track for each entry; this was about 10 ms of each.
+def _track_work(track: Track) -> tuple[SampledLine, list, MarkingIndex, float]:
+    """``track``'s resampled line, that line's frames as a list, its marking grid and its
+    largest curvature, built once per track and shared by all its cameras: a track is
+    immutable, and none of it depends on the camera. A leaderboard builds a camera of
+    every task's track for each entry (this was about 10 ms of each), a drawn world one
+    per episode (:meth:`TrackCamera.with_params`).
     """
     work = _TRACK_WORK.get(track)
     if work is None:
         line = SampledLine(track.reference, track.line_width)
-        work = (line, line.frames.tolist(), MarkingIndex(track.markings()))
+        markings = MarkingIndex(track.markings())
+        work = (line, line.frames.tolist(), markings, track.max_abs_curvature)
         _TRACK_WORK[track] = work
     return work
 
@@ -135,10 +136,9 @@ class TrackCamera:
 
     def __init__(self, track: Track, params: CameraParameters | None = None) -> None:
         self.track = track
-        self.line, self._frames, self.markings = _track_work(track)
+        self.line, self._frames, self.markings, self._max_curvature = _track_work(track)
         line = self.line
         self._closed, self._s0, self._ds, self._n = line.closed, line.s0, line.ds, line.n
-        self._max_curvature = track.max_abs_curvature
         self._set_params(params or CameraParameters())
 
     def _set_params(self, params: CameraParameters) -> None:
@@ -197,13 +197,11 @@ class TrackCamera:
         return self._floor_pending
 
     def with_params(self, params: CameraParameters) -> TrackCamera:
-        """The camera ``params`` on the same track, sharing this one's per-track work (the
-        resampled line and the marking grid): cheap enough for a robot drawn per episode.
-        Equal to ``TrackCamera(self.track, params)``.
+        """``TrackCamera(self.track, params)``: the camera ``params`` on the same track,
+        sharing its per-track work (the resampled line and the marking grid, built once
+        per track): cheap enough for a robot drawn per episode.
         """
-        other = copy.copy(self)
-        other._set_params(params)
-        return other
+        return TrackCamera(self.track, params)
 
     # ----------------------------------------------------------------------------------
     # geometry
